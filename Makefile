@@ -1,0 +1,35 @@
+# Pipeline entry points. `make setup` is idempotent; every other target depends on it.
+SHELL := /bin/bash
+VENV  := .venv
+PY    := $(VENV)/bin/python
+YADE  := $(PY) /usr/bin/yade -n -j1 -x
+STAMP := $(VENV)/.setup-done
+APT_PACKAGES := yade python3-venv python3-numpy python3-scipy python3-matplotlib python3-h5py \
+	python3-sklearn python3-pandas python3-networkx python3-dask python3-distributed \
+	python3-rasterio python3-tqdm python3-pytest python3-optuna
+
+.PHONY: setup test demo impact-demo clean-cache
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt constraints.txt
+	@if ! dpkg -s $(APT_PACKAGES) >/dev/null 2>&1; then \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PACKAGES); fi
+	@test -x $(PY) || /usr/bin/python3 -m venv --system-site-packages $(VENV)
+	$(PY) -m pip install -q -r requirements.txt -c constraints.txt
+	@touch $(STAMP)
+
+test: setup
+	$(PY) -m pytest -q tests
+
+# The main job on the bundled default scene.
+demo: setup impact-demo
+
+# One impact of the bundled default block, with its plots (out/impact_demo/).
+impact-demo: setup
+	mkdir -p out/impact_demo
+	$(YADE) yade_scripts/impact.py --velocity 60 --incidence 90 --ground-young 20e9 \
+		--particles 600 --out out/impact_demo/impact.json --plots out/impact_demo
+
+clean-cache:
+	rm -rf .cache
