@@ -1,0 +1,66 @@
+"""On-disk cache of simulations keyed by (parameters, packing, seed, scene): one JSON file per evaluation,
+written atomically, so a killed calibration resumes without repeating finished work."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+
+def _canonical(obj: Any) -> Any:
+    """Floats rounded to 12 significant digits so that equal parameters hash equally."""
+    if isinstance(obj, float):
+        return float(f"{obj:.12g}")
+    if isinstance(obj, dict):
+        return {str(k): _canonical(v) for k, v in sorted(obj.items())}
+    if isinstance(obj, (list, tuple)):
+        return [_canonical(v) for v in obj]
+    if hasattr(obj, "item"):                 # numpy scalar
+        return _canonical(obj.item())
+    return obj
+
+
+def cache_key(spec: dict) -> str:
+    return hashlib.sha256(json.dumps(_canonical(spec), sort_keys=True).encode()).hexdigest()
+
+
+class EvaluationCache:
+    """Maps a spec dict (all inputs of one simulation) to its result dict."""
+
+    def __init__(self, directory: str | os.PathLike):
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.hits = 0
+        self.misses = 0
+
+    def path(self, spec: dict) -> Path:
+        key = cache_key(spec)
+        return self.dir / key[:2] / f"{key}.json"
+
+    def get(self, spec: dict) -> dict | None:
+        p = self.path(spec)
+        if not p.exists():
+            return None
+        with open(p) as fh:
+            return json.load(fh)["result"]
+
+    def put(self, spec: dict, result: dict) -> None:
+        p = self.path(spec)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=p.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as fh:
+            json.dump({"spec": _canonical(spec), "result": result}, fh)
+        os.replace(tmp, p)                   # atomic: a kill never leaves a half-written entry
+
+    def get_or_run(self, spec: dict, run: Callable[[dict], dict]) -> dict:
+        hit = self.get(spec)
+        if hit is not None:
+            self.hits += 1
+            return hit
+        self.misses += 1
+        result = run(spec)
+        self.put(spec, result)
+        return result

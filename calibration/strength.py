@@ -1,0 +1,133 @@
+"""Strength calibration (§3.4.3, Fig. 3-16): minimise f (Eq. 3-9) over (c, phi, T) with a global search.
+
+A candidate's envelope points (one confinement each) are simulated in parallel, each one cached on disk.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .cache import EvaluationCache
+from .objective import envelope_misfit
+
+log = logging.getLogger("calibration")
+
+PARAMS = ("cohesion", "friction_deg", "tensile")
+#: default bounds of §3.4.3: c in [10, 500] MPa, phi in [10, 80] deg, T in [10, 150] MPa
+DEFAULT_BOUNDS = np.array([[10e6, 500e6], [10.0, 80.0], [10e6, 150e6]])
+PointSimulator = Callable[[dict], dict]   # spec (micro-parameters, confinement, scene) -> {'peak_stress': Pa}
+
+
+class EnvelopeEvaluator:
+    """sigma_1 at failure for each confinement of the target envelope, for one (c, phi, T)."""
+
+    def __init__(self, simulate: PointSimulator, base_spec: dict, sigma3: list[float],
+                 cache: EvaluationCache | None = None, workers: int | None = None):
+        if not sigma3:
+            raise ValueError("sigma3: at least one confinement is needed")
+        self.simulate, self.base, self.sigma3, self.cache = simulate, dict(base_spec), list(sigma3), cache
+        self.workers = max(1, int(workers or len(self.sigma3)))
+        self.n_simulations = 0
+
+    def spec(self, x: np.ndarray, sigma3: float) -> dict:
+        s = dict(self.base)
+        s.update({k: float(v) for k, v in zip(PARAMS, x)})
+        s["confinement"] = float(sigma3)
+        return s
+
+    def _one(self, spec: dict) -> dict:
+        if self.cache is None:
+            self.n_simulations += 1
+            return self.simulate(spec)
+
+        def run(s: dict) -> dict:
+            self.n_simulations += 1
+            return self.simulate(s)
+        return self.cache.get_or_run(spec, run)
+
+    def __call__(self, x: np.ndarray) -> list[dict]:
+        specs = [self.spec(x, s3) for s3 in self.sigma3]
+        with ThreadPoolExecutor(max_workers=min(self.workers, len(specs))) as pool:
+            return list(pool.map(self._one, specs))
+
+
+@dataclass
+class StrengthResult:
+    x: np.ndarray                      # best (c Pa, phi deg, T Pa)
+    f: float
+    sigma1_sim: list[float]
+    converged: bool
+    n_evaluations: int                 # envelopes evaluated (cache hits included)
+    n_simulations: int                 # simulations actually run in this process
+    wall_time_s: float
+    history: list[dict] = field(default_factory=list)
+
+    def params(self) -> dict:
+        return dict(zip(PARAMS, map(float, self.x)))
+
+
+def _write_json_atomic(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(obj, fh, indent=1)
+    os.replace(tmp, path)
+
+
+def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], search, tol: float = 0.05,
+                       max_evaluations: int = 100, history_path: str | os.PathLike | None = None,
+                       penalty: float = 1.0) -> StrengthResult:
+    """Ask the search for candidates, evaluate each envelope, stop at f < tol or after max_evaluations.
+    A failed simulation scores `penalty` for the search and is recorded with its error."""
+    if not 0 < tol < 1:
+        raise ValueError(f"tol = {tol} must be in (0, 1)")
+    if max_evaluations < 1:
+        raise ValueError(f"max_evaluations = {max_evaluations} must be >= 1")
+    exp = np.asarray(sigma1_exp, float)
+    t0 = time.time()
+    X: list[np.ndarray] = []
+    F: list[float] = []
+    history: list[dict] = []
+    best = (np.inf, None, None)
+    while len(X) < max_evaluations:
+        batch = search.ask(np.array(X).reshape(-1, len(PARAMS)), np.array(F))
+        if len(batch) == 0:
+            log.warning("the search proposed no new point; stopping")
+            break
+        for x in batch:
+            rec = {"i": len(X), **dict(zip(PARAMS, map(float, x)))}
+            try:
+                results = evaluate(x)
+                sim = [float(r["peak_stress"]) for r in results]
+                f = envelope_misfit(exp, np.array(sim))
+                rec.update(sigma1_sim=sim, f=f, status="ok")
+            except Exception as exc:          # a crashed point must not end a long calibration
+                sim, f = None, np.nan
+                rec.update(sigma1_sim=None, f=None, status="failed", error=f"{type(exc).__name__}: {exc}")
+            X.append(np.asarray(x, float))
+            F.append(f if np.isfinite(f) else penalty)
+            rec["wall_time_s"] = time.time() - t0
+            history.append(rec)
+            if np.isfinite(f) and f < best[0]:
+                best = (f, np.asarray(x, float), sim)
+            log.info("evaluation %d (%s): c=%.1f MPa phi=%.1f T=%.1f MPa -> f=%s (best %.4f)", len(X),
+                     search.name, x[0] / 1e6, x[1], x[2] / 1e6, rec["f"], best[0])
+            if history_path is not None:
+                _write_json_atomic(Path(history_path), history)
+            if best[0] < tol or len(X) >= max_evaluations:
+                break
+        if best[0] < tol:
+            break
+    if best[1] is None:
+        raise RuntimeError("every envelope evaluation failed; see the history for the errors")
+    return StrengthResult(best[1], float(best[0]), best[2], bool(best[0] < tol), len(X),
+                          evaluate.n_simulations, time.time() - t0, history)
