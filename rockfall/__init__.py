@@ -1,0 +1,1 @@
+"""Rockfall tracer: lumped-mass 3-D trajectories on a DTM with impact fragmentation (SPEC §7)."""

@@ -1,0 +1,129 @@
+"""Gridded terrain: DTM and co-registered rasters, with the bilinear surface between cell centres.
+
+Raster values are taken at cell centres (the nodes). Internally rows run with increasing y, so node
+(iy, ix) sits at (X0 + ix*h, Y0 + iy*h). The surface over the patch between four nodes is bilinear,
+z = a + b*u + c*w + d*u*w with u, w in [0, 1]; the tracer's flight and rolling both use it exactly.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rasterio
+from rasterio.transform import Affine
+
+from .errors import RockfallInputError
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Georeferencing of a north-up raster with square cells."""
+
+    nx: int
+    ny: int
+    h: float          # cell size (m)
+    x0: float         # x of the first node (centre of the lower-left cell)
+    y0: float         # y of the first node
+    crs: object = None
+
+    @property
+    def transform(self) -> Affine:
+        return Affine(self.h, 0.0, self.x0 - 0.5 * self.h, 0.0, -self.h, self.y0 + (self.ny - 0.5) * self.h)
+
+    def same_as(self, other: "Grid") -> bool:
+        tol = 1e-9 * max(1.0, abs(self.x0), abs(self.y0))
+        return (self.nx, self.ny) == (other.nx, other.ny) and abs(self.h - other.h) <= 1e-12 * self.h \
+            and abs(self.x0 - other.x0) <= tol and abs(self.y0 - other.y0) <= tol
+
+    def cell_index(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Raster cell (iy, ix) containing each point (cells are centred on the nodes)."""
+        ix = np.floor((x - self.x0) / self.h + 0.5).astype(np.int64)
+        iy = np.floor((y - self.y0) / self.h + 0.5).astype(np.int64)
+        return np.clip(iy, 0, self.ny - 1), np.clip(ix, 0, self.nx - 1)
+
+    def node_xy(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.x0 + self.h * np.arange(self.nx), self.y0 + self.h * np.arange(self.ny)
+
+
+def read_raster(path: str | Path, name: str) -> tuple[np.ndarray, Grid]:
+    """Read band 1 of an ESRI ASCII grid or GeoTIFF; nodata -> NaN; rows flipped to increasing y."""
+    path = Path(path)
+    if not path.is_file():
+        raise RockfallInputError(f"{name}: raster file '{path}' not found")
+    with rasterio.open(path) as ds:
+        t = ds.transform
+        if t.b != 0 or t.d != 0 or t.e >= 0 or abs(abs(t.e) - t.a) > 1e-9 * t.a:
+            raise RockfallInputError(f"{name}: raster '{path}' must be north-up with square cells, got transform {tuple(t)[:6]}")
+        band = ds.read(1, masked=True).astype(np.float64).filled(np.nan)
+        grid = Grid(nx=ds.width, ny=ds.height, h=float(t.a), x0=t.c + 0.5 * t.a,
+                    y0=t.f + t.e * (ds.height - 0.5), crs=ds.crs)
+    if grid.nx < 2 or grid.ny < 2:
+        raise RockfallInputError(f"{name}: raster '{path}' needs at least 2 x 2 cells, got {grid.ny} x {grid.nx}")
+    return band[::-1].copy(), grid
+
+
+def write_raster(path: str | Path, values: np.ndarray, grid: Grid, nodata: float = -9999.0) -> None:
+    """Write a (ny, nx) array (rows of increasing y) as GeoTIFF (.tif) or ESRI ASCII grid (.asc)."""
+    path = Path(path)
+    driver = {".tif": "GTiff", ".tiff": "GTiff", ".asc": "AAIGrid"}[path.suffix.lower()]
+    data = np.where(np.isfinite(values), values, nodata)[::-1].astype(np.float32)
+    with rasterio.open(path, "w", driver=driver, height=grid.ny, width=grid.nx, count=1, dtype="float32",
+                       transform=grid.transform, crs=grid.crs, nodata=nodata) as ds:
+        ds.write(data, 1)
+
+
+class Terrain:
+    """Bilinear terrain surface over the DTM nodes: heights, gradients and normals, vectorised."""
+
+    def __init__(self, z: np.ndarray, grid: Grid):
+        self.z = np.asarray(z, dtype=np.float64)
+        self.grid = grid
+        self.h = grid.h
+        # Patch coefficients z = a + b u + c w + d u w for patch (iy, ix), u along x, w along y.
+        z00, z10 = self.z[:-1, :-1], self.z[:-1, 1:]
+        z01, z11 = self.z[1:, :-1], self.z[1:, 1:]
+        self.coef = np.stack([z00, z10 - z00, z01 - z00, z00 - z10 - z01 + z11], axis=-1).reshape(-1, 4)
+        self.npx, self.npy = grid.nx - 1, grid.ny - 1
+        self.xmax = grid.x0 + self.npx * self.h
+        self.ymax = grid.y0 + self.npy * self.h
+
+    def inside(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Inside the area covered by the bilinear surface (node hull)."""
+        return (x >= self.grid.x0) & (x <= self.xmax) & (y >= self.grid.y0) & (y <= self.ymax)
+
+    def patch_of(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Flat patch index and local (u, w) of points (clipped to the grid)."""
+        fx = (x - self.grid.x0) / self.h
+        fy = (y - self.grid.y0) / self.h
+        px = np.clip(np.floor(fx).astype(np.int64), 0, self.npx - 1)
+        py = np.clip(np.floor(fy).astype(np.int64), 0, self.npy - 1)
+        return py * self.npx + px, fx - px, fy - py
+
+    def coefficients(self, patch: np.ndarray, where: str = "") -> np.ndarray:
+        c = self.coef[patch]
+        bad = ~np.isfinite(c).all(axis=1)
+        if bad.any():
+            k = int(patch[bad][0])
+            x = self.grid.x0 + (k % self.npx + 0.5) * self.h
+            y = self.grid.y0 + (k // self.npx + 0.5) * self.h
+            raise RockfallInputError(f"terrain.dtm: nodata in the area reached by the blocks{where}, "
+                                     f"near x = {x:.2f} m, y = {y:.2f} m")
+        return c
+
+    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        k, u, w = self.patch_of(x, y)
+        a, b, c, d = self.coefficients(k).T
+        return a + b * u + c * w + d * u * w
+
+    def height_normal(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Height and the unit upward normal (n, 3) of the bilinear surface."""
+        k, u, w = self.patch_of(x, y)
+        a, b, c, d = self.coefficients(k).T
+        z = a + b * u + c * w + d * u * w
+        return z, normal_from_gradient((b + d * w) / self.h, (c + d * u) / self.h)
+
+
+def normal_from_gradient(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+    n = np.stack([-gx, -gy, np.ones_like(gx)], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)

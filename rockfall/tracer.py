@@ -1,0 +1,443 @@
+"""Lumped-mass 3-D rockfall tracer (STONE / HY-STONE line, dissertation §6.2.3), vectorised over blocks.
+
+Every active block advances one event per iteration, all blocks together in numpy arrays:
+- flying: one sub-cell of the flight path. The horizontal track is a straight line, so inside a sub-cell
+  (half a DTM cell, each within one bilinear patch) the terrain height along the parabola is a quadratic in
+  time and so is the height difference f(t) = z(t) - z_s(t); its entering root is solved in closed form.
+  Every sub-cell crossed is tested, so nothing tunnels through a ridge whatever the speed.
+- rolling: one constant-acceleration step (at most a sub-cell long) on the local tangent plane,
+  a = g_t - mu g cos(beta) v_hat (exact on a plane: a = g (sin beta - mu cos beta) down the fall line).
+All impacts of an iteration go to the fragmentation model in one batch.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from .config import RunConfig
+from .scene import Scene
+from .terrain import normal_from_gradient
+
+FLYING, ROLLING, STOPPED = 0, 1, 2
+STATE_NAMES = ("flying", "rolling", "stopped")
+# stop reasons (code = index)
+REASONS = ("active", "velocity", "pit", "left_grid", "fragmented", "max_time")
+R_VELOCITY, R_PIT, R_LEFT, R_FRAGMENTED, R_MAXTIME = 1, 2, 3, 4, 5
+# trajectory point events
+EVENTS = ("flight", "impact", "roll", "start", "stop")
+E_FLIGHT, E_IMPACT, E_ROLL, E_START, E_STOP = range(5)
+
+_SEG_MIN = 1e-12    # s: shorter flight segments (on a sub-cell corner) are skipped
+_ROOT_TOL = 1e-12   # s: roots this far before a segment start still count (rounding)
+_BELOW_TOL = 1e-7   # m: a block found this far below the surface impacts at once
+
+
+class Blocks:
+    """Growable struct of arrays: one row per block or fragment (row index = block id)."""
+
+    VEC = ("pos", "vel", "p0", "v0")
+    SCALARS = {"t": 0.0, "tf0": 0.0, "tau": 0.0, "tnx": 0.0, "tny": 0.0, "mass": 0.0, "radius": 0.0,
+               "omega": 0.0, "sx0": 0.0, "sy0": 0.0}
+    INTS = {"state": FLYING, "reason": 0, "parent": -1, "generation": 0, "root": 0, "n_impacts": 0,
+            "reversals": 0, "kx": 0, "ky": 0, "stepx": 0, "stepy": 0}
+
+    def __init__(self, capacity: int):
+        self.n = 0
+        self._alloc(max(capacity, 16))
+
+    def _alloc(self, cap: int) -> None:
+        old = self.__dict__.copy()
+        for k in self.VEC:
+            self.__dict__[k] = np.zeros((cap, 3))
+        for k in self.SCALARS:
+            self.__dict__[k] = np.zeros(cap)
+        for k in self.INTS:
+            self.__dict__[k] = np.zeros(cap, dtype=np.int64)
+        for k in (*self.VEC, *self.SCALARS, *self.INTS):
+            if k in old:
+                self.__dict__[k][: self.n] = old[k][: self.n]
+        self.cap = cap
+
+    def add(self, m: int) -> np.ndarray:
+        if self.n + m > self.cap:
+            self._alloc(max(2 * self.cap, self.n + m))
+        ids = np.arange(self.n, self.n + m)
+        for k, v in {**self.SCALARS, **self.INTS}.items():
+            self.__dict__[k][ids] = v
+        self.n += m
+        return ids
+
+    def table(self) -> dict[str, np.ndarray]:
+        keys = ("mass", "radius", "parent", "generation", "root", "reason", "n_impacts", "t", "sx0", "sy0")
+        d = {k: self.__dict__[k][: self.n].copy() for k in keys}
+        d["stop_pos"] = self.pos[: self.n].copy()
+        return d
+
+
+class Recorder:
+    """Trajectory points, appended per iteration in chunks."""
+
+    FIELDS = ("block", "t", "x", "y", "z", "vx", "vy", "vz", "height", "state", "event")
+
+    def __init__(self) -> None:
+        self.chunks: list[tuple[np.ndarray, ...]] = []
+
+    def add(self, block, t, pos, vel, height, state, event) -> None:
+        n = len(block)
+        if n:
+            st = np.broadcast_to(np.asarray(state, dtype=np.int8), (n,))
+            ev = np.broadcast_to(np.asarray(event, dtype=np.int8), (n,))
+            self.chunks.append((block, t, pos[:, 0], pos[:, 1], pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2],
+                                np.broadcast_to(height, (n,)), st, ev))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        if not self.chunks:
+            return {f: np.zeros(0) for f in self.FIELDS}
+        out = {f: np.concatenate([c[i] for c in self.chunks]) for i, f in enumerate(self.FIELDS)}
+        order = np.argsort(out["block"], kind="stable")   # chronological within each block
+        return {k: v[order] for k, v in out.items()}
+
+
+@dataclass
+class BatchResult:
+    blocks: dict[str, np.ndarray]
+    points: dict[str, np.ndarray]
+    n_impacts: int
+    n_fragmenting: int
+    iterations: int
+
+
+def entering_root(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Root of f = A t^2 + B t + C where f goes from positive to negative (f' < 0); inf if none."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = B * B - 4.0 * A * C
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        q = -0.5 * (B + np.where(B >= 0, sq, -sq))
+        r1, r2 = q / A, C / q
+        lo, hi = np.fmin(r1, r2), np.fmax(r1, r2)
+        root = np.where(A < 0, hi, lo)
+        root = np.where(disc < 0, np.where(A < 0, 0.0, np.inf), root)   # A<0, disc<0: f < 0 everywhere
+    return np.where(np.isnan(root), np.inf, root)
+
+
+class Tracer:
+    """Traces one batch of blocks from start to stop; `model` is a fragmentation model or None."""
+
+    def __init__(self, scene: Scene, cfg: RunConfig, model: Any = None, batch_cls: Callable | None = None):
+        self.sc, self.cfg = scene, cfg
+        self.ter = scene.terrain
+        self.g = cfg.motion.gravity
+        self.s = 0.5 * self.ter.h                     # sub-cell size
+        self.kx_max, self.ky_max = 2 * self.ter.npx, 2 * self.ter.npy
+        self.model, self.batch_cls = model, batch_cls
+        gy, gx = np.gradient(self.ter.z, self.ter.h)  # node gradients for the start direction
+        self.node_grad = (gx, gy)
+
+    # ------------------------------------------------------------------ helpers
+    def _cell(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.sc.grid.cell_index(p[:, 0], p[:, 1])
+
+    def _vary(self, mean: np.ndarray, sd: float) -> np.ndarray:
+        return mean * (1.0 + sd * self.rng.standard_normal(mean.shape)) if sd > 0 else mean.copy()
+
+    def _stop(self, ids: np.ndarray, reason: int) -> None:
+        self.B.state[ids] = STOPPED
+        self.B.reason[ids] = reason
+
+    # ------------------------------------------------------------------ flight
+    def _start_flight(self, ids: np.ndarray, p: np.ndarray, v: np.ndarray) -> None:
+        B, s, x0, y0 = self.B, self.s, self.ter.grid.x0, self.ter.grid.y0
+        B.state[ids] = FLYING
+        B.pos[ids], B.vel[ids], B.p0[ids], B.v0[ids] = p, v, p, v
+        B.tf0[ids] = B.t[ids]
+        B.tau[ids] = 0.0
+        for axis, org, kmax, k_name, step_name, t_name in ((0, x0, self.kx_max, "kx", "stepx", "tnx"),
+                                                          (1, y0, self.ky_max, "ky", "stepy", "tny")):
+            f = (p[:, axis] - org) / s
+            vel = v[:, axis]
+            k = np.where(vel >= 0, np.floor(f), np.ceil(f) - 1).astype(np.int64)
+            k = np.clip(k, 0, kmax - 1)
+            step = np.sign(vel).astype(np.int64)
+            edge = org + s * (k + (step > 0))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tn = np.where(step != 0, (edge - p[:, axis]) / vel, np.inf)
+            getattr(B, k_name)[ids], getattr(B, step_name)[ids], getattr(B, t_name)[ids] = k, step, tn
+
+    def _advance_flight(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
+        """One sub-cell of flight for each block; returns the impacts (ids, position, velocity, normal)."""
+        B, ter, g, h = self.B, self.ter, self.g, self.ter.h
+        p0, v0, tau = B.p0[ids], B.v0[ids], B.tau[ids]
+        kx, ky, tnx, tny = B.kx[ids], B.ky[ids], B.tnx[ids], B.tny[ids]
+        t_hi = np.minimum(tnx, tny)
+        seg = t_hi - tau
+        px, py = kx // 2, ky // 2
+        a, b, c, d = ter.coefficients(py * ter.npx + px).T
+        x = p0[:, 0] + v0[:, 0] * tau
+        y = p0[:, 1] + v0[:, 1] * tau
+        z = p0[:, 2] + v0[:, 2] * tau - 0.5 * g * tau * tau
+        vz = v0[:, 2] - g * tau
+        u0 = (x - ter.grid.x0) / h - px
+        w0 = (y - ter.grid.y0) / h - py
+        du, dw = v0[:, 0] / h, v0[:, 1] / h
+        # f(tau') = z - z_s along the path inside this patch, tau' from the segment start
+        A = -0.5 * g - d * du * dw
+        Bq = vz - (b * du + c * dw + d * (u0 * dw + w0 * du))
+        C = z - (a + b * u0 + c * w0 + d * u0 * w0)
+        r = entering_root(A, Bq, C)
+        below = C < -_BELOW_TOL
+        hit = below | ((seg > _SEG_MIN) & (r >= -_ROOT_TOL) & (r <= seg))
+        r = np.where(below, 0.0, np.clip(r, 0.0, None))
+        end = np.where(hit, r, seg)
+        # one sample per sub-cell, at the highest point above ground, kept strictly inside the sub-cell
+        sample = end > _SEG_MIN
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ts = np.where(A < 0, -Bq / (2 * A), 0.5 * end)
+        ts = np.clip(np.nan_to_num(ts, nan=0.5), 0.05 * end, 0.95 * end)
+        if sample.any():
+            j = np.nonzero(sample)[0]
+            t_abs = tau[j] + ts[j]
+            pos, vel = self._ballistic(p0[j], v0[j], t_abs)
+            hgt = C[j] + Bq[j] * ts[j] + A[j] * ts[j] ** 2
+            self.rec and self.rec.add(ids[j], B.tf0[ids[j]] + t_abs, pos, vel, hgt, FLYING, E_FLIGHT)
+        # impacts: exact point on the patch surface, normal from the same patch
+        j = np.nonzero(hit)[0]
+        t_imp = tau[j] + r[j]
+        pos, vel = self._ballistic(p0[j], v0[j], t_imp)
+        uu, ww = u0[j] + du[j] * r[j], w0[j] + dw[j] * r[j]
+        pos[:, 2] = a[j] + b[j] * uu + c[j] * ww + d[j] * uu * ww
+        nrm = normal_from_gradient((b[j] + d[j] * ww) / h, (c[j] + d[j] * uu) / h)
+        B.t[ids[j]] = B.tf0[ids[j]] + t_imp
+        # no impact: step to the next sub-cell
+        m = np.nonzero(~hit)[0]
+        im = ids[m]
+        B.tau[im] = t_hi[m]
+        step_x = tnx[m] <= tny[m]
+        mx, my = im[step_x], im[~step_x]
+        B.kx[mx] += B.stepx[mx]
+        B.ky[my] += B.stepy[my]
+        s, x0, y0 = self.s, ter.grid.x0, ter.grid.y0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            B.tnx[mx] = (x0 + s * (B.kx[mx] + (B.stepx[mx] > 0)) - B.p0[mx, 0]) / B.v0[mx, 0]
+            B.tny[my] = (y0 + s * (B.ky[my] + (B.stepy[my] > 0)) - B.p0[my, 1]) / B.v0[my, 1]
+        out = (B.kx[im] < 0) | (B.kx[im] >= self.kx_max) | (B.ky[im] < 0) | (B.ky[im] >= self.ky_max)
+        late = B.tf0[im] + B.tau[im] > self.cfg.motion.max_time
+        for mask, reason in ((out, R_LEFT), (late & ~out, R_MAXTIME)):
+            if mask.any():
+                e = im[mask]
+                pos_e, vel_e = self._ballistic(B.p0[e], B.v0[e], B.tau[e])
+                B.pos[e], B.vel[e] = pos_e, vel_e
+                B.t[e] = B.tf0[e] + B.tau[e]
+                self._stop(e, reason)
+                hgt = pos_e[:, 2] - ter.height(np.clip(pos_e[:, 0], ter.grid.x0, ter.xmax),
+                                               np.clip(pos_e[:, 1], ter.grid.y0, ter.ymax))
+                self.rec and self.rec.add(e, B.t[e], pos_e, vel_e, hgt, STOPPED, E_STOP)
+        return ids[j], pos, vel, nrm
+
+    def _ballistic(self, p0: np.ndarray, v0: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tt = t[:, None]
+        pos = p0 + v0 * tt
+        pos[:, 2] -= 0.5 * self.g * t * t
+        vel = v0.copy()
+        vel[:, 2] -= self.g * t
+        return pos, vel
+
+    # ------------------------------------------------------------------ rolling
+    def _roll(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
+        """One rolling step per block; returns impacts on steep concave breaks (ids, pos, vel, normal)."""
+        B, ter, g, mo = self.B, self.ter, self.g, self.cfg.motion
+        p, v = B.pos[ids], B.vel[ids]
+        _, n = ter.height_normal(p[:, 0], p[:, 1])
+        iy, ix = self._cell(p)
+        mu = np.maximum(self._vary(self.sc.rolling_friction[iy, ix], self.cfg.stochastic.friction_sd), 0.0)
+        cosb = n[:, 2]
+        sinb = np.sqrt(np.maximum(1.0 - cosb * cosb, 0.0))
+        speed = np.linalg.norm(v, axis=1)
+        hold = mu * cosb >= sinb
+        slow = speed < mo.stop_velocity
+        stop = slow & hold
+        if stop.any():
+            e = ids[stop]
+            self._stop(e, R_VELOCITY)
+            self.rec and self.rec.add(e, B.t[e], p[stop], v[stop], 0.0, STOPPED, E_STOP)
+        stall = slow & ~hold                      # too slow, but the slope cannot hold it: restart from rest
+        v[stall] = 0.0
+        speed[stall] = 0.0
+        B.reversals[ids[stall]] += 1
+        pit = stall & (B.reversals[ids] >= mo.pit_reversals)
+        if pit.any():
+            e = ids[pit]
+            self._stop(e, R_PIT)
+            self.rec and self.rec.add(e, B.t[e], p[pit], v[pit], 0.0, STOPPED, E_STOP)
+        go = ~(stop | pit)
+        ids, p, v, n, mu, cosb, speed = ids[go], p[go], v[go], n[go], mu[go], cosb[go], speed[go]
+        g_t = g * cosb[:, None] * n
+        g_t[:, 2] -= g                                         # gravity in the tangent plane, |g_t| = g sin(beta)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gt_norm = np.linalg.norm(g_t, axis=1)
+            vhat = np.where(speed[:, None] > 0, v / speed[:, None], g_t / gt_norm[:, None])
+        vhat = np.nan_to_num(vhat)
+        acc = g_t - (mu * g * cosb)[:, None] * vhat
+        a_par = np.einsum("ij,ij->i", acc, vhat)
+        a_mag = np.linalg.norm(acc, axis=1)
+        length = self.s
+        dt = 2 * length / (speed + np.sqrt(speed * speed + 2 * a_mag * length))
+        with np.errstate(divide="ignore"):
+            t_stop = np.where(a_par < 0, speed / -a_par, np.inf)
+        halt = t_stop <= dt
+        dt = np.minimum(dt, t_stop)
+        dt = np.where(np.isfinite(dt), dt, 0.0)     # flat ground at rest: nothing moves
+        p1 = p + v * dt[:, None] + 0.5 * acc * (dt * dt)[:, None]
+        v1 = v + acc * dt[:, None]
+        v1[halt] -= np.einsum("ij,ij->i", v1[halt], vhat[halt])[:, None] * vhat[halt]
+        t1 = B.t[ids] + dt
+        out = ~ter.inside(p1[:, 0], p1[:, 1])
+        if out.any():
+            e = ids[out]
+            B.t[e] = t1[out]
+            self._stop(e, R_LEFT)
+            self.rec and self.rec.add(e, t1[out], p[out], v1[out], 0.0, STOPPED, E_STOP)
+        keep = ~out
+        ids, p1, v1, dt, t1 = ids[keep], p1[keep], v1[keep], dt[keep], t1[keep]
+        z1, n1 = ter.height_normal(p1[:, 0], p1[:, 1])
+        # lifting the point onto a concave surface costs kinetic energy, so energy never increases
+        rise = np.maximum(z1 - p1[:, 2], 0.0)
+        sp1 = np.linalg.norm(v1, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scale = np.where(sp1 > 0, np.sqrt(np.maximum(sp1 * sp1 - 2 * g * rise, 0.0)) / sp1, 0.0)
+        v1 *= scale[:, None]
+        p1[:, 2] = z1
+        vn = np.einsum("ij,ij->i", v1, n1)
+        takeoff = vn > g * n1[:, 2] * dt             # the surface falls away faster than gravity pulls back
+        wall = vn < -mo.rolling_transition_velocity
+        glide = ~(takeoff | wall)
+        v1[glide] -= vn[glide, None] * n1[glide]
+        B.t[ids] = t1
+        B.pos[ids], B.vel[ids] = p1, v1
+        late = t1 > mo.max_time
+        self.rec and self.rec.add(ids, t1, p1, v1, 0.0, np.where(late, STOPPED, ROLLING).astype(np.int8),
+                                  np.where(late, E_STOP, E_ROLL).astype(np.int8))
+        if late.any():
+            self._stop(ids[late], R_MAXTIME)
+        fly = takeoff & ~late
+        if fly.any():
+            self._start_flight(ids[fly], p1[fly], v1[fly])
+        hit = wall & ~late
+        return ids[hit], p1[hit], v1[hit], n1[hit]
+
+    # ------------------------------------------------------------------ impacts
+    def _impact(self, ids: np.ndarray, p: np.ndarray, v: np.ndarray, n: np.ndarray) -> None:
+        B, st, mo = self.B, self.cfg.stochastic, self.cfg.motion
+        self.n_impacts += len(ids)
+        B.n_impacts[ids] += 1
+        B.pos[ids], B.vel[ids] = p, v
+        self.rec and self.rec.add(ids, B.t[ids], p, v, 0.0, FLYING, E_IMPACT)
+        iy, ix = self._cell(p)
+        cor_n = np.clip(self._vary(self.sc.cor_n[iy, ix], st.restitution_sd), 0.0, 1.0)
+        cor_t = np.clip(self._vary(self.sc.cor_t[iy, ix], st.restitution_sd), 0.0, 1.0)
+        young = np.maximum(self._vary(self.sc.young[iy, ix], st.young_sd), 1.0)
+        broken = np.zeros(len(ids), dtype=bool)
+        if self.model is not None:
+            fc = self.cfg.fragmentation
+            ask = (B.generation[ids] < fc.max_generation) & (B.radius[ids] >= fc.min_radius)
+            if ask.any():
+                broken[ask] = self._fragment(ids[ask], p[ask], v[ask], n[ask], cor_n[ask], cor_t[ask], young[ask])
+        keep = ~broken
+        ids, p, v, n, cor_n, cor_t = ids[keep], p[keep], v[keep], n[keep], cor_n[keep], cor_t[keep]
+        vn = np.minimum(np.einsum("ij,ij->i", v, n), 0.0)     # into the ground
+        vt = v - np.einsum("ij,ij->i", v, n)[:, None] * n
+        vn_out = -cor_n * vn
+        v_out = cor_t[:, None] * vt + vn_out[:, None] * n
+        roll = vn_out < mo.rolling_transition_velocity
+        if roll.any():
+            r = ids[roll]
+            B.state[r] = ROLLING
+            B.vel[r] = cor_t[roll, None] * vt[roll]
+            B.omega[r] = np.linalg.norm(B.vel[r], axis=1) / B.radius[r]
+        fly = ~roll
+        if fly.any():
+            self._start_flight(ids[fly], p[fly], v_out[fly])
+
+    def _fragment(self, ids, p, v, n, cor_n, cor_t, young) -> np.ndarray:
+        """Ask the model about all these impacts in one call; replace broken blocks by their fragments."""
+        B, fc = self.B, self.cfg.fragmentation
+        m = len(ids)
+        batch = self.batch_cls(young_c=np.full(m, fc.young_c), cohesion=np.full(m, fc.cohesion),
+                               friction_deg=np.full(m, fc.friction_deg), tensile=np.full(m, fc.tensile),
+                               ground_young=young, velocity=v, normal=n, cor_n=cor_n, cor_s=cor_t,
+                               block_radius=B.radius[ids].copy(), block_mass=B.mass[ids].copy())
+        pred = self.model.predict(batch, clamp=fc.clamp)
+        broken = np.asarray(pred.fragmented, dtype=bool)
+        if not broken.any():
+            return broken
+        self.n_fragmenting += int(broken.sum())
+        parents = ids[broken]
+        self._stop(parents, R_FRAGMENTED)
+        B.vel[parents] = 0.0
+        mass = np.asarray(pred.mass)[broken]
+        k_par, k_frag = np.nonzero(mass > 0)
+        par = parents[k_par]
+        kids = B.add(len(par))
+        B.mass[kids] = mass[k_par, k_frag]
+        B.radius[kids] = np.asarray(pred.radius)[broken][k_par, k_frag]
+        B.parent[kids], B.root[kids] = par, B.root[par]
+        B.generation[kids] = B.generation[par] + 1
+        B.t[kids] = B.t[par]
+        B.sx0[kids], B.sy0[kids] = B.sx0[par], B.sy0[par]
+        vk = np.asarray(pred.velocity)[broken][k_par, k_frag]
+        pk = p[broken][k_par]
+        B.omega[kids] = B.omega[par]
+        self.rec and self.rec.add(kids, B.t[kids], pk, vk, 0.0, FLYING, E_START)
+        self._start_flight(kids, pk, vk)
+        return broken
+
+    # ------------------------------------------------------------------ driver
+    def trace(self, starts: np.ndarray, rng: np.random.Generator, record: bool = True,
+              max_iterations: int = 10_000_000) -> BatchResult:
+        """Release one block from each start point (x, y) and follow it and its fragments to rest."""
+        self.rng = rng
+        self.rec = Recorder() if record else None
+        self.n_impacts = self.n_fragmenting = 0
+        n0 = len(starts)
+        B = self.B = Blocks(2 * n0)
+        ids = B.add(n0)
+        bc, st, ter = self.cfg.block, self.cfg.stochastic, self.ter
+        B.root[ids] = ids
+        r = rng.normal(bc.radius_mean, bc.radius_sd, n0) if bc.radius_sd > 0 else np.full(n0, bc.radius_mean)
+        B.radius[ids] = np.clip(r, bc.radius_min, bc.radius_max)
+        B.mass[ids] = bc.density * 4.0 / 3.0 * np.pi * B.radius[ids] ** 3
+        B.omega[ids] = bc.start_spin
+        x, y = starts[:, 0].astype(float), starts[:, 1].astype(float)
+        B.sx0[ids], B.sy0[ids] = x, y
+        iy, ix = self.sc.grid.cell_index(x, y)
+        gx, gy = self.node_grad[0][iy, ix], self.node_grad[1][iy, ix]
+        ang = np.arctan2(-gy, -gx)                       # steepest descent
+        flat = np.hypot(gx, gy) == 0
+        ang = np.where(flat, rng.uniform(-np.pi, np.pi, n0), ang)
+        if st.start_direction_sd_deg > 0:
+            ang = ang + np.radians(st.start_direction_sd_deg) * rng.standard_normal(n0)
+        speed = self._vary(np.full(n0, bc.start_velocity), st.start_velocity_sd)
+        v = np.stack([speed * np.cos(ang), speed * np.sin(ang), np.zeros(n0)], axis=1)
+        p = np.stack([x, y, ter.height(x, y)], axis=1)
+        self.rec and self.rec.add(ids, B.t[ids], p, v, 0.0, FLYING, E_START)
+        self._start_flight(ids, p, v)
+        it = 0
+        while True:
+            act = np.nonzero(B.state[: B.n] != STOPPED)[0]
+            if act.size == 0:
+                break
+            it += 1
+            if it > max_iterations:
+                raise RuntimeError(f"tracer did not finish within {max_iterations} iterations")
+            st_act = B.state[act]
+            fl, ro = act[st_act == FLYING], act[st_act == ROLLING]
+            hits = [self._advance_flight(fl)] if fl.size else []
+            if ro.size:
+                hits.append(self._roll(ro))
+            hits = [h for h in hits if len(h[0])]
+            if hits:
+                self._impact(*(np.concatenate(parts) for parts in zip(*hits)))
+        points = self.rec.arrays() if record else {}
+        return BatchResult(blocks=B.table(), points=points, n_impacts=self.n_impacts,
+                           n_fragmenting=self.n_fragmenting, iterations=it)
