@@ -1,0 +1,186 @@
+"""Benchmarks: prediction time per impact (batched and single, both methods) and the learning curve
+(accuracy against the number of training impacts). Results go to OUT/bench.json as they are made, so a
+killed run resumes without repeating finished rows; a plot OUT/learning_curve.png at the end.
+
+Without --database the synthetic database (Table 5-2's full 3⁴ × 5³ grid, fragmentation.synthetic) and a
+60-impact off-grid synthetic test set stand in for the DEM ones.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+
+from .dataset import Dataset, from_frame, read_database
+from .evaluate import evaluate
+from .interp import levels_of
+from .model import FragmentationModel, ImpactBatch, load_model, train_model
+from .provenance import code_version, package_versions
+from .synthetic import grid_inputs, offgrid_inputs, synthetic_frame
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+REFERENCE_SIZES = {"stage1_fragmented": (27,), "stage1_count": (27,), "stage2": (20,)}
+
+
+def _log(msg: str) -> None:
+    print(f"[fragmentation bench] {msg}", file=sys.stderr, flush=True)
+
+
+def random_batch(model: FragmentationModel, n: int, seed: int = 0) -> ImpactBatch:
+    """n impacts with inputs uniform in the model's ranges, on slopes tilted up to 40° in any direction."""
+    rng = np.random.default_rng(seed)
+    X = model.lo + (model.hi - model.lo) * rng.random((n, len(model.lo)))
+    tilt, az, heading = np.radians(40.0) * rng.random(n), 2 * np.pi * rng.random(n), 2 * np.pi * rng.random(n)
+    normal = np.column_stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)])
+    t = np.cross(normal, np.where(np.abs(normal[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    b = np.cross(normal, t)
+    t = np.cos(heading)[:, None] * t + np.sin(heading)[:, None] * b
+    theta = np.radians(X[:, 6])
+    velocity = X[:, [5]] * (np.cos(theta)[:, None] * t - np.sin(theta)[:, None] * normal)
+    return ImpactBatch(young_c=X[:, 0], cohesion=X[:, 1], friction_deg=X[:, 2], tensile=X[:, 3],
+                       ground_young=X[:, 4], velocity=velocity, normal=normal, cor_n=0.5, cor_s=0.8,
+                       block_radius=0.3, block_mass=290.0)
+
+
+def time_per_impact(model: FragmentationModel, n: int, repeats: int) -> float:
+    """Median wall time of model.predict per impact (s) over `repeats` calls on a batch of n impacts."""
+    batch = random_batch(model, n, seed=n)
+    model.predict(batch, clamp=True)  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        model.predict(batch, clamp=True)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)) / n
+
+
+def subgrid_rows(ds: Dataset, step: int) -> np.ndarray:
+    """Rows of a grid database on the coarser grid keeping every k-th level of each input (both ends kept):
+    k is the largest divisor of (levels − 1) not above `step`."""
+    keep = np.ones(len(ds.X), bool)
+    for j in range(ds.X.shape[1]):
+        levels, idx = levels_of(ds.X[:, j])
+        k = max(d for d in range(1, step + 1) if (len(levels) - 1) % d == 0) if len(levels) > 1 else 1
+        keep &= idx % k == 0
+    return np.flatnonzero(keep)
+
+
+def _load_data(database: Path | None, test_database: Path | None) -> tuple[Dataset, Dataset, str]:
+    if database is None:
+        return (from_frame(synthetic_frame(grid_inputs(), seed=0)),
+                from_frame(synthetic_frame(offgrid_inputs(60, seed=1), seed=1)), "synthetic")
+    if test_database is None:
+        raise ValueError("--test-database is required with --database")
+    return from_frame(read_database(database)), from_frame(read_database(test_database)), database.name
+
+
+def run_bench(out: Path, database: Path | None, test_database: Path | None, models_dir: Path | None,
+              nn_sizes: list[int], repeats: int, seed: int) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    state_path = out / "bench.json"
+    train, test, source = _load_data(database, test_database)
+    state = json.loads(state_path.read_text()) if state_path.is_file() else {}
+    if state.get("train_content_sha256") != train.content_sha256:
+        state = {"train_content_sha256": train.content_sha256, "source": source, "timing": {}, "curve": {}}
+    state.update(code_version=code_version(), packages=package_versions(), seed=seed, repeats=repeats)
+
+    def save() -> None:
+        state_path.write_text(json.dumps(state, indent=2) + "\n")
+
+    sizes = REFERENCE_SIZES
+    full = {}
+    for method in ("nn", "interp"):
+        path = models_dir / f"{method}.joblib" if models_dir else None
+        if path is not None and path.is_file():
+            full[method] = load_model(path)
+            if method == "nn":
+                sel = full[method].metadata["selection"]
+                sizes = {k: (sel[k]["hidden"],) for k in REFERENCE_SIZES}
+        else:
+            _log(f"training {method} on all {len(train.X)} impacts for the timing")
+            try:
+                full[method] = train_model(train, method, **({"sizes": sizes, "seed": seed} if method == "nn" else {}))
+            except ValueError as exc:
+                _log(f"{method} skipped: {exc}")
+    for method, model in full.items():
+        for n in (1000, 1):
+            key = f"{method}/{n}"
+            if key not in state["timing"]:
+                reps = repeats if n > 1 else 50 * repeats
+                state["timing"][key] = {"method": method, "batch": n, "s_per_impact": time_per_impact(model, n, reps),
+                                        "repeats": reps, "accuracy": evaluate(model, test)[0]}
+                _log(f"timing {key}: {state['timing'][key]['s_per_impact'] * 1e6:.2f} µs/impact")
+                save()
+
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(train.X))
+    jobs = [("nn", "random", n, order[:n]) for n in nn_sizes if n <= len(train.X)]
+    for step in (4, 2, 1):
+        rows = subgrid_rows(train, step)
+        jobs += [("interp", f"subgrid/{step}", len(rows), rows), ("nn", f"subgrid/{step}", len(rows), rows)]
+    for method, design, n, rows in jobs:
+        key = f"{method}/{design}/{n}"
+        if key in state["curve"]:
+            continue
+        t0 = time.perf_counter()
+        try:
+            opts = {"sizes": sizes, "seed": seed} if method == "nn" else {}
+            model = train_model(train.subset(rows), method, **opts)
+        except ValueError as exc:
+            state["curve"][key] = {"method": method, "design": design, "n_train": int(n), "error": str(exc)}
+            save()
+            continue
+        state["curve"][key] = {"method": method, "design": design, "n_train": int(n),
+                               "train_s": time.perf_counter() - t0, "metrics": evaluate(model, test)[0]}
+        _log(f"curve {key}: accuracy {state['curve'][key]['metrics']['stage1_accuracy']:.3f}")
+        save()
+    _plot_curve(state, out / "learning_curve.png")
+    return state
+
+
+def _plot_curve(state: dict, path: Path) -> None:
+    panels = [("stage1_accuracy", "stage-1 accuracy"), ("m1_mae", "largest mass fraction MAE"),
+              ("count_r2", "fragment count R²"), ("vz1_mae", "largest V_z MAE (m/s)")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
+    groups: dict[str, list] = {}
+    for row in state["curve"].values():
+        if "metrics" in row:
+            groups.setdefault(f"{row['method']}, {row['design'].split('/')[0]}", []).append(row)
+    for ax, (key, label) in zip(axes, panels):
+        for name, rows in sorted(groups.items()):
+            rows = sorted(rows, key=lambda r: r["n_train"])
+            ax.plot([r["n_train"] for r in rows], [r["metrics"][key] for r in rows], "o-", label=name)
+        ax.set_xscale("log")
+        ax.set_xlabel("training impacts")
+        ax.set_ylabel(label)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"learning curve ({state['source']} database, test n = "
+                 f"{next(iter(state['timing'].values()))['accuracy']['n_test'] if state['timing'] else '?'})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def markdown(state: dict) -> str:
+    """The benchmark tables (timing; learning curve) as Markdown."""
+    lines = ["| method | batch | µs per impact | stage-1 accuracy | m_1/M MAE |", "|---|---|---|---|---|"]
+    for r in state["timing"].values():
+        lines.append(f"| {r['method']} | {r['batch']} | {r['s_per_impact'] * 1e6:.2f} | "
+                     f"{r['accuracy']['stage1_accuracy']:.3f} | {r['accuracy']['m1_mae']:.3f} |")
+    lines += ["", "| method | training design | training impacts | train s | stage-1 accuracy | count R² | "
+              "m_1/M MAE | V_z MAE m/s |", "|---|---|---|---|---|---|---|---|"]
+    for r in sorted(state["curve"].values(), key=lambda r: (r["method"], r["design"].split("/")[0], r["n_train"])):
+        if "metrics" not in r:
+            lines.append(f"| {r['method']} | {r['design']} | {r['n_train']} | — | failed: {r['error'][:60]} | | | |")
+            continue
+        m = r["metrics"]
+        lines.append(f"| {r['method']} | {r['design']} | {r['n_train']} | {r['train_s']:.1f} | "
+                     f"{m['stage1_accuracy']:.3f} | {m['count_r2']:.3f} | {m['m1_mae']:.3f} | {m['vz1_mae']:.2f} |")
+    return "\n".join(lines)

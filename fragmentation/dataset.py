@@ -1,0 +1,77 @@
+"""From a §2 database frame to arrays: the 7 inputs, the learning features and the local-frame targets."""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .schema import (FRAGMENTED_THRESHOLD, INPUTS, MASS_COLS, N_LARGEST, OUTPUTS, VEL_COLS, check_frame,
+                     database_block_radius)
+
+
+@dataclass
+class Dataset:
+    """Usable impacts of a database, in the database's own (local, 0.1 m block) terms."""
+    X: np.ndarray            # (n, 7) inputs in INPUTS order, SI units / degrees
+    n_fragments: np.ndarray  # (n,) DEM fragment count
+    fractions: np.ndarray    # (n, 10) mass of the 10 largest / block mass
+    v_local: np.ndarray      # (n, 10, 3) their velocities in the local impact frame, m/s
+    block_radius: float      # R_db, m
+    content_sha256: str      # hash of the inputs and outputs used (identifies the training data)
+
+    def fragmented(self, threshold: float = FRAGMENTED_THRESHOLD) -> np.ndarray:
+        """Heavily fragmented: the largest fragment holds less than `threshold` of the block's mass."""
+        return self.fractions[:, 0] < threshold
+
+    def subset(self, rows: np.ndarray) -> "Dataset":
+        return Dataset(self.X[rows], self.n_fragments[rows], self.fractions[rows], self.v_local[rows],
+                       self.block_radius, self.content_sha256 + f"[subset of {len(self.X)}]")
+
+
+def from_frame(df: pd.DataFrame) -> Dataset:
+    """Dataset of the rows with status 'ok' of a frame with the INTERFACES.md §2 columns."""
+    ok = check_frame(df)
+    X = ok[list(INPUTS)].to_numpy(dtype=float)
+    mass = ok[MASS_COLS].to_numpy(dtype=float)
+    block_mass = ok["block_mass"].to_numpy(dtype=float)
+    v = np.stack([ok[cols].to_numpy(dtype=float) for cols in VEL_COLS], axis=1)
+    content = np.ascontiguousarray(ok[list(INPUTS) + OUTPUTS].to_numpy(dtype=np.float64))
+    return Dataset(X=X, n_fragments=ok["n_fragments"].to_numpy(dtype=float),
+                   fractions=mass / block_mass[:, None], v_local=v.reshape(len(ok), N_LARGEST, 3),
+                   block_radius=database_block_radius(ok),
+                   content_sha256=hashlib.sha256(content.tobytes()).hexdigest())
+
+
+def features(X: np.ndarray) -> np.ndarray:
+    """Learning features of the 7 inputs: log10 of the moduli, strengths and speed (they span decades and
+    act multiplicatively), the angles as they are, and log10 of the normal speed V sin θ that drives the
+    contact stress."""
+    X = np.asarray(X, dtype=float)
+    logs = np.log10(X[:, [0, 1, 3, 4, 5]])
+    v_normal = np.log10(X[:, 5] * np.sin(np.radians(X[:, 6])))
+    return np.column_stack([logs, X[:, 2], X[:, 6], v_normal])
+
+
+def read_database(path: str | Path) -> pd.DataFrame:
+    """A database file as a §2 frame: HDF5 through database.store.read_frame (imported only here, so this
+    package does not need the database package otherwise), or CSV with the same columns."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"database file {path} does not exist")
+    if path.suffix.lower() == ".csv":
+        return pd.read_csv(path)
+    if path.suffix.lower() in (".h5", ".hdf5"):
+        from database.store import read_frame
+        return read_frame(path)
+    raise ValueError(f"database file {path}: expected .h5/.hdf5 (database.store) or .csv")
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()

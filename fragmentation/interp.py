@@ -1,0 +1,119 @@
+"""Multilinear interpolation on the database grid (§5.4, Eqs. 5-1…5-4), the alternative to the networks.
+
+The 41 reference outputs (count, mass fractions and local velocities of the 10 largest fragments) are
+interpolated together with scipy's RegularGridInterpolator (method 'linear' is Eqs. 5-1…5-4: a product of
+1-D linear weights over the 2⁷ corners of the grid cell), in the inputs' own units as in the reference.
+Stage 1 reads the interpolated largest-fragment fraction: heavily fragmented below the threshold.
+
+The database must be a full rectangular grid: every combination of every input's levels, each present
+(repeats at a grid point are averaged). An input with a single level is fixed (the model then accepts only
+that value). Data that are not a grid are refused with the reason unless scattered=True, the documented
+fallback: scipy's LinearNDInterpolator (Delaunay, piecewise linear, not Eqs. 5-1…5-4) on inputs scaled to
+[0, 1], with the nearest impact outside the data's convex hull; its Delaunay set-up grows fast with the
+number of impacts in 7-D.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator, RegularGridInterpolator
+
+from .dataset import Dataset
+from .schema import FRAGMENTED_THRESHOLD, INPUTS, N_LARGEST
+
+_LEVEL_RTOL = 1e-9   # two input values closer than this (relative to the input's span) are one level
+
+
+def outputs_matrix(ds: Dataset) -> np.ndarray:
+    """(n, 41): count, 10 mass fractions, 30 local velocity components."""
+    return np.column_stack([ds.n_fragments, ds.fractions, ds.v_local.reshape(len(ds.X), -1)])
+
+
+def levels_of(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct levels of one input and each value's level index, merging values within the tolerance."""
+    span = max(np.ptp(x), abs(x).max(), 1e-300)
+    order = np.sort(x)
+    new_level = np.concatenate([[True], np.diff(order) > _LEVEL_RTOL * span])
+    levels = order[new_level]
+    index = np.clip(np.searchsorted(levels, x - _LEVEL_RTOL * span), 0, len(levels) - 1)
+    return levels, index
+
+
+def grid_of(X: np.ndarray, Y: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """(levels of each input, values of shape levels + (k,)) of data on a full grid; ValueError otherwise."""
+    axes, idx = zip(*(levels_of(X[:, j]) for j in range(X.shape[1])))
+    shape = tuple(len(a) for a in axes)
+    flat = np.ravel_multi_index(np.array(idx), shape)
+    counts = np.bincount(flat, minlength=int(np.prod(shape)))
+    if (counts == 0).any():
+        missing = int((counts == 0).sum())
+        raise ValueError(
+            f"training data are not a full grid: {len(X)} impacts on {' × '.join(map(str, shape))} levels "
+            f"({', '.join(INPUTS)}) leave {missing} of {counts.size} grid points empty (failed or off-grid "
+            "runs); multilinear interpolation (Eqs. 5-1…5-4) needs every point — re-run the missing points "
+            "or use scattered=True (--interp-scattered), the documented LinearNDInterpolator fallback")
+    sums = np.zeros((counts.size, Y.shape[1]))
+    np.add.at(sums, flat, Y)
+    return list(axes), (sums / counts[:, None]).reshape(shape + (Y.shape[1],))
+
+
+class InterpolationEstimator:
+    """Multilinear (or, if asked, scattered linear) interpolation of the 41 outputs."""
+
+    def __init__(self, ds: Dataset, threshold: float = FRAGMENTED_THRESHOLD, scattered: bool = False):
+        self.threshold = threshold
+        Y = outputs_matrix(ds)
+        if scattered:
+            self.kind = "scattered"
+            self.lo, self.hi = ds.X.min(axis=0), ds.X.max(axis=0)
+            self.points, self.values = ds.X, Y
+        else:
+            self.kind = "grid"
+            self.axes, self.values = grid_of(ds.X, Y)
+        self._build()
+
+    def _build(self) -> None:
+        if self.kind == "grid":
+            self.active = [j for j, a in enumerate(self.axes) if len(a) > 1]
+            values = self.values.reshape(tuple(len(a) for a in self.axes if len(a) > 1) + (-1,))
+            self._f = RegularGridInterpolator([self.axes[j] for j in self.active], values, method="linear")
+        else:
+            self.active = [j for j in range(len(self.lo)) if self.hi[j] > self.lo[j]]
+            pts = self._unit(self.points)
+            self._f = LinearNDInterpolator(pts, self.values)
+            self._nearest = NearestNDInterpolator(pts, self.values)
+
+    def _unit(self, X: np.ndarray) -> np.ndarray:
+        a = self.active
+        return (X[:, a] - self.lo[a]) / (self.hi[a] - self.lo[a])
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in ("_f", "_nearest")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._build()
+
+    @property
+    def description(self) -> str:
+        if self.kind == "grid":
+            return ("multilinear on a " + " × ".join(str(len(a)) for a in self.axes) + " grid "
+                    "(RegularGridInterpolator, Eqs. 5-1…5-4)")
+        return (f"scattered linear on {len(self.points)} impacts (LinearNDInterpolator + nearest outside the "
+                "hull; NOT the grid method of Eqs. 5-1…5-4: the training data are not a grid)")
+
+    def interpolate(self, X: np.ndarray) -> np.ndarray:
+        """(n, 41) interpolated outputs at inputs X (n, 7) inside the data's ranges."""
+        if self.kind == "grid":
+            return self._f(X[:, self.active])
+        u = self._unit(X)
+        Y = self._f(u)
+        outside = np.isnan(Y).any(axis=1)
+        if outside.any():
+            Y[outside] = self._nearest(u[outside])
+        return Y
+
+    def predict_raw(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        Y = self.interpolate(X)
+        fractions = Y[:, 1:1 + N_LARGEST]
+        v = Y[:, 1 + N_LARGEST:].reshape(len(X), N_LARGEST, 3)
+        return fractions[:, 0] < self.threshold, Y[:, 0], fractions, v

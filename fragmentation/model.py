@@ -1,0 +1,244 @@
+"""One interface for both methods (docs/INTERFACES.md §3): train, save, load (checked), predict."""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import joblib
+import numpy as np
+
+from .dataset import Dataset, file_sha256
+from .frames import local_frames, to_global
+from .interp import InterpolationEstimator
+from .nn import NeuralNetworkEstimator
+from .postprocess import intact_rebound, make_consistent, restitution, scale_to_block
+from .provenance import code_version, package_versions
+from .schema import FRAGMENTED_THRESHOLD, INPUTS, N_LARGEST, fmt_value
+
+FORMAT = "fragmentation-model"
+FORMAT_VERSION = 1
+_ESTIMATORS = {"nn": NeuralNetworkEstimator, "interp": InterpolationEstimator}
+_RANGE_RTOL = 1e-9       # round-off accepted at a range bound (e.g. θ = 90° computed from vectors)
+_INPUT_LABEL = {"velocity": "impact speed |velocity|", "incidence_deg": "incidence θ (from velocity and normal)"}
+
+
+@dataclass
+class ImpactBatch:
+    """n impacts. velocity, normal: (n, 3) global; every other field (n,) or a scalar for all impacts.
+    Moduli and strengths in Pa, angles in degrees, block_radius in m (equivalent radius), block_mass in kg."""
+    young_c: np.ndarray
+    cohesion: np.ndarray
+    friction_deg: np.ndarray
+    tensile: np.ndarray
+    ground_young: np.ndarray
+    velocity: np.ndarray
+    normal: np.ndarray
+    cor_n: np.ndarray
+    cor_s: np.ndarray
+    block_radius: np.ndarray
+    block_mass: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.velocity = np.atleast_2d(np.asarray(self.velocity, dtype=float))
+        self.normal = np.atleast_2d(np.asarray(self.normal, dtype=float))
+        n = len(self.velocity)
+        for name in ("young_c", "cohesion", "friction_deg", "tensile", "ground_young", "cor_n", "cor_s",
+                     "block_radius", "block_mass"):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.ndim > 1 or (a.ndim == 1 and len(a) != n):
+                raise ValueError(f"ImpactBatch.{name} must be a scalar or have shape ({n},), got {a.shape}")
+            a = np.broadcast_to(a, (n,)).copy()
+            if not np.isfinite(a).all():
+                raise ValueError(f"ImpactBatch.{name} has non-finite values")
+            setattr(self, name, a)
+        for name in ("cor_n", "cor_s"):
+            a = getattr(self, name)
+            if ((a < 0) | (a > 1)).any():
+                raise ValueError(f"ImpactBatch.{name} must lie in [0, 1]; got {a[(a < 0) | (a > 1)][:3]}")
+        for name in ("block_radius", "block_mass"):
+            if (getattr(self, name) <= 0).any():
+                raise ValueError(f"ImpactBatch.{name} must be > 0")
+
+    def __len__(self) -> int:
+        return len(self.velocity)
+
+
+@dataclass
+class FragmentPrediction:
+    """Per impact: whether the block breaks, the fragment count and the 10 largest fragments (global frame).
+    Rows are zero beyond min(n_fragments, 10); an intact block is one fragment of the block's mass and radius
+    whose velocity is the plain restitution rebound (the caller's own rebound law)."""
+    fragmented: np.ndarray       # bool (n,)
+    n_fragments: np.ndarray      # int (n,)
+    mass: np.ndarray             # (n, 10) kg
+    radius: np.ndarray           # (n, 10) m
+    velocity: np.ndarray         # (n, 10, 3) m/s, global
+    clamped: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))   # bool (n,)
+
+
+@dataclass
+class LocalPrediction:
+    """A prediction in the database's own terms (local frame, database block), physically consistent.
+    n_fragments is the method's estimate of the DEM count also for intact blocks (their chips)."""
+    fragmented: np.ndarray
+    n_fragments: np.ndarray
+    fractions: np.ndarray        # (n, 10) fragment mass / block mass
+    v_local: np.ndarray          # (n, 10, 3) m/s, local impact frame, before Eq. 5-6
+    clamped: np.ndarray          # bool (n,): an input was clamped to the training range
+
+
+class FragmentationModel:
+    """A trained method with its metadata; see train_model and load_model."""
+
+    def __init__(self, estimator: NeuralNetworkEstimator | InterpolationEstimator, metadata: dict):
+        self.estimator = estimator
+        self.metadata = metadata
+        ranges = metadata["input_ranges"]
+        self.lo = np.array([ranges[k][0] for k in INPUTS])
+        self.hi = np.array([ranges[k][1] for k in INPUTS])
+
+    @property
+    def method(self) -> str:
+        return self.metadata["method"]
+
+    def _in_range(self, X: np.ndarray, clamp: bool) -> tuple[np.ndarray, np.ndarray]:
+        tol = _RANGE_RTOL * np.maximum(np.abs(self.lo), np.abs(self.hi))
+        outside = (X < self.lo - tol) | (X > self.hi + tol)
+        if outside.any() and not clamp:
+            j = int(np.flatnonzero(outside.any(axis=0))[0])
+            rows = np.flatnonzero(outside[:, j])
+            name = INPUTS[j]
+            raise ValueError(
+                f"{_INPUT_LABEL.get(name, name)} = {fmt_value(name, X[rows[0], j])} (impact {rows[0]}; "
+                f"{len(rows)} impacts in all) is outside the model's training range "
+                f"[{fmt_value(name, self.lo[j])}, {fmt_value(name, self.hi[j])}]; "
+                "pass clamp=True to clamp such inputs to the range (flagged in the prediction's `clamped`)")
+        return np.clip(X, self.lo, self.hi), outside.any(axis=1)
+
+    def predict_local(self, X: np.ndarray, clamp: bool = False) -> LocalPrediction:
+        """Prediction for the 7 database inputs X (n, 7) (INPUTS order, SI units, degrees)."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        if X.shape[1] != len(INPUTS) or not np.isfinite(X).all():
+            raise ValueError(f"X must be finite with shape (n, {len(INPUTS)}) in the order {INPUTS}")
+        Xc, clamped = self._in_range(X, clamp)
+        if not len(Xc):
+            return LocalPrediction(np.zeros(0, bool), np.zeros(0, np.int64), np.zeros((0, N_LARGEST)),
+                                   np.zeros((0, N_LARGEST, 3)), clamped)
+        raw = self.estimator.predict_raw(Xc)
+        n, f, v = make_consistent(*raw)
+        return LocalPrediction(fragmented=raw[0].astype(bool), n_fragments=n, fractions=f, v_local=v,
+                               clamped=clamped)
+
+    def predict(self, batch: ImpactBatch, clamp: bool = False) -> FragmentPrediction:
+        """Fragments of each impact of the batch (docs/INTERFACES.md §3).
+
+        Pre-processor → 7 inputs (refused outside the training ranges, or clamped and flagged); method →
+        local prediction made consistent; post-processor: Eq. 5-6 restitution, M · v to the global frame,
+        mass = fraction × block_mass, radius = fraction^(1/3) × block_radius (postprocess). Where the speed
+        was clamped, local velocities are rescaled by V / V_clamped (they scale with V, Fig. 5-10).
+        """
+        frames, speed, incidence = local_frames(batch.velocity, batch.normal)
+        X = np.column_stack([batch.young_c, batch.cohesion, batch.friction_deg, batch.tensile,
+                             batch.ground_young, speed, incidence])
+        Xc, clamped = self._in_range(X, clamp)
+        local = self.predict_local(Xc)
+        v_local = local.v_local * (speed / Xc[:, 5])[:, None, None]
+        v_local = restitution(v_local, batch.cor_n, batch.cor_s)
+        v_local[~local.fragmented, 0] = intact_rebound(speed, incidence, batch.cor_n, batch.cor_s)[~local.fragmented]
+        mass, radius = scale_to_block(local.fractions, batch.block_mass, batch.block_radius)
+        return FragmentPrediction(fragmented=local.fragmented,
+                                  n_fragments=np.where(local.fragmented, local.n_fragments, 1),
+                                  mass=mass, radius=radius, velocity=to_global(frames, v_local), clamped=clamped)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the model (joblib) and a readable copy of its metadata beside it (.json)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        joblib.dump({"format": FORMAT, "format_version": FORMAT_VERSION, "metadata": self.metadata,
+                     "estimator": self.estimator}, path, compress=3)
+        path.with_suffix(".json").write_text(json.dumps(self.metadata, indent=2, default=str) + "\n")
+        return path
+
+
+def stored_options(options: dict) -> dict:
+    """Training options as stored in (and compared with) a model's metadata: JSON types only."""
+    return json.loads(json.dumps(options))
+
+
+def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = None,
+                threshold: float = FRAGMENTED_THRESHOLD, **options) -> FragmentationModel:
+    """Train `method` ('nn' or 'interp') on a dataset. options go to the estimator (nn: sizes, folds,
+    seed, max_iter; interp: scattered)."""
+    if method not in _ESTIMATORS:
+        raise ValueError(f"method must be one of {sorted(_ESTIMATORS)}, got {method!r}")
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"threshold must lie in (0, 1), got {threshold}")
+    estimator = _ESTIMATORS[method](ds, threshold=threshold, **options)
+    metadata = {
+        "method": method, "description": estimator.description,
+        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "code_version": code_version(), "packages": package_versions(),
+        "database": {"file": Path(database_file).name if database_file else None,
+                     "file_sha256": file_sha256(database_file) if database_file else None,
+                     "content_sha256": ds.content_sha256, "n_impacts": len(ds.X),
+                     "block_radius": ds.block_radius},
+        "input_ranges": {k: [float(ds.X[:, j].min()), float(ds.X[:, j].max())] for j, k in enumerate(INPUTS)},
+        "fragmented_threshold": threshold,
+        "options": stored_options(options),
+        "selection": getattr(estimator, "selection", None),
+    }
+    return FragmentationModel(estimator, metadata)
+
+
+def _check_metadata(md: dict, path: Path, check_versions: bool) -> None:
+    for key in ("method", "packages", "database", "input_ranges", "fragmented_threshold"):
+        if key not in md:
+            raise ValueError(f"model file {path}: metadata lacks '{key}'")
+    if md["method"] not in _ESTIMATORS:
+        raise ValueError(f"model file {path}: unknown method {md['method']!r}")
+    for k in INPUTS:
+        lo, hi = md["input_ranges"].get(k, (np.nan, np.nan))
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise ValueError(f"model file {path}: input range of {k} is missing or invalid: {lo}, {hi}")
+    if check_versions:
+        now = package_versions()
+        # Pickled scikit-learn estimators are only safe with the version that wrote them; numpy arrays with
+        # the same major version. The interpolator is rebuilt from arrays: scipy's version does not matter.
+        needed = ["scikit-learn"] if md["method"] == "nn" else []
+        bad = [f"{p} {md['packages'].get(p)} (running {now[p]})" for p in needed if md["packages"].get(p) != now[p]]
+        if md["packages"].get("numpy", "").split(".")[0] != now["numpy"].split(".")[0]:
+            bad.append(f"numpy {md['packages'].get('numpy')} (running {now['numpy']})")
+        if bad:
+            raise ValueError(f"model file {path} was written with {', '.join(bad)}; re-train it with "
+                             "`python -m fragmentation train` or load with check_versions=False at your risk")
+
+
+def load_model(path: str | Path, database: str | Path | None = None,
+               check_versions: bool = True) -> FragmentationModel:
+    """Load a model file written by FragmentationModel.save, checking its format, metadata and package
+    versions, and (if `database` is given) that it was trained on exactly that database file.
+    Model files are pickles: load only files you trust (the ones this package wrote)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model file {path} does not exist")
+    try:
+        payload = joblib.load(path)
+    except Exception as exc:  # joblib/pickle raise many types on a foreign or truncated file
+        raise ValueError(f"model file {path} is not a readable fragmentation model: {exc}") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ValueError(f"model file {path} is not a fragmentation model (format tag missing)")
+    if payload.get("format_version") != FORMAT_VERSION:
+        raise ValueError(f"model file {path} has format version {payload.get('format_version')}, "
+                         f"this package reads {FORMAT_VERSION}")
+    md = payload["metadata"]
+    _check_metadata(md, path, check_versions)
+    if not isinstance(payload["estimator"], _ESTIMATORS[md["method"]]):
+        raise ValueError(f"model file {path}: estimator does not match method {md['method']!r}")
+    if database is not None:
+        digest = file_sha256(database)
+        if digest != md["database"]["file_sha256"]:
+            raise ValueError(f"model file {path} was trained on a database with sha256 "
+                             f"{md['database']['file_sha256']}, not on {database} ({digest})")
+    return FragmentationModel(payload["estimator"], md)

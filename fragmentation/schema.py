@@ -1,0 +1,66 @@
+"""Names, units and ranges shared by the fragmentation module (docs/INTERFACES.md §2, SPEC §6)."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+# The seven varied inputs of the database (Table 5-2), in the order used everywhere in this package.
+INPUTS: tuple[str, ...] = (
+    "young_c", "cohesion", "friction_deg", "tensile", "ground_young", "velocity", "incidence_deg")
+
+# Human-readable unit of each input, for error messages and reports.
+UNITS: dict[str, str] = {
+    "young_c": "Pa", "cohesion": "Pa", "friction_deg": "deg", "tensile": "Pa",
+    "ground_young": "Pa", "velocity": "m/s", "incidence_deg": "deg"}
+
+# Table 5-2 bounds in SI units (E_c, c, phi, T, E_grd, V, theta).
+TABLE_5_2: dict[str, tuple[float, float]] = {
+    "young_c": (5.0e9, 200.0e9), "cohesion": (50.0e6, 500.0e6), "friction_deg": (30.0, 80.0),
+    "tensile": (10.0e6, 150.0e6), "ground_young": (0.1e9, 50.0e9), "velocity": (1.0, 60.0),
+    "incidence_deg": (5.0, 90.0)}
+
+N_LARGEST = 10                        # fragments kept per impact (the reference's 41 outputs)
+DB_BLOCK_RADIUS = 0.1                 # m; SPEC §8: the reference's "0.1 m" is the block radius
+MASS_COLS = [f"mass_{i}" for i in range(1, N_LARGEST + 1)]
+RADIUS_COLS = [f"radius_{i}" for i in range(1, N_LARGEST + 1)]
+VEL_COLS = [[f"{c}_{i}" for c in ("vx", "vy", "vz")] for i in range(1, N_LARGEST + 1)]
+OUTPUTS: list[str] = ["n_fragments", "block_mass"] + MASS_COLS + RADIUS_COLS + sum(VEL_COLS, [])
+
+# "Heavily fragmented" = the largest fragment holds less than this fraction of the block's mass.
+# The reference's fragment masses are bimodal (Fig. 5-9: < 0.5 kg or > 7.5 kg of a block of about 11 kg,
+# i.e. < 5 % or > 68 %), so any threshold inside that empty middle separates the two modes equally well;
+# 0.5 is its centre and means "no piece is left that is still most of the block".
+FRAGMENTED_THRESHOLD = 0.5
+
+
+def fmt_value(name: str, value: float) -> str:
+    """A value in its SI unit, short (for messages)."""
+    return f"{value:.6g} {UNITS[name]}"
+
+
+def check_frame(df: pd.DataFrame) -> pd.DataFrame:
+    """The usable rows of a §2 database frame: status 'ok', finite outputs. Raises on missing columns."""
+    missing = [c for c in (*INPUTS, "status", *OUTPUTS) if c not in df.columns]
+    if missing:
+        raise ValueError(f"database frame lacks the INTERFACES.md §2 columns {missing}")
+    ok = df[df["status"].astype(str) == "ok"]
+    values = ok[list(INPUTS) + OUTPUTS].to_numpy(dtype=float)
+    finite = np.isfinite(values).all(axis=1)
+    if not finite.all():
+        bad = ok.index[~finite].tolist()[:5]
+        raise ValueError(f"database rows {bad} have status 'ok' but non-finite inputs or outputs")
+    if len(ok) == 0:
+        raise ValueError("database frame has no row with status 'ok'")
+    if (ok["block_mass"] <= 0).any() or (ok["n_fragments"] < 1).any():
+        raise ValueError("database rows need block_mass > 0 and n_fragments >= 1")
+    return ok.reset_index(drop=True)
+
+
+def database_block_radius(df: pd.DataFrame) -> float:
+    """The database's single block radius R_db (m) that λ = R_block / R_db refers to."""
+    if "block_radius" not in df.columns:
+        return DB_BLOCK_RADIUS
+    r = df["block_radius"].to_numpy(dtype=float)
+    if not np.allclose(r, r[0], rtol=1e-9):
+        raise ValueError(f"database block_radius varies ({r.min()} to {r.max()} m); λ scaling needs one radius")
+    return float(r[0])
