@@ -1,0 +1,36 @@
+"""yade-batch parameter table of a sweep (yade.utils.readParamsFromTable format).
+
+Columns are impact.py's option names with '_' for '-' (velocity, incidence, ground_young, young_c, ...), plus
+seed and out (the JSON each job writes); the description column is the point's spool name, so that
+`python -m database collect` can store the results and `python -m database run` can fill in what is missing.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .parameters import PARAMETERS
+from .spec import SweepSpec
+
+
+def column(name: str) -> str:
+    return PARAMETERS[name].option.lstrip("-").replace("-", "_")
+
+
+def result_name(index: int) -> str:
+    return f"p{index:07d}"
+
+
+def table_text(spec: SweepSpec, results_dir: str | Path) -> str:
+    points = spec.points()
+    names = list(points[0].values)
+    head = ["description"] + [column(n) for n in names] + ["seed", "out"]
+    rows = [head]
+    for p in points:
+        out = f"'{Path(results_dir) / result_name(p.index)}.json'"   # values are eval'ed: quote strings
+        rows.append([result_name(p.index)] + [repr(p.values[n]) for n in names] + [str(p.seed), out])
+    widths = [max(len(r[j]) for r in rows) for j in range(len(head))]
+    lines = [f"# sweep {spec.name} ({spec.n_points} impacts), spec hash {spec.hash}",
+             f"# run: yade-batch -j N --job-threads 1 THIS_TABLE yade_scripts/impact.py",
+             f"# then: python -m database collect SPEC --results {results_dir} --out DB.h5"]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,210 @@
+"""Run one impact as its own process and turn its output into a database record.
+
+This is the one code path every executor calls (local pool, Dask worker, yade-batch collection): the impact
+scene yade_scripts/impact.py is a separate `yade -n -j1 -x` process (docs/INTERFACES.md §1) whose JSON result
+becomes a plain-dict record (JSON-serialisable, exact float round trip) that the spool and the store keep.
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .parameters import PARAMETERS
+from .spec import Point
+
+REPO = Path(__file__).resolve().parents[1]
+ENV_COMMAND = "ROCKFALL_IMPACT_CMD"
+ENERGY_TERMS = ("kinetic", "strain", "friction", "damping", "cracking", "total")
+ERROR_CHARS = 2000
+
+_libc = ctypes.CDLL(None, use_errno=True)
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    # An impact must not outlive the runner thread that waits for it (SIGKILL of the sweep included).
+    _libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def default_python() -> str:
+    venv = REPO / ".venv" / "bin" / "python"
+    return str(venv) if venv.exists() else sys.executable
+
+
+def default_command_text() -> str:
+    yade = shutil.which("yade") or "yade"
+    return f"{{python}} {yade} -n -j1 -x {{repo}}/yade_scripts/impact.py"
+
+
+def code_version(repo: Path = REPO) -> str:
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=repo, capture_output=True,
+                             text=True, timeout=30)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+@dataclass(frozen=True)
+class ImpactCommand:
+    """The command prefix that runs one impact; options and --out FILE are appended."""
+    argv: tuple[str, ...]
+    cwd: str
+    timeout_s: float | None = None
+    code_version: str = "unknown"      # recorded for points whose process gave no result
+
+    @classmethod
+    def from_text(cls, text: str | None = None, timeout_s: float | None = None,
+                  repo: Path = REPO) -> "ImpactCommand":
+        """Command from text (else $ROCKFALL_IMPACT_CMD, else the YADE default); {repo}, {python} expand."""
+        text = text or os.environ.get(ENV_COMMAND) or default_command_text()
+        argv = tuple(a.format(repo=repo, python=default_python()) for a in shlex.split(text))
+        if not argv:
+            raise ValueError("impact command: empty")
+        if timeout_s is not None and not timeout_s > 0:
+            raise ValueError(f"timeout: {timeout_s} s must be > 0")
+        return cls(argv, str(repo), timeout_s, code_version(repo))
+
+
+def impact_options(point: Point) -> list[str]:
+    args = []
+    for name, v in point.values.items():
+        args += [PARAMETERS[name].option, repr(v)]
+    return args + ["--seed", str(point.seed)]
+
+
+_live: set[subprocess.Popen] = set()
+_live_lock = threading.Lock()
+
+
+def terminate_all() -> None:
+    """Kill the impacts this process started and that still run (on interrupt)."""
+    with _live_lock:
+        for p in list(_live):
+            p.kill()
+
+
+def run_point(point: Point, command: ImpactCommand) -> dict:
+    """Run one impact; return its record (status 'ok' or 'failed' with the error message)."""
+    with tempfile.TemporaryDirectory(prefix="impact_") as tmp:
+        out = Path(tmp) / "impact.json"
+        argv = list(command.argv) + impact_options(point) + ["--out", str(out)]
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(argv, cwd=command.cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True, preexec_fn=_die_with_parent)
+        with _live_lock:
+            _live.add(proc)
+        try:
+            _, stderr = proc.communicate(timeout=command.timeout_s)
+            timed_out = False
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, stderr = proc.communicate()
+            timed_out = True
+        finally:
+            with _live_lock:
+                _live.discard(proc)
+        wall = time.perf_counter() - t0
+        if timed_out:
+            return failed_record(point, f"timeout: no result after {command.timeout_s:g} s", wall,
+                                 command.code_version)
+        if proc.returncode != 0:
+            lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
+            msg = lines[-1] if lines else "no message on stderr"
+            return failed_record(point, f"{msg} (exit code {proc.returncode})", wall, command.code_version)
+        try:
+            text = out.read_text()
+        except OSError:
+            return failed_record(point, "exit code 0 but no JSON written to --out", wall, command.code_version)
+        return record_from_json(point, text, wall, command.code_version)
+
+
+def failed_record(point: Point, error: str, runner_wall: float, version: str) -> dict:
+    return {"index": point.index, "seed": point.seed, "inputs": dict(point.values), "status": "failed",
+            "error": error[:ERROR_CHARS], "code_version": version, "runner_wall_time_s": runner_wall,
+            "result": None}
+
+
+def record_from_json(point: Point, text: str, runner_wall: float, version: str) -> dict:
+    """Record of a finished impact; an output that breaks INTERFACES.md §1 makes the point failed."""
+    try:
+        result, impact_version = parse_result(json.loads(text))
+    except (ValueError, KeyError, TypeError, IndexError) as e:
+        return failed_record(point, f"invalid impact output: {e}", runner_wall, version)
+    rec = failed_record(point, "", runner_wall, impact_version)
+    return rec | {"status": "ok", "result": result}
+
+
+def _float(d: dict, key: str, where: str = "") -> float:
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError(f"{where}{key} is not a number: {v!r}")
+    return float(v)
+
+
+def _int(d: dict, key: str) -> int:
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not float(v).is_integer():
+        raise ValueError(f"{key} is not an integer: {v!r}")
+    return int(v)
+
+
+def _energy_final(energy: dict, term: str) -> float:
+    """Final value of one energy term, whichever of the §1 layouts the scene uses."""
+    if isinstance(energy.get("final"), dict) and term in energy["final"]:
+        return _float(energy["final"], term, "energy.final.")
+    v = energy[term]
+    if isinstance(v, dict):
+        return _float(v, "final", f"energy.{term}.")
+    if isinstance(v, list) and v:
+        return float(v[-1])
+    raise ValueError(f"energy.{term}: no final value")
+
+
+def parse_result(js: dict) -> tuple[dict, str]:
+    """Keep what the store needs from the impact JSON (the energy time series are not stored)."""
+    frags = js["fragments"]
+    if not isinstance(frags, list):
+        raise ValueError("fragments is not a list")
+    n = _int(js, "n_fragments")
+    if n != len(frags):
+        raise ValueError(f"n_fragments = {n} but {len(frags)} fragments listed")
+    vel = [[float(c) for c in f["velocity"]] for f in frags]
+    if any(len(v) != 3 for v in vel):
+        raise ValueError("a fragment velocity does not have 3 components")
+    mass = [float(f["mass"]) for f in frags]
+    if any(b > a for a, b in zip(mass, mass[1:])):
+        raise ValueError("fragments are not sorted largest first")
+    energy = js["energy"]
+    t = energy["time"]
+    result = {
+        "n_fragments": n,
+        "block_mass": _float(js, "block_mass"),
+        "block_radius": _float(js, "block_radius"),
+        "n_particles": _int(js, "n_particles"),
+        "balance_error": _float(js, "balance_error"),
+        "steps": _int(js, "steps"),
+        "dt": _float(js, "dt"),
+        "wall_time_s": _float(js, "wall_time_s"),
+        "stop_reason": str(js["stop_reason"]),
+        "energy_final": {k: _energy_final(energy, k) for k in ENERGY_TERMS},
+        "energy_time_final": float(t[-1]) if isinstance(t, list) and t else float(t),
+        "parameters": json.dumps(js["parameters"], sort_keys=True),
+        "fragments": {"n_particles": [int(f["n_particles"]) for f in frags], "mass": mass,
+                      "radius": [float(f["radius"]) for f in frags], "velocity": vel},
+    }
+    if not all(math.isfinite(x) for x in mass):
+        raise ValueError("a fragment mass is not finite")
+    return result, str(js.get("code_version", "unknown"))

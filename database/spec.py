@@ -1,0 +1,288 @@
+"""Sweep specification: which impacts a database holds (TOML or JSON file, see database/README.md).
+
+A spec names the varied inputs (levels, or a range), the design (full grid as the dissertation's Table 5-2, or a
+seeded Latin hypercube / Sobol set inside the ranges), the fixed values and the packing-seed policy.
+Points are numbered in a canonical order (grid: first varied parameter slowest; samples: draw order); the
+number is the point's identity in the spool, the store and the yade-batch table.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import qmc
+
+from .parameters import PARAMETERS, REQUIRED
+
+DESIGNS = ("grid", "lhs", "sobol")
+SEED_POLICIES = ("fixed", "per_point")
+_TOP_KEYS = {"name", "description", "design", "seed", "fixed", "varied"}
+
+
+class SpecError(ValueError):
+    """Invalid sweep specification; the message starts with the offending field."""
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One varied input: explicit levels (grid) or a range [low, high] on a linear or log scale."""
+    name: str
+    levels: tuple[float, ...] | None = None
+    low: float | None = None
+    high: float | None = None
+    n: int | None = None           # grid levels from the range
+    scale: str = "linear"
+
+    def grid_levels(self) -> np.ndarray:
+        if self.levels is not None:
+            return np.asarray(self.levels, dtype=float)
+        if self.scale == "log":
+            return np.geomspace(self.low, self.high, self.n)
+        return np.linspace(self.low, self.high, self.n)
+
+    def from_unit(self, u: np.ndarray) -> np.ndarray:
+        """Map samples u in [0, 1) to the range (space-filling designs)."""
+        if self.scale == "log":
+            return np.exp(np.log(self.low) + u * (np.log(self.high) - np.log(self.low)))
+        return self.low + u * (self.high - self.low)
+
+    def canonical(self) -> dict:
+        if self.levels is not None:
+            return {"levels": list(self.levels)}
+        d = {"low": self.low, "high": self.high, "scale": self.scale}
+        return d | ({"n": self.n} if self.n is not None else {})
+
+
+@dataclass(frozen=True)
+class Point:
+    index: int
+    seed: int
+    values: dict[str, float | int]     # every parameter the impact gets (varied and fixed)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    name: str
+    description: str
+    design: str
+    n_samples: int | None
+    design_seed: int | None
+    seed_policy: str
+    seed: int
+    fixed: dict[str, float | int]
+    axes: tuple[Axis, ...]
+    source_text: str = ""
+    source_format: str = "toml"
+
+    def canonical(self) -> dict:
+        """Content that defines the points (description and formatting excluded)."""
+        return {"name": self.name, "design": {"kind": self.design, "n_samples": self.n_samples,
+                                              "seed": self.design_seed},
+                "seed": {"policy": self.seed_policy, "value": self.seed},
+                "fixed": dict(sorted(self.fixed.items())),
+                "varied": {a.name: a.canonical() for a in self.axes}}
+
+    @property
+    def hash(self) -> str:
+        return hashlib.sha256(json.dumps(self.canonical(), sort_keys=True).encode()).hexdigest()
+
+    @property
+    def n_points(self) -> int:
+        if self.design == "grid":
+            return int(np.prod([len(a.grid_levels()) for a in self.axes]))
+        return int(self.n_samples)
+
+    def varied_matrix(self) -> np.ndarray:
+        """(n_points, n_axes) values of the varied inputs in canonical point order."""
+        if self.design == "grid":
+            mesh = np.meshgrid(*[a.grid_levels() for a in self.axes], indexing="ij")
+            return np.stack([m.ravel() for m in mesh], axis=1)
+        d = len(self.axes)
+        if self.design == "lhs":
+            u = qmc.LatinHypercube(d, seed=self.design_seed).random(self.n_samples)
+        else:
+            u = qmc.Sobol(d, scramble=True, seed=self.design_seed).random_base2(int(np.log2(self.n_samples)))
+        return np.stack([a.from_unit(u[:, j]) for j, a in enumerate(self.axes)], axis=1)
+
+    def points(self) -> list[Point]:
+        x = self.varied_matrix()
+        names = [a.name for a in self.axes]
+        order = [p for p in PARAMETERS if p in self.fixed or p in names]   # registry order
+        pts = []
+        for i, row in enumerate(x):
+            vals = dict(self.fixed) | {n: (int(v) if PARAMETERS[n].integer else float(v))
+                                       for n, v in zip(names, row)}
+            seed = self.seed if self.seed_policy == "fixed" else self.seed + i
+            pts.append(Point(i, seed, {k: vals[k] for k in order}))
+        return pts
+
+    def points_hash(self) -> str:
+        """Hash of the generated point values: guards a resume against a changed sampler (scipy version)."""
+        h = hashlib.sha256()
+        for p in self.points():
+            h.update(json.dumps([p.index, p.seed, p.values]).encode())
+        return h.hexdigest()
+
+
+def _number(value: object, field: str, integer: bool = False) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SpecError(f"{field}: expected a number, got {value!r}")
+    if integer and not float(value).is_integer():
+        raise SpecError(f"{field}: expected an integer, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def _check_value(name: str, value: object, field: str) -> float | int:
+    try:
+        return PARAMETERS[name].check(value, field)
+    except ValueError as e:
+        raise SpecError(str(e)) from None
+
+
+def _unknown(keys, allowed, where: str) -> None:
+    extra = sorted(set(keys) - set(allowed))
+    if extra:
+        prefix = f"{where}." if where else ""
+        raise SpecError(f"{prefix}{extra[0]}: unknown field (allowed: {', '.join(sorted(allowed))})")
+
+
+def _param_name(name: str, field: str) -> None:
+    if name not in PARAMETERS:
+        raise SpecError(f"{field}: unknown parameter (known: {', '.join(PARAMETERS)})")
+
+
+def _axis(name: str, d: object, design: str) -> Axis:
+    f = f"varied.{name}"
+    _param_name(name, f)
+    if not isinstance(d, dict):
+        raise SpecError(f"{f}: expected a table with 'levels' or 'low'/'high'")
+    _unknown(d, {"levels", "low", "high", "n", "scale"}, f)
+    p = PARAMETERS[name]
+    if "levels" in d:
+        if design != "grid":
+            raise SpecError(f"{f}.levels: explicit levels need design.kind = 'grid' (give low/high for {design})")
+        if set(d) - {"levels"}:
+            raise SpecError(f"{f}: give either 'levels' or 'low'/'high', not both")
+        lv = d["levels"]
+        if not isinstance(lv, list) or len(lv) < 2:
+            raise SpecError(f"{f}.levels: expected a list of at least 2 values")
+        levels = tuple(_check_value(name, v, f"{f}.levels[{i}]") for i, v in enumerate(lv))
+        if len(set(levels)) != len(levels) or list(levels) != sorted(levels):
+            raise SpecError(f"{f}.levels: values must be distinct and increasing")
+        return Axis(name, levels=levels)
+    for k in ("low", "high"):
+        if k not in d:
+            raise SpecError(f"{f}.{k}: required (or give 'levels')")
+    low, high = _check_value(name, d["low"], f"{f}.low"), _check_value(name, d["high"], f"{f}.high")
+    if not high > low:
+        raise SpecError(f"{f}.high: must be greater than low ({high!r} <= {low!r})")
+    scale = d.get("scale", "linear")
+    if scale not in ("linear", "log"):
+        raise SpecError(f"{f}.scale: {scale!r} is not 'linear' or 'log'")
+    if scale == "log" and low <= 0:
+        raise SpecError(f"{f}.low: a log scale needs low > 0")
+    if p.integer:
+        raise SpecError(f"{f}: integer parameter {name} needs explicit 'levels'")
+    n = None
+    if design == "grid":
+        if "n" not in d:
+            raise SpecError(f"{f}.n: required for a grid range (number of levels)")
+        n = _number(d["n"], f"{f}.n", integer=True)
+        if n < 2:
+            raise SpecError(f"{f}.n: {n} levels; need at least 2 (put a single value in [fixed])")
+    elif "n" in d:
+        raise SpecError(f"{f}.n: only for design.kind = 'grid' (use design.n_samples)")
+    return Axis(name, low=low, high=high, n=n, scale=scale)
+
+
+def parse_spec(data: dict, source_text: str = "", source_format: str = "toml") -> SweepSpec:
+    """Validate a spec given as a dict; errors name the field (e.g. 'varied.velocity.high: ...')."""
+    if not isinstance(data, dict):
+        raise SpecError("spec: expected a table at top level")
+    _unknown(data, _TOP_KEYS, "")
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise SpecError("name: required, a non-empty string")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise SpecError("description: expected a string")
+
+    des = data.get("design", {"kind": "grid"})
+    if not isinstance(des, dict):
+        raise SpecError("design: expected a table with 'kind'")
+    _unknown(des, {"kind", "n_samples", "seed"}, "design")
+    kind = des.get("kind", "grid")
+    if kind not in DESIGNS:
+        raise SpecError(f"design.kind: {kind!r} is not one of {', '.join(DESIGNS)}")
+    n_samples = design_seed = None
+    if kind == "grid":
+        if set(des) - {"kind"}:
+            raise SpecError(f"design.{sorted(set(des) - {'kind'})[0]}: not used by a grid design")
+    else:
+        for k in ("n_samples", "seed"):
+            if k not in des:
+                raise SpecError(f"design.{k}: required for design.kind = '{kind}'")
+        n_samples = _number(des["n_samples"], "design.n_samples", integer=True)
+        design_seed = _number(des["seed"], "design.seed", integer=True)
+        if n_samples < 1:
+            raise SpecError(f"design.n_samples: {n_samples} must be at least 1")
+        if kind == "sobol" and n_samples & (n_samples - 1):
+            raise SpecError(f"design.n_samples: Sobol needs a power of 2 for its balance (got {n_samples})")
+        if design_seed < 0:
+            raise SpecError(f"design.seed: {design_seed} must be >= 0")
+
+    sd = data.get("seed")
+    if not isinstance(sd, dict):
+        raise SpecError("seed: required table with 'policy' (fixed | per_point) and 'value'")
+    _unknown(sd, {"policy", "value"}, "seed")
+    policy = sd.get("policy")
+    if policy not in SEED_POLICIES:
+        raise SpecError(f"seed.policy: {policy!r} is not one of {', '.join(SEED_POLICIES)}")
+    if "value" not in sd:
+        raise SpecError("seed.value: required (packing seed, or base seed for per_point)")
+    seed = _number(sd["value"], "seed.value", integer=True)
+    if seed < 0:
+        raise SpecError(f"seed.value: {seed} must be >= 0")
+
+    fixed_in = data.get("fixed", {})
+    varied_in = data.get("varied")
+    if not isinstance(fixed_in, dict):
+        raise SpecError("fixed: expected a table of parameter = value")
+    if not isinstance(varied_in, dict) or not varied_in:
+        raise SpecError("varied: required, a table with at least one parameter")
+    fixed = {}
+    for k, v in fixed_in.items():
+        _param_name(k, f"fixed.{k}")
+        if k in varied_in:
+            raise SpecError(f"fixed.{k}: also listed in [varied]; give it in one place")
+        fixed[k] = _check_value(k, v, f"fixed.{k}")
+    axes = tuple(_axis(k, v, kind) for k, v in varied_in.items())
+    for r in REQUIRED:
+        if r not in fixed and r not in varied_in:
+            p = PARAMETERS[r]
+            raise SpecError(f"fixed.{r}: required (a database column), allowed range {p.range_text()}")
+    return SweepSpec(name, description, kind, n_samples, design_seed, policy, seed, fixed, axes,
+                     source_text, source_format)
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read a .toml or .json sweep spec."""
+    path = Path(path)
+    text = path.read_text()
+    if path.suffix == ".toml":
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise SpecError(f"{path.name}: not valid TOML ({e})") from None
+    elif path.suffix == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise SpecError(f"{path.name}: not valid JSON ({e})") from None
+    else:
+        raise SpecError(f"{path.name}: spec files end in .toml or .json")
+    return parse_spec(data, text, path.suffix[1:])

@@ -1,0 +1,75 @@
+"""Per-point JSON spool: each finished impact is on disk (atomically) before the store is rewritten.
+
+A file appears complete or not at all (write to a temporary name, fsync, rename, fsync the directory), so a
+sweep killed at any moment loses at most the impacts that were running.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+
+class SpoolError(RuntimeError):
+    pass
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+class Spool:
+    def __init__(self, directory: str | Path, spec_hash: str):
+        self.dir = Path(directory)
+        self.spec_hash = spec_hash
+
+    def _file(self, index: int) -> Path:
+        return self.dir / f"p{index:07d}.json"
+
+    def put(self, record: dict) -> None:
+        self.dir.mkdir(parents=True, exist_ok=True)
+        doc = {"spec_hash": self.spec_hash, "record": record}
+        atomic_write(self._file(record["index"]), json.dumps(doc).encode())
+
+    def load(self) -> dict[int, dict]:
+        """Records spooled so far; leftovers of interrupted writes (dot-files) are removed."""
+        if not self.dir.exists():
+            return {}
+        out = {}
+        for f in sorted(self.dir.iterdir()):
+            if f.name.startswith("."):
+                f.unlink()
+                continue
+            doc = json.loads(f.read_text())
+            if doc.get("spec_hash") != self.spec_hash:
+                raise SpoolError(f"{f}: spooled by a different sweep spec (hash {doc.get('spec_hash')!s:.12}); "
+                                 f"move {self.dir} away to start over")
+            out[doc["record"]["index"]] = doc["record"]
+        return out
+
+    def load_into(self, records: dict[int, dict]) -> list[int]:
+        """Add spooled records missing from records; return every spooled index (to remove once stored)."""
+        spooled = self.load()
+        for i, r in spooled.items():
+            records.setdefault(i, r)
+        return sorted(spooled)
+
+    def remove(self, indices) -> None:
+        for i in indices:
+            self._file(i).unlink(missing_ok=True)
+        if self.dir.exists() and not any(self.dir.iterdir()):
+            self.dir.rmdir()

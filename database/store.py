@@ -1,0 +1,286 @@
+"""The impact database: one HDF5 file, written whole by the single writer, read as a pandas table.
+
+Layout (N stored points, sorted by point index; M fragments in all):
+  attrs         format, format_version, spec_name, spec_text, spec_format, spec_hash, points_hash,
+                n_points_total, n_stored, n_ok, n_failed, complete
+  points/       index, seed (N,) int64; status, error, code_version, parameters (impact JSON's option values) str
+  inputs/       one (N,) dataset per parameter (INTERFACES.md §2 names)
+  outputs/      n_fragments (N,) int64 (-1 if failed), block_mass, block_radius, balance_error, dt (N,) float64,
+                n_particles, steps (N,) int64, stop_reason str,
+                top_mass, top_radius (N, 10), top_n_particles (N, 10), top_velocity (N, 10, 3) (local frame,
+                largest first, zero-padded) -- n_fragments + top_mass + top_velocity are the reference's 41
+                outputs (dissertation §5.2)
+  energy/       final kinetic, strain, friction, damping, cracking, total (N,) J; time (N,) s
+  fragments/    offset (N+1,) int64 (rows offset[k]:offset[k+1] belong to point k); n_particles, mass, radius (M,);
+                velocity (M, 3)
+  timing/       wall_time_s (reported by the impact), runner_wall_time_s (N,): measured, so the only content
+                that differs between two runs of the same spec
+Failed points have NaN (floats) / -1 (integers) outputs and no fragments.
+
+The file is written to a temporary name, fsynced and renamed, so it is never left half-written by this code;
+a file that is truncated or not one of ours is reported and left alone.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+
+from .parameters import PARAMETERS, REQUIRED
+from .runner import ENERGY_TERMS
+from .spec import SweepSpec
+from .spool import _fsync_dir
+
+FORMAT = "rockfall-impact-database"
+FORMAT_VERSION = 1
+TOP = 10
+_STR = h5py.string_dtype("utf-8")
+
+
+class StoreError(RuntimeError):
+    """The file is not a usable impact database (truncated, foreign, or from another spec)."""
+
+
+@dataclass(frozen=True)
+class StoreInfo:
+    path: Path
+    spec_name: str
+    spec_hash: str
+    points_hash: str
+    n_points_total: int
+    n_stored: int
+    n_ok: int
+    n_failed: int
+    complete: bool
+    spec_text: str
+
+
+def _open(path: Path) -> h5py.File:
+    try:
+        return h5py.File(path, "r")
+    except OSError as e:
+        raise StoreError(f"{path}: not a readable HDF5 file (truncated or not HDF5: {e}); "
+                         f"left untouched -- move it away or choose another --out") from None
+
+
+_EXPECTED_N = ["points/index", "points/seed", "points/status", "points/error", "points/code_version",
+               "points/parameters", "outputs/n_fragments", "outputs/top_mass", "outputs/top_velocity",
+               "timing/runner_wall_time_s"]
+
+
+def check_store(path: str | Path, spec: SweepSpec | None = None) -> StoreInfo:
+    """Validate a store (and, given spec, that it belongs to it); raise StoreError with the reason."""
+    path = Path(path)
+    with _open(path) as f:
+        if f.attrs.get("format") != FORMAT:
+            raise StoreError(f"{path}: an HDF5 file but not an impact database (no format={FORMAT!r} "
+                             f"attribute); left untouched -- choose another --out")
+        if int(f.attrs["format_version"]) != FORMAT_VERSION:
+            raise StoreError(f"{path}: database format version {f.attrs['format_version']}, "
+                             f"this code reads {FORMAT_VERSION}")
+        n = int(f.attrs["n_stored"])
+        for name in _EXPECTED_N:
+            if name not in f or f[name].shape[0] != n:
+                raise StoreError(f"{path}: dataset {name} missing or not of length {n} (damaged file); "
+                                 f"left untouched")
+        if f["fragments/offset"].shape[0] != n + 1 or f["fragments/mass"].shape[0] != f["fragments/offset"][-1]:
+            raise StoreError(f"{path}: fragment table inconsistent with its offsets (damaged file)")
+        info = StoreInfo(path, str(f.attrs["spec_name"]), str(f.attrs["spec_hash"]), str(f.attrs["points_hash"]),
+                         int(f.attrs["n_points_total"]), n, int(f.attrs["n_ok"]), int(f.attrs["n_failed"]),
+                         bool(f.attrs["complete"]), str(f.attrs["spec_text"]))
+    if spec is not None:
+        if info.spec_hash != spec.hash:
+            raise StoreError(f"{path}: built from another sweep spec ({info.spec_name!r}, hash "
+                             f"{info.spec_hash[:12]} != {spec.hash[:12]}); left untouched -- choose another --out")
+        if info.points_hash != spec.points_hash():
+            raise StoreError(f"{path}: same spec but its points differ from the ones generated now "
+                             f"(sampler changed?); left untouched")
+    return info
+
+
+def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict]) -> None:
+    """Write all records (canonical order: point index) atomically to path."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.writing")
+    recs = [records[i] for i in sorted(records)]
+    n = len(recs)
+    ok = [r["status"] == "ok" for r in recs]
+    res = [r["result"] for r in recs]
+    names = [p for p in PARAMETERS if any(p in r["inputs"] for r in recs)] or \
+            [p for p in PARAMETERS if p in REQUIRED]
+
+    def col(key, default, dtype, src=res):
+        return np.array([default if s is None else s[key] for s in src], dtype=dtype)
+
+    top_mass = np.zeros((n, TOP))
+    top_radius = np.zeros((n, TOP))
+    top_np = np.zeros((n, TOP), dtype=np.int64)
+    top_vel = np.zeros((n, TOP, 3))
+    counts = np.zeros(n, dtype=np.int64)
+    for k, s in enumerate(res):
+        if s is None:
+            top_mass[k] = top_radius[k] = top_vel[k] = np.nan
+            top_np[k] = -1
+            continue
+        fr = s["fragments"]
+        counts[k] = len(fr["mass"])
+        m = min(TOP, counts[k])
+        top_mass[k, :m] = fr["mass"][:m]
+        top_radius[k, :m] = fr["radius"][:m]
+        top_np[k, :m] = fr["n_particles"][:m]
+        top_vel[k, :m] = np.asarray(fr["velocity"][:m], dtype=float).reshape(m, 3)
+    offset = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    frs = [s["fragments"] for s in res if s is not None]
+
+    def cat(key, dtype, shape=()):
+        parts = [np.asarray(fr[key], dtype=dtype).reshape((-1,) + shape) for fr in frs]
+        return np.concatenate(parts) if parts else np.zeros((0,) + shape, dtype=dtype)
+
+    with h5py.File(tmp, "w") as f:
+        a = f.attrs
+        a["format"], a["format_version"] = FORMAT, FORMAT_VERSION
+        a["spec_name"], a["spec_text"], a["spec_format"] = spec.name, spec.source_text, spec.source_format
+        a["spec_hash"], a["points_hash"] = spec.hash, spec.points_hash()
+        a["n_points_total"], a["n_stored"] = spec.n_points, n
+        a["n_ok"], a["n_failed"] = sum(ok), n - sum(ok)
+        a["complete"] = n == spec.n_points
+
+        def put(name, data, **attrs):
+            d = f.create_dataset(name, data=data, track_times=False)
+            for k, v in attrs.items():
+                d.attrs[k] = v
+
+        put("points/index", np.array([r["index"] for r in recs], dtype=np.int64))
+        put("points/seed", np.array([r["seed"] for r in recs], dtype=np.int64))
+        def put_str(name, data):
+            f.create_dataset(name, data=data, dtype=_STR, track_times=False)
+
+        for key in ("status", "error", "code_version"):
+            put_str(f"points/{key}", [r[key] for r in recs])
+        put_str("points/parameters", [s["parameters"] if s else "" for s in res])
+        for p in names:
+            par = PARAMETERS[p]
+            put(f"inputs/{p}", np.array([r["inputs"][p] for r in recs],
+                                        dtype=np.int64 if par.integer else np.float64), unit=par.unit)
+        put("outputs/n_fragments", col("n_fragments", -1, np.int64))
+        for key, unit in (("block_mass", "kg"), ("block_radius", "m"), ("balance_error", ""), ("dt", "s")):
+            put(f"outputs/{key}", col(key, np.nan, np.float64), unit=unit)
+        for key in ("n_particles", "steps"):
+            put(f"outputs/{key}", col(key, -1, np.int64))
+        put_str("outputs/stop_reason", [s["stop_reason"] if s else "" for s in res])
+        put("outputs/top_mass", top_mass, unit="kg")
+        put("outputs/top_radius", top_radius, unit="m")
+        put("outputs/top_n_particles", top_np)
+        put("outputs/top_velocity", top_vel, unit="m/s", frame="local: z normal up, x along tangential velocity")
+        for term in ENERGY_TERMS:
+            put(f"energy/{term}", np.array([np.nan if s is None else s["energy_final"][term] for s in res]),
+                unit="J")
+        put("energy/time", col("energy_time_final", np.nan, np.float64), unit="s")
+        put("fragments/offset", offset)
+        put("fragments/n_particles", cat("n_particles", np.int64))
+        put("fragments/mass", cat("mass", np.float64), unit="kg")
+        put("fragments/radius", cat("radius", np.float64), unit="m")
+        put("fragments/velocity", cat("velocity", np.float64, (3,)), unit="m/s")
+        put("timing/wall_time_s", col("wall_time_s", np.nan, np.float64), unit="s")
+        put("timing/runner_wall_time_s", np.array([r["runner_wall_time_s"] for r in recs], dtype=np.float64),
+            unit="s")
+    fd = os.open(tmp, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _strs(ds) -> list[str]:
+    return [s.decode() if isinstance(s, bytes) else s for s in ds[()]]
+
+
+def load_records(path: str | Path) -> dict[int, dict]:
+    """Records of a store, equal to the ones it was written from (exact float round trip)."""
+    path = Path(path)
+    with _open(path) as f:
+        idx = f["points/index"][()].tolist()
+        seed = f["points/seed"][()].tolist()
+        status, error, version = (_strs(f[f"points/{k}"]) for k in ("status", "error", "code_version"))
+        params = _strs(f["points/parameters"])
+        inputs = {p: f[f"inputs/{p}"][()].tolist() for p in PARAMETERS if f"inputs/{p}" in f}
+        o = {k: f[f"outputs/{k}"][()].tolist() for k in
+             ("n_fragments", "block_mass", "block_radius", "balance_error", "dt", "n_particles", "steps")}
+        stop = _strs(f["outputs/stop_reason"])
+        energy = {t: f[f"energy/{t}"][()].tolist() for t in ENERGY_TERMS}
+        etime = f["energy/time"][()].tolist()
+        off = f["fragments/offset"][()]
+        fr = {k: f[f"fragments/{k}"][()] for k in ("n_particles", "mass", "radius", "velocity")}
+        wall = f["timing/wall_time_s"][()].tolist()
+        rwall = f["timing/runner_wall_time_s"][()].tolist()
+    out = {}
+    for k, i in enumerate(idx):
+        rec = {"index": i, "seed": seed[k], "inputs": {p: v[k] for p, v in inputs.items()},
+               "status": status[k], "error": error[k], "code_version": version[k],
+               "runner_wall_time_s": rwall[k], "result": None}
+        if status[k] == "ok":
+            sl = slice(off[k], off[k + 1])
+            rec["result"] = {
+                "n_fragments": o["n_fragments"][k], "block_mass": o["block_mass"][k],
+                "block_radius": o["block_radius"][k], "n_particles": o["n_particles"][k],
+                "balance_error": o["balance_error"][k], "steps": o["steps"][k], "dt": o["dt"][k],
+                "wall_time_s": wall[k], "stop_reason": stop[k],
+                "energy_final": {t: energy[t][k] for t in ENERGY_TERMS}, "energy_time_final": etime[k],
+                "parameters": params[k],
+                "fragments": {key: fr[key][sl].tolist() for key in ("n_particles", "mass", "radius", "velocity")},
+            }
+        out[i] = rec
+    return out
+
+
+INPUT_COLUMNS = ("young_c", "cohesion", "friction_deg", "tensile", "ground_young", "velocity", "incidence_deg",
+                 "ks_kn", "ground_poisson", "block_radius", "n_particles", "density", "seed")
+
+
+def frame_columns() -> list[str]:
+    """The columns of read_frame, in order (docs/INTERFACES.md §2)."""
+    tops = [f"{q}_{i}" for i in range(1, TOP + 1) for q in ("mass", "radius", "vx", "vy", "vz")]
+    return list(INPUT_COLUMNS) + ["status", "error", "n_fragments", "block_mass"] + tops
+
+
+def read_frame(path: str | Path) -> pd.DataFrame:
+    """One row per stored impact (columns of INTERFACES.md §2); failed rows have NaN/<NA> outputs."""
+    path = Path(path)
+    check_store(path)
+    with _open(path) as f:
+        cols = {c: f[f"inputs/{c}"][()] for c in INPUT_COLUMNS if c != "seed"}
+        cols["seed"] = f["points/seed"][()]
+        cols["status"] = _strs(f["points/status"])
+        cols["error"] = _strs(f["points/error"])
+        nf = f["outputs/n_fragments"][()]
+        cols["n_fragments"] = pd.array(np.where(nf < 0, 0, nf), dtype="Int64")
+        cols["n_fragments"][nf < 0] = pd.NA
+        cols["block_mass"] = f["outputs/block_mass"][()]
+        m, r, v = f["outputs/top_mass"][()], f["outputs/top_radius"][()], f["outputs/top_velocity"][()]
+        index = f["points/index"][()]
+    for i in range(TOP):
+        cols[f"mass_{i + 1}"], cols[f"radius_{i + 1}"] = m[:, i], r[:, i]
+        for j, ax in enumerate("xyz"):
+            cols[f"v{ax}_{i + 1}"] = v[:, i, j]
+    df = pd.DataFrame({c: cols[c] for c in frame_columns()}, index=pd.Index(index, name="point"))
+    return df
+
+
+def read_fragments(path: str | Path, point: int) -> pd.DataFrame:
+    """Full fragment table (largest first) of one stored point."""
+    with _open(Path(path)) as f:
+        k = int(np.searchsorted(f["points/index"][()], point))
+        if k >= f["points/index"].shape[0] or f["points/index"][k] != point:
+            raise KeyError(f"point {point} is not in {path}")
+        sl = slice(*f["fragments/offset"][k:k + 2])
+        vel = f["fragments/velocity"][sl]
+        return pd.DataFrame({"n_particles": f["fragments/n_particles"][sl], "mass": f["fragments/mass"][sl],
+                             "radius": f["fragments/radius"][sl], "vx": vel[:, 0], "vy": vel[:, 1],
+                             "vz": vel[:, 2]})

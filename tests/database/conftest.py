@@ -1,0 +1,48 @@
+"""Shared helpers: a small sweep spec and the stand-in impact command (tests/database/fake_impact.py)."""
+import json
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+HERE = Path(__file__).resolve().parent
+FAKE_CMD = f"{sys.executable} {HERE / 'fake_impact.py'}"
+
+SMALL = {
+    "name": "small-test",
+    "design": {"kind": "grid"},
+    "seed": {"policy": "fixed", "value": 3},
+    "fixed": {"ks_kn": 0.15, "ground_poisson": 0.3, "block_radius": 0.1, "n_particles": 100, "density": 2600.0,
+              "young_c": 27.2e9, "cohesion": 385e6, "friction_deg": 60.0},
+    "varied": {"tensile": {"levels": [10e6, 110.2e6]},
+               "ground_young": {"levels": [1e9, 20e9]},
+               "velocity": {"low": 30.0, "high": 60.0, "n": 2},
+               "incidence_deg": {"levels": [30.0, 90.0]}},
+}
+
+
+@pytest.fixture
+def small_spec(tmp_path):
+    """Write SMALL (or a changed copy) as a JSON spec file; returns a function(**overrides) -> path."""
+    def make(filename="spec.json", **over):
+        d = json.loads(json.dumps(SMALL)) | over
+        p = tmp_path / filename
+        p.write_text(json.dumps(d))
+        return p
+    return make
+
+
+def datasets(path) -> dict:
+    """Every dataset (as bytes or string lists) and file attribute, except the measured timing/ group."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        out["attrs"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in f.attrs.items()}
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and not name.startswith("timing/"):
+                a = obj[()]
+                out[name] = (obj.dtype.str, a.shape, a.tobytes()) if a.dtype.kind != "O" else a.tolist()
+        f.visititems(visit)
+    return out

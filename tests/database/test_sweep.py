@@ -1,0 +1,126 @@
+"""Sweeps: the executors agree, a SIGKILLed sweep resumes to the same store, failures are kept, yade-batch."""
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from database.batch_table import table_text
+from database.executors import CollectExecutor, DaskExecutor, LocalExecutor
+from database.runner import ImpactCommand, impact_options, run_point
+from database.spec import load_spec
+from database.store import check_store, read_frame
+from database.sweep import run_sweep, spool_dir
+from tests.database.conftest import FAKE_CMD, datasets
+
+REPO = Path(__file__).resolve().parents[2]
+CMD = ImpactCommand.from_text(FAKE_CMD)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted local sweep of the small spec."""
+    from tests.database.conftest import SMALL
+    import json
+    d = tmp_path_factory.mktemp("ref")
+    (d / "spec.json").write_text(json.dumps(SMALL))
+    spec = load_spec(d / "spec.json")
+    run_sweep(spec, d / "ref.h5", LocalExecutor(2), CMD, progress=False)
+    return spec, d / "spec.json", d / "ref.h5"
+
+
+def test_dask_localcluster_gives_the_local_store(reference, tmp_path):
+    spec, _, ref = reference
+    s = run_sweep(spec, tmp_path / "dask.h5", DaskExecutor(2), CMD, progress=False)
+    assert s.complete and s.n_run == 16
+    assert datasets(tmp_path / "dask.h5") == datasets(ref)
+
+
+def _alive_with(marker: str) -> list[int]:
+    """Pids of processes whose environment holds marker (the impacts a sweep started)."""
+    pids = []
+    for p in Path("/proc").iterdir():
+        try:
+            if p.name.isdigit() and marker.encode() in (p / "environ").read_bytes():
+                pids.append(int(p.name))
+        except OSError:
+            pass
+    return pids
+
+
+def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
+    spec, spec_path, ref = reference
+    db = tmp_path / "db.h5"
+    marker = f"DB_TEST_MARKER={tmp_path}"
+    env = os.environ | {"FAKE_IMPACT_SLEEP": "0.15", "DB_TEST_MARKER": str(tmp_path)}
+    argv = [sys.executable, "-m", "database", "run", str(spec_path), "--out", str(db), "-j", "2",
+            "--checkpoint", "0", "--quiet", "--impact-cmd", FAKE_CMD]
+    done_before = []
+    for delay in (1.3, 0.9, 1.1):       # kill during impacts, spool writes and store rewrites
+        proc = subprocess.Popen(argv, cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        time.sleep(0.3)
+        assert _alive_with(marker) == [], "impacts outlived the killed sweep"
+        stored = check_store(db, spec).n_stored if db.exists() else 0    # never left damaged
+        spooled = len(list(spool_dir(db).glob("p*.json"))) if spool_dir(db).exists() else 0
+        done_before.append(stored + spooled)
+    print("stored+spooled after each kill:", done_before)
+    assert 0 < done_before[-1] < 16 and done_before == sorted(done_before)
+    out = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, check=True).stdout
+    assert re.search(rf"16/16 points stored \(16 ok, 0 failed; {16 - done_before[-1]} run now\) -- complete", out), out
+    assert not spool_dir(db).exists()
+    assert datasets(db) == datasets(ref)
+    again = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, check=True).stdout
+    assert "0 run now" in again                         # a complete store runs nothing
+
+
+def test_failing_impact_is_stored_with_its_message(small_spec, tmp_path):
+    from tests.database.conftest import SMALL
+    fixed = SMALL["fixed"] | {"tensile": 10e6, "ground_young": 20e9, "incidence_deg": 90.0}
+    spec = load_spec(small_spec(fixed=fixed, varied={"velocity": {"levels": [40.0, 150.0]}}))
+    s = run_sweep(spec, tmp_path / "f.h5", LocalExecutor(2), CMD, progress=False)
+    assert (s.n_ok, s.n_failed) == (1, 1)
+    df = read_frame(tmp_path / "f.h5")
+    assert list(df.status) == ["ok", "failed"]
+    assert df.error[1] == "ValueError: --velocity 150 is outside the allowed range (0, 100] m/s (exit code 2)"
+    # a failure is a result: the resumed sweep does not retry it
+    assert run_sweep(spec, tmp_path / "f.h5", LocalExecutor(1), CMD, progress=False).n_run == 0
+
+
+def test_timeout_and_missing_command_are_failures(small_spec, tmp_path, monkeypatch):
+    spec = load_spec(small_spec())
+    p = spec.points()[0]
+    monkeypatch.setenv("FAKE_IMPACT_SLEEP", "5")
+    rec = run_point(p, ImpactCommand.from_text(FAKE_CMD, timeout_s=0.5))
+    assert rec["status"] == "failed" and rec["error"] == "timeout: no result after 0.5 s"
+    rec = run_point(p, ImpactCommand.from_text(f"{sys.executable} -c pass"))
+    assert rec["error"] == "exit code 0 but no JSON written to --out"
+
+
+def test_yade_batch_table_and_collect(reference, tmp_path):
+    spec, _, ref = reference
+    sys.path.insert(0, "/usr/lib/x86_64-linux-gnu/yade-double/py")
+    yade_utils = pytest.importorskip("yade.utils")
+    results = tmp_path / "batch"
+    table = tmp_path / "sweep.table"
+    table.write_text(table_text(spec, results))
+    rows = yade_utils.TableParamReader(str(table)).paramDict()
+    assert len(rows) == spec.n_points
+    for p, (line, row) in zip(spec.points(), sorted(rows.items())):
+        assert row["description"] == f"p{p.index:07d}"
+        assert eval(row["velocity"]) == p.values["velocity"] and eval(row["ground_young"]) == p.values["ground_young"]
+        assert eval(row["seed"]) == p.seed and eval(row["particles"]) == 100
+    # what yade-batch jobs would leave: JSON for some points; collect stores them, run does the rest
+    results.mkdir()
+    for p in spec.points()[::3]:
+        subprocess.run([*CMD.argv, *impact_options(p), "--out", str(results / f"p{p.index:07d}.json")], check=True)
+    db = tmp_path / "db.h5"
+    assert run_sweep(spec, db, CollectExecutor(results), CMD, progress=False).n_run == 6
+    assert run_sweep(spec, db, LocalExecutor(2), CMD, progress=False).n_run == 10
+    assert datasets(db) == datasets(ref)
