@@ -1,0 +1,461 @@
+"""Laboratory scenes on a bonded cylinder (§3.3–§3.5): compression (UCS, triaxial), direct tension,
+dynamic compression and SHPB, with their recorders and the derived macro-properties.
+
+The cylinder's axis is z, from −H/2 to H/2. Compression: rigid platens (YADE walls with a FrictMat)
+at both ends, the bottom one fixed; stresses σ_top, σ_bot = end-platen force / initial cross-section.
+Tension and SHPB grip the end layers of particles instead (a "strong interface", §3.4.4).
+Lateral strain is the mean radial displacement of the membrane boundary particles divided by R.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from .membrane import Membrane, RigidSleeve, install
+from .packing import PackingSpec, make_packing
+from .params import Micro, check_range
+from .specimen import Specimen
+
+CONFINEMENTS = ("membrane", "rigid")
+
+
+def macro_properties(eps_a: np.ndarray, eps_l: np.ndarray, sigma1: np.ndarray, sigma3: float = 0.0,
+                     band: tuple[float, float] = (0.4, 0.6)) -> dict:
+    """E (tangent at 50 % of the peak deviator), ν (−dε_lat/dε_ax there, ε_lat < 0 in contraction),
+    peak σ1 and the axial strain at the peak, from a compression curve (compression positive).
+
+    The tangent is the least-squares slope over the pre-peak points whose deviator lies in `band` of
+    the peak; with fewer than 3 such points the two points bracketing 50 % are used.
+    """
+    ea, el, s1 = (np.asarray(a, float) for a in (eps_a, eps_l, sigma1))
+    if not (ea.size == el.size == s1.size) or ea.size < 3:
+        raise ValueError("eps_a, eps_l and sigma1 must be equal-length arrays of >= 3 points")
+    q = s1 - sigma3
+    ip = int(np.argmax(q))
+    qp = q[ip]
+    pre = np.arange(ip + 1)
+    sel = pre[(q[pre] >= band[0] * qp) & (q[pre] <= band[1] * qp)]
+    if sel.size < 3:
+        k = int(np.searchsorted(q[pre], 0.5 * qp)) if np.all(np.diff(q[pre]) >= 0) else \
+            int(np.argmax(q[pre] >= 0.5 * qp))
+        sel = pre[max(k - 1, 0): k + 1]
+    if sel.size < 2 or np.ptp(ea[sel]) == 0:
+        young = poisson = float("nan")
+    else:
+        young = float(np.polyfit(ea[sel], q[sel], 1)[0])
+        poisson = float(-np.polyfit(ea[sel], el[sel], 1)[0])
+    return {"young": young, "poisson": poisson, "peak_stress": float(s1[ip]), "peak_deviator": float(qp),
+            "failure_strain": float(ea[ip])}
+
+
+@dataclass
+class Curve:
+    """Time series recorded during a scene (SI units; compression and contraction as stated per key)."""
+    rows: list = field(default_factory=list)
+    keys: tuple = ("time", "step", "eps_axial", "eps_lateral", "sigma_top", "sigma_bottom", "sigma_axial",
+                   "confinement", "cracks_tensile", "cracks_shear")
+
+    def add(self, *values) -> None:
+        self.rows.append(tuple(float(v) for v in values))
+
+    def array(self, key: str) -> np.ndarray:
+        return np.array([r[self.keys.index(key)] for r in self.rows])
+
+    def as_dict(self) -> dict:
+        return {k: self.array(k).tolist() for k in self.keys}
+
+
+class Lab:
+    """A bonded cylinder in YADE with the engines and recorders of the laboratory scenes."""
+
+    def __init__(self, micro: Micro, radius: float, height: float, n_particles: int, seed: int = 0,
+                 damping: float = 0.7, dt_safety: float = 0.5, porosity: float = 0.4,
+                 platen_friction_deg: Optional[float] = None, grip: bool = False):
+        from yade import O
+        check_range("radius", radius, 0, 10, lo_open=True)
+        check_range("height", height, 0, 10, lo_open=True)
+        check_range("dt_safety", dt_safety, 0, 1, lo_open=True)
+        self.micro, self.radius, self.seed = micro, float(radius), int(seed)
+        self.packing = make_packing(PackingSpec("cylinder", radius, height, int(n_particles), porosity=porosity,
+                                                seed=seed))
+        sph = self.packing.spheres
+        self.spec = Specimen.build(sph, micro, seed=seed, damping=damping)
+        self.ids = self.spec.ids
+        self.radii = sph[:, 3].copy()
+        self.area = math.pi * radius ** 2                             # initial cross-section
+        self.z_lo = float((sph[:, 2] - sph[:, 3]).min())
+        self.z_hi = float((sph[:, 2] + sph[:, 3]).max())
+        self.h0 = self.z_hi - self.z_lo
+        self.curve = Curve()
+        self.membrane = Membrane(self.ids, self.radii, radius, self.h0, 0.0)   # also the lateral-strain gauge
+        install(self.membrane, self.spec.add_engine)
+        self.sleeve: Optional[RigidSleeve] = None
+        self.top = self.bottom = None
+        self.grip_top = self.grip_bottom = np.empty(0, np.int64)
+        if grip:
+            self._grip()
+        else:
+            self._platens(micro.friction_deg * micro.residual_ratio if platen_friction_deg is None
+                          else platen_friction_deg)
+        k_extra = 2.0 * math.pi * micro.young_c * (2 * self.radii) / 4.0 * (1.0 + micro.ks_kn)
+        self.dt_crit = self.spec.critical_time_step(k_extra)
+        O.dt = dt_safety * self.dt_crit
+        self.confinement = 0.0
+        self.rho_ref = np.hypot(sph[:, 0], sph[:, 1])
+        self.h_ref = self.height()
+        self.wall_time0 = time.time()
+
+    # ------------------------------------------------------------------ boundaries
+    def _platens(self, friction_deg: float) -> None:
+        import yade
+        from yade import O, utils
+        mat = O.materials.append(yade.FrictMat(young=math.pi * self.micro.young_c / 2.0, poisson=self.micro.ks_kn,
+                                               frictionAngle=math.radians(friction_deg), density=7800,
+                                               label="platen"))
+        self.bottom = O.bodies[O.bodies.append(utils.wall(self.z_lo, axis=2, sense=1, material=mat))]
+        self.top = O.bodies[O.bodies.append(utils.wall(self.z_hi, axis=2, sense=-1, material=mat))]
+
+    def _grip(self) -> None:
+        """Grip the particles within one largest diameter of each end: they move with their end."""
+        from yade import O
+        sph = self.packing.spheres
+        d = 2 * self.radii.max()
+        self.grip_bottom = self.ids[sph[:, 2] - sph[:, 3] <= self.z_lo + d]
+        self.grip_top = self.ids[sph[:, 2] + sph[:, 3] >= self.z_hi - d]
+        for i in np.r_[self.grip_bottom, self.grip_top]:
+            b = O.bodies[int(i)]
+            b.state.blockedDOFs = "xyzXYZ"
+            b.state.vel = (0, 0, 0)
+            b.state.angVel = (0, 0, 0)
+
+    def confine(self, kind: str, pressure: float, interval: int = 100, ramp_steps: int = 2000,
+                tol: float = 0.01, max_steps: int = 200000) -> None:
+        """All-round pressure p to equilibrium (§3.3.3): lateral p by the membrane or the rigid sleeve,
+        axial p by a stress-controlled top platen, until both end stresses are within tol of p."""
+        from yade import O
+        if kind not in CONFINEMENTS:
+            raise ValueError(f"confinement = {kind!r}, allowed: {CONFINEMENTS}")
+        check_range("confinement", pressure, 0, 1e9)
+        if kind == "membrane":
+            self.membrane.interval = int(interval)
+        else:
+            self.sleeve = RigidSleeve(self.ids, self.radii, self.micro.young_c, self.radius, self.height, 0.0)
+            install(self.sleeve, self.spec.add_engine)
+        if pressure == 0:
+            return
+        e_guess = self.micro.young_c
+        done = 0
+        while done < max_steps:
+            frac = min(1.0, (done + 1) / ramp_steps)
+            p = frac * pressure
+            if kind == "membrane":
+                self.membrane.pressure = p
+            else:
+                self.sleeve.pressure = p
+            s_top, s_bot = self.end_stresses()
+            # stress-controlled top platen: move by a fraction of the strain that restores p axially
+            v = 0.01 * (s_top - p) / e_guess * self.height() / O.dt
+            self.top.state.vel = (0, 0, float(v))
+            O.run(10, True)
+            done += 10
+            if frac == 1.0 and abs(s_top - pressure) < tol * pressure and abs(s_bot - pressure) < tol * pressure:
+                break
+        self.top.state.vel = (0, 0, 0)
+        self.confinement = pressure
+        self._reset_reference()
+
+    def _reset_reference(self) -> None:
+        pos = self.membrane.positions()
+        self.rho_ref = np.hypot(pos[:, 0], pos[:, 1])
+        self.h_ref = self.height()
+
+    # ------------------------------------------------------------------ measurements
+    def height(self) -> float:
+        """Platen distance, or for gripped ends the distance between the grips' mean heights."""
+        if self.top is not None:
+            return float(self.top.state.pos[2] - self.bottom.state.pos[2])
+        from yade import O
+        zt = np.mean([O.bodies[int(i)].state.pos[2] for i in self.grip_top])
+        zb = np.mean([O.bodies[int(i)].state.pos[2] for i in self.grip_bottom])
+        return float(zt - zb)
+
+    def end_stresses(self) -> tuple[float, float]:
+        """Compressive stresses on the top and bottom ends (Pa; tension negative)."""
+        from yade import O
+        if self.top is not None:
+            return (float(O.forces.f(self.top.id)[2]) / self.area, -float(O.forces.f(self.bottom.id)[2]) / self.area)
+        ft = sum(O.forces.f(int(i))[2] for i in self.grip_top)       # grip-internal forces cancel
+        fb = sum(O.forces.f(int(i))[2] for i in self.grip_bottom)
+        return float(ft) / self.area, -float(fb) / self.area
+
+    def lateral_strain(self) -> float:
+        b = self.membrane.boundary
+        if b.size == 0:
+            return 0.0
+        pos = self.membrane.positions(b)
+        return float(np.mean(np.hypot(pos[:, 0], pos[:, 1]) - self.rho_ref[b]) / self.radius)
+
+    def record(self) -> None:
+        from yade import O
+        s_top, s_bot = self.end_stresses()
+        c = self.spec.cracks()
+        p = self.confinement
+        self.curve.add(O.time, O.iter, (self.h_ref - self.height()) / self.h_ref, self.lateral_strain(),
+                       s_top, s_bot, 0.5 * (s_top + s_bot), p, c["tensile"], c["shear"])
+
+    # ------------------------------------------------------------------ loading
+    def compress(self, strain_rate: float = 1.0, mode: str = "velocity", increment: float = 2e-5,
+                 balance: float = 0.01, max_strain: float = 0.03, post_peak_drop: float = 0.3,
+                 post_peak_strain: float = 0.004, record_every: int = 20, max_hold_steps: int = 5000,
+                 progress: Optional[Callable[[str], None]] = None) -> dict:
+        """Axial loading by the top platen, bottom fixed, until the deviator has fallen by post_peak_drop
+        of its peak (or post_peak_strain past the peak, or max_strain).
+
+        mode 'velocity': constant platen velocity ε̇·H. mode 'incremental' (§3.3.3): increments of axial
+        strain `increment`, applied at ε̇·H, each held until the two end stresses agree within `balance`.
+        """
+        from yade import O
+        if mode not in ("velocity", "incremental"):
+            raise ValueError(f"mode = {mode!r}, allowed: 'velocity', 'incremental'")
+        check_range("strain_rate", strain_rate, 0, 1e5, lo_open=True)
+        p = self.confinement
+        v = strain_rate * self.h_ref
+        self.record()
+        peak, peak_eps, last_msg = -np.inf, 0.0, time.time()
+        eps = 0.0
+        stop = "max_strain"
+        while eps < max_strain:
+            if mode == "velocity":
+                self.top.state.vel = (0, 0, -v)
+                O.run(record_every, True)
+            else:
+                n_move = max(1, int(round(increment * self.h_ref / v / O.dt)))
+                self.top.state.vel = (0, 0, -increment * self.h_ref / (n_move * O.dt))
+                O.run(n_move, True)
+                self.top.state.vel = (0, 0, 0)
+                held = 0
+                while held < max_hold_steps:
+                    O.run(record_every, True)
+                    held += record_every
+                    s_t, s_b = self.end_stresses()
+                    if abs(s_t - s_b) <= balance * max(abs(s_t), abs(s_b), 1.0):
+                        break
+            self.record()
+            row = self.curve.rows[-1]
+            eps, q = row[2], row[6] - p
+            if q > peak:
+                peak, peak_eps = q, eps
+            if peak > 0 and q < (1.0 - post_peak_drop) * peak:
+                stop = "post_peak_drop"
+                break
+            if peak > 0 and eps > peak_eps + post_peak_strain:
+                stop = "post_peak_strain"
+                break
+            if progress and time.time() - last_msg > 10:
+                progress(f"step {O.iter}: eps_a={eps:.5f} sigma1={row[6] / 1e6:.2f} MPa peak q={peak / 1e6:.2f} MPa")
+                last_msg = time.time()
+        self.top.state.vel = (0, 0, 0)
+        return self._summary(stop, p)
+
+    def pull(self, strain_rate: float = 1.0, max_strain: float = 0.01, post_peak_drop: float = 0.5,
+             record_every: int = 20) -> dict:
+        """Direct tension (§3.4.4): the top grip moves up at ε̇·H, the bottom grip is fixed."""
+        from yade import O
+        v = strain_rate * self.h_ref
+        for i in self.grip_top:
+            O.bodies[int(i)].state.vel = (0, 0, v)
+        self.record()
+        peak, stop = 0.0, "max_strain"
+        while True:
+            O.run(record_every, True)
+            self.record()
+            row = self.curve.rows[-1]
+            t = -row[6]
+            peak = max(peak, t)
+            if peak > 0 and t < (1 - post_peak_drop) * peak:
+                stop = "post_peak_drop"
+                break
+            if -row[2] > max_strain:
+                break
+        out = self._summary(stop, 0.0, tension=True)
+        return out
+
+    def drive(self, times: np.ndarray, v_bottom: np.ndarray, v_top: np.ndarray, record_every: int = 5) -> dict:
+        """SHPB (§3.5.3.2): grips at both ends follow prescribed axial velocity histories (m/s, +z upward;
+        the input end is the bottom, moving +z; the output end the top). Stress by Eq. 3-11:
+        σ_s = (F_in + F_out)/(2 A_s), strain rate (V_in − V_out)/l_s."""
+        from yade import O
+        self.record()
+        t_end = float(times[-1])
+        while O.time < t_end:
+            vb = float(np.interp(O.time, times, v_bottom))
+            vt = float(np.interp(O.time, times, v_top))
+            for i in self.grip_bottom:
+                O.bodies[int(i)].state.vel = (0, 0, vb)
+            for i in self.grip_top:
+                O.bodies[int(i)].state.vel = (0, 0, vt)
+            O.run(record_every, True)
+            self.record()
+        return self._summary("end_of_history", 0.0)
+
+    # ------------------------------------------------------------------ results
+    def _summary(self, stop: str, p: float, tension: bool = False) -> dict:
+        from yade import O
+        c = self.curve
+        ea, el, s1 = c.array("eps_axial"), c.array("eps_lateral"), c.array("sigma_axial")
+        if tension:
+            props = macro_properties(-ea, -el, -s1, 0.0)
+            props = {"tensile_strength": props["peak_stress"], "young": props["young"],
+                     "poisson": props["poisson"], "failure_strain": -props["failure_strain"]}
+        else:
+            props = macro_properties(ea, el, s1, p)
+        return {**props, "confinement": p, "stop_reason": stop, "steps": int(O.iter), "dt": float(O.dt),
+                "dt_critical": self.dt_crit, "n_particles": int(len(self.ids)),
+                "porosity": self.packing.porosity, "mean_radius": self.packing.mean_radius,
+                "n_bonds": int(self.spec.n_bonds_initial), "cracks": self.spec.cracks(),
+                "boundary_particles": int(self.membrane.boundary.size),
+                "wall_time_s": time.time() - self.wall_time0, "curve": c.as_dict()}
+
+    def boundary_pressures(self) -> dict:
+        """Per-particle confining pressure F_i/(π R_i²) and positions (z, ρ) of the boundary particles
+        (Figs. 3-6, 3-7) for the active confinement."""
+        b = self.membrane.boundary
+        pos = self.membrane.positions(b)
+        if self.sleeve is not None:
+            pres = self.sleeve.particle_pressure(b)
+        else:
+            pres = self.membrane.particle_pressure()
+        return {"z": pos[:, 2].tolist(), "rho": np.hypot(pos[:, 0], pos[:, 1]).tolist(), "pressure": pres.tolist()}
+
+
+# ---------------------------------------------------------------------- command line of the scene scripts
+def synthetic_pulse(strain_rate: float = 53.4, length: float = 13.1e-3, rise: float = 30e-6,
+                    duration: float = 200e-6, transmitted: float = 0.2, n: int = 401) -> np.ndarray:
+    """Default SHPB histories (the measured ones exist only as figures, Figs. 3-35, 3-36): columns
+    time (s), input-end velocity, output-end velocity (m/s, along +z). The input end accelerates with a
+    smooth ramp of `rise` to a plateau; the output end follows at `transmitted` times that, delayed by
+    the specimen's wave transit time, so that (V_in − V_out)/l_s ≈ strain_rate on the plateau."""
+    t = np.linspace(0.0, duration, n)
+    v0 = strain_rate * length / (1.0 - transmitted)
+    ramp = lambda tt: np.where(tt <= 0, 0.0, np.where(tt >= rise, 1.0, 0.5 - 0.5 * np.cos(np.pi * tt / rise)))
+    delay = length / 3000.0
+    return np.column_stack([t, v0 * ramp(t), transmitted * v0 * ramp(t - delay)])
+
+
+def _parser(kind: str):
+    import argparse
+    ap = argparse.ArgumentParser(prog=f"{kind}.py", description=f"{kind} scene of the bonded DEM rock (§3.3–§3.5)")
+    g = ap.add_argument_group("micro-parameters (SI, degrees)")
+    g.add_argument("--young-c", type=float, default=27.2e9)
+    g.add_argument("--ks-kn", type=float, default=0.098)
+    g.add_argument("--cohesion", type=float, default=385e6)
+    g.add_argument("--friction", type=float, default=60.0)
+    g.add_argument("--tensile", type=float, default=110.2e6)
+    g.add_argument("--density", type=float, default=2600.0)
+    g.add_argument("--interaction-range", type=float, default=1.1)
+    g = ap.add_argument_group("specimen")
+    shpb = kind == "shpb"
+    g.add_argument("--radius", type=float, default=10.8e-3 if shpb else 25e-3, help="m")
+    g.add_argument("--height", type=float, default=13.1e-3 if shpb else 100e-3, help="m")
+    g.add_argument("--particles", type=int, default=600)
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--damping", type=float, default=0.0 if kind in ("dynamic", "shpb") else 0.7)
+    g.add_argument("--dt-safety", type=float, default=0.5)
+    g = ap.add_argument_group("loading")
+    g.add_argument("--strain-rate", type=float, default=1.0, help="1/s")
+    if kind in ("triaxial", "ucs", "dynamic"):
+        g.add_argument("--mode", choices=("velocity", "incremental"), default="velocity")
+        g.add_argument("--increment", type=float, default=2e-5, help="axial strain per increment (incremental)")
+        g.add_argument("--max-strain", type=float, default=0.03)
+        g.add_argument("--post-peak-drop", type=float, default=0.3)
+    if kind == "triaxial":
+        g.add_argument("--confinement", type=float, default=10e6, help="Pa")
+        g.add_argument("--boundary", choices=CONFINEMENTS, default="membrane")
+        g.add_argument("--interval", type=int, default=100, help="membrane re-identification, steps")
+    if shpb:
+        g.add_argument("--velocities", help="CSV: time, input-end velocity, output-end velocity (SI); "
+                                           "default: a synthetic pulse")
+        g.add_argument("--pulse-rate", type=float, default=53.4, help="strain rate of the synthetic pulse")
+    ap.add_argument("--fragments", action="store_true", help="report the fragments at the end")
+    ap.add_argument("--out", required=True, help="result JSON")
+    ap.add_argument("--plots", help="directory for the plots")
+    return ap
+
+
+def _plot(result: dict, outdir: str, title: str) -> None:
+    import os
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    os.makedirs(outdir, exist_ok=True)
+    c = result["curve"]
+    ea, el = np.array(c["eps_axial"]) * 100, np.array(c["eps_lateral"]) * 100
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].plot(ea, np.array(c["sigma_top"]) / 1e6, lw=0.8, label="top end")
+    ax[0].plot(ea, np.array(c["sigma_bottom"]) / 1e6, lw=0.8, label="bottom end")
+    ax[0].plot(ea, np.array(c["sigma_axial"]) / 1e6, "k", lw=1.2, label="mean (σ1)")
+    ax[0].plot(el, np.array(c["sigma_axial"]) / 1e6, "g--", lw=1, label="vs lateral strain")
+    ax[0].set_xlabel("strain (%)"); ax[0].set_ylabel("axial stress (MPa)"); ax[0].legend(); ax[0].set_title(title)
+    ax[1].plot(ea, c["cracks_tensile"], label="tensile")
+    ax[1].plot(ea, c["cracks_shear"], label="shear")
+    ax[1].set_xlabel("axial strain (%)"); ax[1].set_ylabel("broken bonds"); ax[1].legend()
+    ax[1].set_title("crack history (Fig. 3-18)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(outdir, "curve_cracks.png"), dpi=120)
+    plt.close(fig)
+
+
+def main(kind: str, argv: Optional[list] = None) -> int:
+    """Entry point of yade_scripts/<kind>.py: run one scene, write the JSON (and plots)."""
+    import json
+    import os
+    import sys
+    from . import code_version
+    args = _parser(kind).parse_args(argv)
+    try:
+        micro = Micro(young_c=args.young_c, ks_kn=args.ks_kn, cohesion=args.cohesion, friction_deg=args.friction,
+                      tensile=args.tensile, density=args.density, interaction_range=args.interaction_range)
+        check_range("particles", args.particles, 50, 1e6)
+        check_range("damping", args.damping, 0, 1, hi_open=True)
+        lab = Lab(micro, args.radius, args.height, args.particles, seed=args.seed, damping=args.damping,
+                  dt_safety=args.dt_safety, grip=kind in ("tension", "shpb"))
+        log = lambda m: print(m, file=sys.stderr, flush=True)
+        if kind in ("triaxial", "ucs", "dynamic"):
+            if kind == "triaxial":
+                lab.confine(args.boundary, args.confinement, interval=args.interval)
+            res = lab.compress(args.strain_rate, mode=args.mode, increment=args.increment,
+                               max_strain=args.max_strain, post_peak_drop=args.post_peak_drop, progress=log)
+            if kind == "triaxial":
+                res["boundary"] = args.boundary
+                res["boundary_pressures"] = lab.boundary_pressures()
+        elif kind == "tension":
+            res = lab.pull(args.strain_rate)
+        elif kind == "shpb":
+            if args.velocities:
+                hist = np.loadtxt(args.velocities, delimiter=",", comments="#", ndmin=2)
+                if hist.shape[1] != 3 or np.any(np.diff(hist[:, 0]) <= 0):
+                    raise ValueError("--velocities: need 3 columns (time, v_input, v_output) with increasing time")
+            else:
+                hist = synthetic_pulse(args.pulse_rate, length=args.height)
+            res = lab.drive(hist[:, 0], hist[:, 1], hist[:, 2])
+            res["velocity_history"] = hist.tolist()
+        else:
+            raise ValueError(f"scene kind {kind!r} unknown")
+        if args.fragments:
+            res["fragments"] = [f.as_dict() for f in lab.spec.fragments()]
+        res.update(scene=kind, parameters=vars(args), seed=args.seed, code_version=code_version())
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    tmp = args.out + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(res, fh)
+    os.replace(tmp, args.out)
+    if args.plots:
+        _plot(res, args.plots, kind)
+    return 0

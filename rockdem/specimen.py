@@ -1,0 +1,279 @@
+"""A bonded-sphere specimen in YADE: bodies, engines and the cohesive-frictional bonds (§2.3).
+
+How the reference's contact law is realised on YADE 2023.02a's built-in C++ laws (no plugin can be built):
+
+- Bonds are JCFpmPhys interactions run by Law2_ScGeom_JCFpmPhys_JointedCohesiveFrictionalPM. They are created in
+  one bonding step for every pair closer than interaction_range·(R_A+R_B) (Ig2 interactionDetectionFactor and
+  Bo1 aabbEnlargeFactor set for that step only). The law stores the penetration at creation as initD, so the
+  force is F_n = K_n(D_eq − d) with D_eq the centre distance at bonding (Eq. 2-3): no initial stress, also
+  for gap bonds. Per bond, from Python, once: K_n = π E_c D_eq / 4 (Eq. 3-6), K_s = (K_s/K_n)·K_n,
+  FnMax = T·A_c and FsMax = c·A_c with A_c = π((R_A+R_B)/2)² (Eq. 2-14), tanFrictionAngle = tan φ;
+  with Weibull disorder (Eq. 6-8) T, c, φ are drawn per bond.
+- Tension cut-off: the law breaks a bond when its tensile force exceeds FnMax = T·A_c and erases it.
+- Shear: incremental shear force rotated with the contact plane, Coulomb limit FsMax + F_n tan φ =
+  c·A_c + F_n tan φ (Eq. 2-15; in tension F_n < 0 lowers it, so the tensile strength is min(T, c/tan φ)).
+- After failure: a failed bond in tension is erased; a bond that fails in shear while compressed keeps the
+  peak friction in JCFpm, so BondWatcher (run every step, it only reads the law's crack counter) erases it
+  the step after it failed. Any pair that touches again (d < R_A+R_B) becomes a new frictional contact:
+  FrictPhys with Law2_ScGeom_FrictPhys_CundallStrack, friction angle φ_r = residual_ratio·φ (the material's
+  frictionAngle), K_n = 2E'R_AR_B/(R_A+R_B) with E' = πE_c/2 (equal to π E_c D_eq/4 for equal radii and
+  D_eq = R_A+R_B), K_s = (K_s/K_n)·K_n. YADE tracks its elastic energy and friction dissipation in C++.
+- No post-peak softening branch: YADE's laws have none; the reference (Fig. 2-7) used one. Breakage is brittle.
+- Pre-existing fractures (§4.3.4): bonds crossing a fracture disc are non-cohesive from the start with
+  φ = 20° (default); an aperture shortens their D_eq (initD shifted) and needs neverErase so that the open
+  contact survives until it closes; then broken bonds stay JCFpm contacts and BondWatcher sets φ_r on them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .fragments import Fragment, find_fragments
+from .params import Micro
+
+BOND_RANGE_MIN, BOND_RANGE_MAX = 1.0, 1.5
+
+
+@dataclass
+class FractureDisc:
+    """Planar circular fracture (§4.3.4): centre, unit normal, radius (m), aperture (fraction of D_eq)."""
+    centre: Sequence[float]
+    normal: Sequence[float]
+    radius: float
+    aperture: float = 0.0
+    friction_deg: float = 20.0
+
+
+def weibull_factors(rng: np.random.Generator, k: Optional[float], n: int) -> np.ndarray:
+    """Multipliers with mean 1 drawn from a Weibull law of shape k (Eq. 6-8; the scale makes c0 the mean)."""
+    if k is None:
+        return np.ones(n)
+    return rng.weibull(k, n) / math.gamma(1.0 + 1.0 / k)
+
+
+def bonds_crossing(pos: np.ndarray, pairs: np.ndarray, disc: FractureDisc) -> np.ndarray:
+    """Mask of the bonds (pairs of particle indices) whose centre segment crosses the fracture disc."""
+    nrm = np.asarray(disc.normal, float)
+    nrm = nrm / np.linalg.norm(nrm)
+    c = np.asarray(disc.centre, float)
+    sa = (pos[pairs[:, 0]] - c) @ nrm
+    sb = (pos[pairs[:, 1]] - c) @ nrm
+    cross = sa * sb < 0
+    t = np.where(cross, sa / np.where(cross, sa - sb, 1.0), 0.0)
+    hit = pos[pairs[:, 0]] + t[:, None] * (pos[pairs[:, 1]] - pos[pairs[:, 0]])
+    return cross & (np.linalg.norm(hit - c, axis=1) <= disc.radius)
+
+
+@dataclass
+class Specimen:
+    micro: Micro
+    ids: np.ndarray
+    law: object
+    newton: object
+    n_bonds_initial: int
+    neverErase: bool
+    watcher: object = None
+    crack_history: list = field(default_factory=list)   # (time, tensile, shear) at every change
+    _seen_shear: int = 0
+    _seen_tens: int = 0
+    _bond_keys: list = field(default_factory=list)
+    _tan_residual: float = 0.0
+    _fracture_keys: set = field(default_factory=set)
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def build(cls, spheres: np.ndarray, micro: Micro, seed: int = 0, damping: float = 0.0,
+              fractures: Sequence[FractureDisc] = (), velocity: Sequence[float] = (0, 0, 0)) -> "Specimen":
+        """Reset YADE's scene, add the particles, bond them and set up the engines.
+
+        Every particle starts with `velocity`. Walls, boxes and facets added later interact with the
+        particles through FrictPhys and Law2_ScGeom_FrictPhys_CundallStrack.
+        """
+        import yade
+        from yade import O, utils
+
+        if not 0.0 <= damping < 1.0:
+            raise ValueError(f"damping = {damping!r} is outside the allowed range [0, 1)")
+        O.reset()
+        phi_r = math.radians(micro.friction_deg * micro.residual_ratio)
+        mat = O.materials.append(yade.JCFpmMat(
+            young=math.pi * micro.young_c / 2.0, poisson=micro.ks_kn, density=micro.density,
+            frictionAngle=phi_r, residualFrictionAngle=math.degrees(phi_r),
+            tensileStrength=1e30, cohesion=1e30, label="rock"))
+        ids = np.array(O.bodies.append([utils.sphere(tuple(s[:3]), float(s[3]), material=mat)
+                                        for s in spheres]))
+        for i in ids:
+            O.bodies[int(i)].state.vel = tuple(velocity)
+
+        rng_range = micro.interaction_range
+        bo = yade.Bo1_Sphere_Aabb(aabbEnlargeFactor=rng_range)
+        ig = yade.Ig2_Sphere_Sphere_ScGeom(interactionDetectionFactor=rng_range)
+        never_erase = any(f.aperture > 0 for f in fractures)
+        law = yade.Law2_ScGeom_JCFpmPhys_JointedCohesiveFrictionalPM(neverErase=never_erase, label="bondLaw")
+        newton = yade.NewtonIntegrator(damping=damping, label="newton")
+        O.engines = [
+            yade.ForceResetter(),
+            yade.InsertionSortCollider([bo, yade.Bo1_Facet_Aabb(), yade.Bo1_Box_Aabb(), yade.Bo1_Wall_Aabb()],
+                                       label="collider"),
+            yade.InteractionLoop(
+                [ig, yade.Ig2_Facet_Sphere_ScGeom(), yade.Ig2_Box_Sphere_ScGeom(), yade.Ig2_Wall_Sphere_ScGeom()],
+                [yade.Ip2_JCFpmMat_JCFpmMat_JCFpmPhys()],
+                [law, yade.Law2_ScGeom_FrictPhys_CundallStrack()], label="interactionLoop"),
+            newton,
+        ]
+        O.dt = 1e-12
+        newton.dead = True                      # the bonding step creates interactions, moves nothing
+        O.step()
+        newton.dead = False
+        bo.aabbEnlargeFactor = 1.0
+        ig.interactionDetectionFactor = 1.0
+        O.engines[2].physDispatcher.functors = [yade.Ip2_FrictMat_FrictMat_FrictPhys()]
+
+        spec = cls(micro, ids, law, newton, 0, never_erase, _tan_residual=math.tan(phi_r))
+        spec._set_bond_parameters(np.random.default_rng(seed), fractures)
+        spec.watcher = yade.PyRunner(iterPeriod=1, command="", label="bondWatcher")
+        O.engines = O.engines[:3] + [spec.watcher] + O.engines[3:]
+        spec.watcher.command = "import rockdem.specimen as _s; _s.ACTIVE.watch()"
+        global ACTIVE
+        ACTIVE = spec
+        return spec
+
+    def _set_bond_parameters(self, rng: np.random.Generator, fractures: Sequence[FractureDisc]) -> None:
+        from yade import O
+        m = self.micro
+        inters = [i for i in O.interactions if i.isReal]
+        n = len(inters)
+        pairs = np.array([(i.id1, i.id2) for i in inters], int).reshape(-1, 2)
+        pos = np.array([O.bodies[int(b)].state.pos for b in range(len(O.bodies))])
+        rad = np.array([O.bodies[int(b)].shape.radius for b in range(len(O.bodies))])
+        d_eq = np.linalg.norm(pos[pairs[:, 1]] - pos[pairs[:, 0]], axis=1)
+        area = math.pi * (0.5 * (rad[pairs[:, 0]] + rad[pairs[:, 1]])) ** 2          # A_c, Eq. 2-14
+        kn = math.pi * m.young_c * d_eq / 4.0                                         # Eq. 3-6
+        # Eq. 6-8: independent draws for T, c, φ (order fixed for reproducibility)
+        tens = m.tensile * weibull_factors(rng, m.weibull_k, n)
+        coh = m.cohesion * weibull_factors(rng, m.weibull_k, n)
+        phi = np.minimum(m.friction_deg * weibull_factors(rng, m.weibull_k, n), 89.0)
+        frac = np.zeros(n, bool)
+        aperture = np.zeros(n)
+        frac_phi = np.zeros(n)
+        for disc in fractures:
+            hit = bonds_crossing(pos, pairs, disc) & ~frac
+            frac |= hit
+            aperture[hit] = disc.aperture
+            frac_phi[hit] = disc.friction_deg
+        for k, I in enumerate(inters):
+            p = I.phys
+            p.kn = float(kn[k])
+            p.ks = float(m.ks_kn * kn[k])
+            if frac[k]:
+                p.isCohesive = False
+                p.FnMax = 0.0
+                p.FsMax = 0.0
+                p.tanFrictionAngle = math.tan(math.radians(frac_phi[k]))
+                p.initD = p.initD + float(aperture[k] * d_eq[k])      # shorter D_eq: an open fracture
+            else:
+                p.FnMax = float(tens[k] * area[k])
+                p.FsMax = float(coh[k] * area[k])
+                p.tanFrictionAngle = math.tan(math.radians(phi[k]))
+        self.n_bonds_initial = int(n - frac.sum())
+        self._bond_keys = [tuple(map(int, pr)) for pr in pairs[~frac]]
+        self._fracture_keys = {tuple(map(int, pr)) for pr in pairs[frac]}
+
+    # ---------------------------------------------------------------- run time
+    def watch(self) -> None:
+        """Every step: on a new crack, apply the residual-friction clause to the bonds that failed."""
+        law = self.law
+        if law.nbShearCracks == self._seen_shear and law.nbTensCracks == self._seen_tens:
+            return
+        from yade import O
+        if law.nbShearCracks != self._seen_shear or self.neverErase:
+            self._convert_failed_bonds()
+        self._seen_shear, self._seen_tens = law.nbShearCracks, law.nbTensCracks
+        self.crack_history.append((O.time, int(law.nbTensCracks), int(law.nbShearCracks)))
+
+    def _convert_failed_bonds(self) -> None:
+        from yade import O
+        keep = []
+        for key in self._bond_keys:
+            I = O.interactions[key[0], key[1]] if O.interactions.has(*key) else None
+            if I is None or not I.isReal:
+                continue
+            if I.phys.isCohesive:
+                keep.append(key)
+            elif self.neverErase:
+                I.phys.tanFrictionAngle = self._tan_residual
+            else:
+                # new contact at the next collision detection: FrictPhys with φ_r, energy tracked in C++
+                O.interactions.erase(*key)
+        self._bond_keys = keep
+
+    def cracks(self) -> dict:
+        return {"tensile": int(self.law.nbTensCracks), "shear": int(self.law.nbShearCracks)}
+
+    def intact_bonds(self) -> np.ndarray:
+        """(M, 2) body ids of the bonds still intact."""
+        from yade import O
+        out = [(I.id1, I.id2) for I in O.interactions
+               if I.isReal and type(I.phys).__name__ == "JCFpmPhys" and I.phys.isCohesive]
+        return np.array(out, int).reshape(-1, 2)
+
+    def particle_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Positions (N, 3), velocities (N, 3), masses, radii of the particles."""
+        from yade import O
+        bodies = [O.bodies[int(i)] for i in self.ids]
+        pos = np.array([tuple(b.state.pos) for b in bodies])
+        vel = np.array([tuple(b.state.vel) for b in bodies])
+        mass = np.array([b.state.mass for b in bodies])
+        rad = np.array([b.shape.radius for b in bodies])
+        return pos, vel, mass, rad
+
+    def fragments(self) -> list[Fragment]:
+        _, vel, mass, rad = self.particle_arrays()
+        return find_fragments(self.ids, mass, vel, rad, self.intact_bonds())
+
+    def bond_strain_energy(self) -> float:
+        """E_S of the bonds (Eq. 4-5): Σ ½(|F_n|²/K_n + |F_s|²/K_s) over JCFpm contacts."""
+        from yade import O
+        e = 0.0
+        for I in O.interactions:
+            p = I.phys
+            if p is not None and type(p).__name__ == "JCFpmPhys" and I.isReal:
+                e += 0.5 * (p.normalForce.squaredNorm() / p.kn + p.shearForce.squaredNorm() / p.ks)
+        return e
+
+    def cracking_energy(self) -> float:
+        """E_C: the elastic energy of each bond when it failed (Eq. 4-8 plus its shear spring's part)."""
+        return float(self.law.totalTensCracksE + self.law.totalShearCracksE)
+
+    def bond_stiffness_per_particle(self) -> np.ndarray:
+        """Σ (K_n + K_s) over the interactions of every particle (for the critical time step)."""
+        from yade import O
+        k = np.zeros(int(self.ids.max()) + 1)
+        for I in O.interactions:
+            if I.isReal and hasattr(I.phys, "kn"):
+                s = I.phys.kn + I.phys.ks
+                k[I.id1] += s
+                k[I.id2] += s
+        return k[self.ids]
+
+    def critical_time_step(self, extra_stiffness: Optional[np.ndarray] = None) -> float:
+        """Leapfrog limit √2·min √(m_i/K_i) with K_i the spring stiffness on particle i (Gershgorin bound)."""
+        _, _, mass, _ = self.particle_arrays()
+        k = self.bond_stiffness_per_particle()
+        if extra_stiffness is not None:
+            k = k + extra_stiffness
+        k = np.where(k > 0, k, np.inf)
+        return float(math.sqrt(2.0) * np.min(np.sqrt(mass / k)))
+
+    def add_engine(self, engine) -> None:
+        """Insert an engine right before NewtonIntegrator."""
+        from yade import O
+        eng = list(O.engines)
+        eng.insert(len(eng) - 1, engine)
+        O.engines = eng
+
+
+ACTIVE: Optional[Specimen] = None

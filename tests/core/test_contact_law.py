@@ -1,0 +1,100 @@
+"""Acceptance 1–2 of the DEM core: the bond law of §2.3 on two spheres against closed-form values."""
+import math
+
+import numpy as np
+import pytest
+
+from rockdem.params import Micro
+from tests.core.two_spheres import R, build, contact, drive
+
+MICRO = Micro(young_c=10e9, ks_kn=0.5, cohesion=10e6, friction_deg=30.0, tensile=5e6)
+A_C = math.pi * R ** 2                      # π((R_A+R_B)/2)² for equal radii
+D_EQ = 2 * R
+K_N = math.pi * MICRO.young_c * D_EQ / 4    # Eq. 3-6
+
+
+def test_normal_force_is_kn_times_gap_change():
+    build(micro=MICRO)
+    from yade import O
+    for v in (2e-3, -5e-3, 4e-3):           # tension, compression, back: several gaps
+        drive((0, 0, v), 50)
+        c = contact()
+        d = 2 * R - c.geom.penetrationDepth          # the centre distance the law last saw
+        fn = c.phys.normalForce[2]
+        # the force on body 2 is along +z in compression: F_n = K_n (D_eq − d)
+        assert fn == pytest.approx(K_N * (D_EQ - d), rel=1e-6)
+
+
+def test_tensile_break_at_T_times_Ac():
+    spec = build(micro=MICRO)
+    limit = MICRO.tensile * A_C
+    du = limit / K_N
+    steps = 2000
+    peak = 0.0
+    for _ in range(steps):
+        drive((0, 0, 1.2 * du / (steps * 1e-7)), 1)
+        c = contact()
+        if c is None:
+            break
+        peak = max(peak, -c.phys.normalForce[2])
+    assert contact() is None and spec.cracks()["tensile"] == 1
+    assert peak == pytest.approx(limit, rel=1e-3)
+
+
+def test_gap_bond_has_zero_initial_force_and_range_limit():
+    build(gap=0.15 * D_EQ, micro=MICRO)      # range 1.2: bonded
+    from yade import O
+    O.dt = 1e-7
+    drive((0, 0, 0), 3)
+    c = contact()
+    assert c is not None and c.phys.isCohesive
+    assert abs(c.phys.normalForce.norm()) < 1e-9 * MICRO.tensile * A_C
+    build(gap=0.25 * D_EQ, micro=MICRO)      # beyond 1.2·(R_A+R_B): no bond
+    O.dt = 1e-7
+    drive((0, 0, 0), 3)
+    assert contact() is None
+
+
+def _compress_then_shear(spec, fn_target):
+    from yade import O
+    dn = fn_target / K_N
+    drive((0, 0, -dn / (100 * 1e-7)), 100)
+    drive((0, 0, 0), 1)
+    ks = MICRO.ks_kn * K_N
+    fs_peak = MICRO.cohesion * A_C + fn_target * math.tan(math.radians(MICRO.friction_deg))
+    du = 3 * fs_peak / ks
+    history = []
+    for _ in range(3000):
+        drive((du / (3000 * 1e-7), 0, 0), 1)
+        c = contact()
+        if c is not None:
+            history.append((abs(c.phys.shearForce[0]), abs(c.phys.normalForce[2])))
+    return np.array(history), fs_peak
+
+
+def test_shear_peak_then_residual_friction():
+    spec = build(micro=MICRO)
+    fn = 0.5 * MICRO.tensile * A_C
+    hist, fs_peak = _compress_then_shear(spec, fn)
+    assert spec.cracks()["shear"] == 1
+    assert hist[:, 0].max() == pytest.approx(fs_peak, rel=0.02)
+    fs, fnow = hist[-1]
+    tan_r = math.tan(math.radians(MICRO.friction_deg * MICRO.residual_ratio))
+    assert fs == pytest.approx(fnow * tan_r, rel=0.02)
+
+
+def test_residual_friction_after_tensile_failure():
+    spec = build(micro=MICRO)
+    from yade import O
+    du = MICRO.tensile * A_C / K_N
+    drive((0, 0, 2 * du / (200 * 1e-7)), 200)           # break in tension
+    assert spec.cracks()["tensile"] == 1 and contact() is None
+    drive((0, 0, -4 * du / (200 * 1e-7)), 200)          # close again: a new frictional contact
+    drive((0, 0, 0), 1)
+    c = contact()
+    assert c is not None and type(c.phys).__name__ == "FrictPhys"
+    fn = abs(c.phys.normalForce[2])
+    drive((3e-5 / (2000 * 1e-7), 0, 0), 2000)
+    c = contact()
+    tan_r = math.tan(math.radians(MICRO.friction_deg * MICRO.residual_ratio))
+    assert abs(c.phys.shearForce[0]) == pytest.approx(abs(c.phys.normalForce[2]) * tan_r, rel=0.02)
