@@ -32,7 +32,7 @@ def cmd_run(a) -> int:
     spec = load_spec(a.spec)
     command = ImpactCommand.from_text(a.impact_cmd, a.timeout)
     ex = DaskExecutor(a.jobs, a.scheduler) if a.executor == "dask" else LocalExecutor(a.jobs)
-    s = run_sweep(spec, a.out, ex, command, a.checkpoint, progress=not a.quiet)
+    s = run_sweep(spec, a.out, ex, command, a.checkpoint, progress=not a.quiet, retry_failed=a.retry_failed)
     print(f"{a.out}: {_summary(s)}")
     return 0
 
@@ -94,6 +94,13 @@ def cmd_info(a) -> int:
     return 0
 
 
+def cmd_plot(a) -> int:
+    from .plots import plot_store
+    for f in plot_store(a.store, a.out):
+        print(f)
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m database", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -108,6 +115,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--impact-cmd", help=cmd_help)
     r.add_argument("--timeout", type=float, help="seconds per impact before it is killed and recorded failed")
     r.add_argument("--checkpoint", type=float, default=60.0, help="seconds between store rewrites")
+    r.add_argument("--retry-failed", action="store_true", help="run the stored failed points again")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 
@@ -127,6 +135,11 @@ def parser() -> argparse.ArgumentParser:
     i = sub.add_parser("info", help="summary of a store (.h5) or a spec (.toml/.json)")
     i.add_argument("path")
     i.set_defaults(func=cmd_info)
+
+    pl = sub.add_parser("plot", help="overview plots of a store")
+    pl.add_argument("store")
+    pl.add_argument("--out", required=True, help="directory for the PNG files")
+    pl.set_defaults(func=cmd_plot)
     return ap
 
 

@@ -56,8 +56,9 @@ class _Lock:
 
 
 def run_sweep(spec: SweepSpec, out: str | Path, executor: Executor, command: ImpactCommand,
-              checkpoint_s: float = 60.0, progress: bool = True) -> SweepSummary:
-    """Run what is missing from `out`; rewrite the store at most every checkpoint_s seconds and at the end."""
+              checkpoint_s: float = 60.0, progress: bool = True, retry_failed: bool = False) -> SweepSummary:
+    """Run what is missing from `out` (and its failed points if retry_failed); rewrite the store at most every
+    checkpoint_s seconds and at the end."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with _Lock(out):
@@ -70,9 +71,10 @@ def run_sweep(spec: SweepSpec, out: str | Path, executor: Executor, command: Imp
         if unmerged:
             write_store(out, spec, records)
             spool.remove(unmerged)
-        pending = [p for p in spec.points() if p.index not in records]
+        redo = {i for i, r in records.items() if r["status"] != "ok"} if retry_failed else set()
+        pending = [p for p in spec.points() if p.index not in records or p.index in redo]
         n_run = 0
-        bar = tqdm(total=spec.n_points, initial=len(records), unit="impact", disable=not progress,
+        bar = tqdm(total=spec.n_points, initial=len(records) - len(redo), unit="impact", disable=not progress,
                    dynamic_ncols=True, smoothing=0.05, desc=spec.name)
         last = time.monotonic()
         try:

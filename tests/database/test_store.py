@@ -110,3 +110,9 @@ def test_foreign_and_other_spec_files_are_refused(built, tmp_path, small_spec):
         del f["points/seed"]
         f["points/seed"] = np.zeros(3, dtype=np.int64)
     _refused(spec, copy, "dataset points/seed missing or not of length 16")
+
+
+def test_overview_plot(built, tmp_path):
+    from database.plots import plot_store
+    [png] = plot_store(built[1], tmp_path)
+    assert png.stat().st_size > 10_000

@@ -124,3 +124,23 @@ def test_yade_batch_table_and_collect(reference, tmp_path):
     assert run_sweep(spec, db, CollectExecutor(results), CMD, progress=False).n_run == 6
     assert run_sweep(spec, db, LocalExecutor(2), CMD, progress=False).n_run == 10
     assert datasets(db) == datasets(ref)
+
+
+def test_retry_failed_and_interrupt(small_spec, tmp_path):
+    spec = load_spec(small_spec())
+    db = tmp_path / "r.h5"
+    cmd = ImpactCommand.from_text(FAKE_CMD, timeout_s=1e-3)           # every impact times out
+    assert run_sweep(spec, db, LocalExecutor(2), cmd, progress=False).n_failed == 16
+    s = run_sweep(spec, db, LocalExecutor(2), CMD, progress=False, retry_failed=True)
+    assert (s.n_run, s.n_ok) == (16, 16)
+    # SIGINT / SIGTERM: finished impacts are stored, running ones killed, exit 130
+    db2 = tmp_path / "i.h5"
+    env = os.environ | {"FAKE_IMPACT_SLEEP": "0.3"}
+    argv = [sys.executable, "-m", "database", "run", str(tmp_path / "spec.json"), "--out", str(db2), "-j", "2",
+            "--quiet", "--impact-cmd", FAKE_CMD]
+    proc = subprocess.Popen(argv, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGTERM)
+    err = proc.communicate(timeout=20)[1]
+    assert proc.returncode == 130 and "run the same command again to resume" in err
+    assert 0 < check_store(db2, spec).n_stored < 16
