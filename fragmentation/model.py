@@ -127,7 +127,7 @@ class FragmentationModel:
             return LocalPrediction(np.zeros(0, bool), np.zeros(0, np.int64), np.zeros((0, N_LARGEST)),
                                    np.zeros((0, N_LARGEST, 3)), clamped)
         raw = self.estimator.predict_raw(Xc)
-        n, f, v = make_consistent(*raw)
+        n, f, v = make_consistent(*raw, min_fraction=self.metadata["min_fraction"])
         return LocalPrediction(fragmented=raw[0].astype(bool), n_fragments=n, fractions=f, v_local=v,
                                clamped=clamped)
 
@@ -186,6 +186,7 @@ def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = 
                      "block_radius": ds.block_radius},
         "input_ranges": {k: [float(ds.X[:, j].min()), float(ds.X[:, j].max())] for j, k in enumerate(INPUTS)},
         "fragmented_threshold": threshold,
+        "min_fraction": float(ds.fractions[ds.fractions > 0].min()),
         "options": stored_options(options),
         "selection": getattr(estimator, "selection", None),
     }
@@ -193,7 +194,7 @@ def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = 
 
 
 def _check_metadata(md: dict, path: Path, check_versions: bool) -> None:
-    for key in ("method", "packages", "database", "input_ranges", "fragmented_threshold"):
+    for key in ("method", "packages", "database", "input_ranges", "fragmented_threshold", "min_fraction"):
         if key not in md:
             raise ValueError(f"model file {path}: metadata lacks '{key}'")
     if md["method"] not in _ESTIMATORS:

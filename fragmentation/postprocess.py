@@ -15,18 +15,19 @@ from .schema import N_LARGEST
 
 
 def make_consistent(fragmented: np.ndarray, n_fragments: np.ndarray, fractions: np.ndarray,
-                    v_local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    v_local: np.ndarray, min_fraction: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raw method output → (count, mass fractions, local velocities) that obey the physics.
 
     Intact rows: count ≥ 1 kept as predicted (the DEM's chips), one fragment of fraction 1 at zero velocity
-    (the block itself; its rebound is the caller's). Fragmented rows: count ≥ 2; fractions clipped at 0 and
+    (the block itself; its rebound is the caller's). Fragmented rows: count ≥ 2; fractions at least
+    `min_fraction` (the smallest fragment of the database, one particle: a listed fragment has mass) and
     sorted largest first (velocities follow their fragment); zero beyond min(count, 10); the fractions sum to
     1 when all fragments are listed (count ≤ 10: no mass can be elsewhere), to at most 1 otherwise.
     """
     fragmented = np.asarray(fragmented, dtype=bool)
     n = np.maximum(np.rint(np.nan_to_num(np.asarray(n_fragments, dtype=float), nan=1.0)), 1.0).astype(np.int64)
     n = np.where(fragmented, np.maximum(n, 2), n)
-    f = np.clip(np.nan_to_num(np.asarray(fractions, dtype=float)), 0.0, None)
+    f = np.clip(np.nan_to_num(np.asarray(fractions, dtype=float)), min_fraction, None)
     v = np.nan_to_num(np.asarray(v_local, dtype=float))
     order = np.argsort(-f, axis=1, kind="stable")
     f = np.take_along_axis(f, order, axis=1)
@@ -36,10 +37,6 @@ def make_consistent(fragmented: np.ndarray, n_fragments: np.ndarray, fractions: 
     v = np.where(listed[:, :, None], v, 0.0)
     total = f.sum(axis=1)
     all_listed = n <= N_LARGEST
-    # Nothing predicted for a fully listed row: share the mass equally (the only unbiased choice).
-    empty = all_listed & (total <= 0.0)
-    f = np.where(empty[:, None] & listed, 1.0 / np.maximum(n, 1)[:, None], f)
-    total = f.sum(axis=1)
     scale = np.where(all_listed | (total > 1.0), 1.0 / np.where(total > 0, total, 1.0), 1.0)
     f = f * scale[:, None]
     intact_f = np.zeros_like(f)
