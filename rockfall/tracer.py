@@ -142,6 +142,10 @@ class Tracer:
     def _vary(self, mean: np.ndarray, sd: float) -> np.ndarray:
         return mean * (1.0 + sd * self.rng.standard_normal(mean.shape)) if sd > 0 else mean.copy()
 
+    def _record(self, *args) -> None:
+        if self.rec is not None:
+            self.rec.add(*args)
+
     def _stop(self, ids: np.ndarray, reason: int) -> None:
         self.B.state[ids] = STOPPED
         self.B.reason[ids] = reason
@@ -200,7 +204,7 @@ class Tracer:
             t_abs = tau[j] + ts[j]
             pos, vel = self._ballistic(p0[j], v0[j], t_abs)
             hgt = C[j] + Bq[j] * ts[j] + A[j] * ts[j] ** 2
-            self.rec and self.rec.add(ids[j], B.tf0[ids[j]] + t_abs, pos, vel, hgt, FLYING, E_FLIGHT)
+            self._record(ids[j], B.tf0[ids[j]] + t_abs, pos, vel, hgt, FLYING, E_FLIGHT)
         # impacts: exact point on the patch surface, normal from the same patch
         j = np.nonzero(hit)[0]
         t_imp = tau[j] + r[j]
@@ -232,7 +236,7 @@ class Tracer:
                 self._stop(e, reason)
                 hgt = pos_e[:, 2] - ter.height(np.clip(pos_e[:, 0], ter.grid.x0, ter.xmax),
                                                np.clip(pos_e[:, 1], ter.grid.y0, ter.ymax))
-                self.rec and self.rec.add(e, B.t[e], pos_e, vel_e, hgt, STOPPED, E_STOP)
+                self._record(e, B.t[e], pos_e, vel_e, hgt, STOPPED, E_STOP)
         return ids[j], pos, vel, nrm
 
     def _ballistic(self, p0: np.ndarray, v0: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -260,7 +264,7 @@ class Tracer:
         if stop.any():
             e = ids[stop]
             self._stop(e, R_VELOCITY)
-            self.rec and self.rec.add(e, B.t[e], p[stop], v[stop], 0.0, STOPPED, E_STOP)
+            self._record(e, B.t[e], p[stop], v[stop], 0.0, STOPPED, E_STOP)
         stall = slow & ~hold                      # too slow, but the slope cannot hold it: restart from rest
         v[stall] = 0.0
         speed[stall] = 0.0
@@ -269,7 +273,7 @@ class Tracer:
         if pit.any():
             e = ids[pit]
             self._stop(e, R_PIT)
-            self.rec and self.rec.add(e, B.t[e], p[pit], v[pit], 0.0, STOPPED, E_STOP)
+            self._record(e, B.t[e], p[pit], v[pit], 0.0, STOPPED, E_STOP)
         go = ~(stop | pit)
         ids, p, v, n, mu, cosb, speed = ids[go], p[go], v[go], n[go], mu[go], cosb[go], speed[go]
         g_t = g * cosb[:, None] * n
@@ -297,7 +301,7 @@ class Tracer:
             e = ids[out]
             B.t[e] = t1[out]
             self._stop(e, R_LEFT)
-            self.rec and self.rec.add(e, t1[out], p[out], v1[out], 0.0, STOPPED, E_STOP)
+            self._record(e, t1[out], p[out], v1[out], 0.0, STOPPED, E_STOP)
         keep = ~out
         ids, p1, v1, dt, t1 = ids[keep], p1[keep], v1[keep], dt[keep], t1[keep]
         z1, n1 = ter.height_normal(p1[:, 0], p1[:, 1])
@@ -316,7 +320,7 @@ class Tracer:
         B.t[ids] = t1
         B.pos[ids], B.vel[ids] = p1, v1
         late = t1 > mo.max_time
-        self.rec and self.rec.add(ids, t1, p1, v1, 0.0, np.where(late, STOPPED, ROLLING).astype(np.int8),
+        self._record(ids, t1, p1, v1, 0.0, np.where(late, STOPPED, ROLLING).astype(np.int8),
                                   np.where(late, E_STOP, E_ROLL).astype(np.int8))
         if late.any():
             self._stop(ids[late], R_MAXTIME)
@@ -332,7 +336,7 @@ class Tracer:
         self.n_impacts += len(ids)
         B.n_impacts[ids] += 1
         B.pos[ids], B.vel[ids] = p, v
-        self.rec and self.rec.add(ids, B.t[ids], p, v, 0.0, FLYING, E_IMPACT)
+        self._record(ids, B.t[ids], p, v, 0.0, FLYING, E_IMPACT)
         iy, ix = self._cell(p)
         cor_n = np.clip(self._vary(self.sc.cor_n[iy, ix], st.restitution_sd), 0.0, 1.0)
         cor_t = np.clip(self._vary(self.sc.cor_t[iy, ix], st.restitution_sd), 0.0, 1.0)
@@ -388,28 +392,19 @@ class Tracer:
         vk = np.asarray(pred.velocity)[broken][k_par, k_frag]
         pk = p[broken][k_par]
         B.omega[kids] = B.omega[par]
-        self.rec and self.rec.add(kids, B.t[kids], pk, vk, 0.0, FLYING, E_START)
+        self._record(kids, B.t[kids], pk, vk, 0.0, FLYING, E_START)
         self._start_flight(kids, pk, vk)
         return broken
 
     # ------------------------------------------------------------------ driver
-    def trace(self, starts: np.ndarray, rng: np.random.Generator, record: bool = True,
-              max_iterations: int = 10_000_000) -> BatchResult:
-        """Release one block from each start point (x, y) and follow it and its fragments to rest."""
-        self.rng = rng
-        self.rec = Recorder() if record else None
-        self.n_impacts = self.n_fragmenting = 0
-        n0 = len(starts)
-        B = self.B = Blocks(2 * n0)
-        ids = B.add(n0)
+    def trace(self, starts: np.ndarray, rng: np.random.Generator, record: bool = True) -> BatchResult:
+        """Release one block from each start point (x, y): on the ground, horizontally along the steepest
+        descent at the start velocity; follow it and its fragments to rest."""
         bc, st, ter = self.cfg.block, self.cfg.stochastic, self.ter
-        B.root[ids] = ids
+        n0 = len(starts)
         r = rng.normal(bc.radius_mean, bc.radius_sd, n0) if bc.radius_sd > 0 else np.full(n0, bc.radius_mean)
-        B.radius[ids] = np.clip(r, bc.radius_min, bc.radius_max)
-        B.mass[ids] = bc.density * 4.0 / 3.0 * np.pi * B.radius[ids] ** 3
-        B.omega[ids] = bc.start_spin
+        radius = np.clip(r, bc.radius_min, bc.radius_max)
         x, y = starts[:, 0].astype(float), starts[:, 1].astype(float)
-        B.sx0[ids], B.sy0[ids] = x, y
         iy, ix = self.sc.grid.cell_index(x, y)
         gx, gy = self.node_grad[0][iy, ix], self.node_grad[1][iy, ix]
         ang = np.arctan2(-gy, -gx)                       # steepest descent
@@ -417,11 +412,33 @@ class Tracer:
         ang = np.where(flat, rng.uniform(-np.pi, np.pi, n0), ang)
         if st.start_direction_sd_deg > 0:
             ang = ang + np.radians(st.start_direction_sd_deg) * rng.standard_normal(n0)
+        self.rng = rng
         speed = self._vary(np.full(n0, bc.start_velocity), st.start_velocity_sd)
         v = np.stack([speed * np.cos(ang), speed * np.sin(ang), np.zeros(n0)], axis=1)
         p = np.stack([x, y, ter.height(x, y)], axis=1)
-        self.rec and self.rec.add(ids, B.t[ids], p, v, 0.0, FLYING, E_START)
-        self._start_flight(ids, p, v)
+        return self.trace_states(p, v, radius, rng, record=record)
+
+    def trace_states(self, p: np.ndarray, v: np.ndarray, radius: np.ndarray, rng: np.random.Generator,
+                     rolling: bool = False, record: bool = True, max_iterations: int = 10_000_000) -> BatchResult:
+        """Follow blocks from given positions (n, 3) and velocities (n, 3) m/s, flying (on or above the
+        ground) or, with rolling=True, rolling on it."""
+        self.rng = rng
+        self.rec = Recorder() if record else None
+        self.n_impacts = self.n_fragmenting = 0
+        n0 = len(p)
+        B = self.B = Blocks(2 * n0)
+        ids = B.add(n0)
+        B.root[ids] = ids
+        B.radius[ids] = radius
+        B.mass[ids] = self.cfg.block.density * 4.0 / 3.0 * np.pi * radius ** 3
+        B.omega[ids] = self.cfg.block.start_spin
+        B.sx0[ids], B.sy0[ids] = p[:, 0], p[:, 1]
+        self._record(ids, B.t[ids], p, v, p[:, 2] - self.ter.height(p[:, 0], p[:, 1]),
+                                  ROLLING if rolling else FLYING, E_START)
+        if rolling:
+            B.state[ids], B.pos[ids], B.vel[ids] = ROLLING, p, v
+        else:
+            self._start_flight(ids, p, v)
         it = 0
         while True:
             act = np.nonzero(B.state[: B.n] != STOPPED)[0]

@@ -1,0 +1,42 @@
+"""The main job on the default scene: quarry rockfall without and with fragmentation, and the comparison."""
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+from .compare import compare_runs
+from .config import load_config
+from .errors import RockfallInputError
+from .run import run
+from .scenes.quarry import PARAMS, make_scene
+
+
+def demo(out_dir: Path, model: Path | None = None, blocks_per_cell: int | None = None) -> dict:
+    params = tomllib.loads(PARAMS.read_text())
+    if blocks_per_cell is not None:
+        params["sources"]["blocks_per_cell"] = blocks_per_cell
+    scene_dir = out_dir / "scene"
+    paths = make_scene(scene_dir, params)
+    cfg_off = load_config(paths["quarry_intact"])
+    cfg_on = load_config(paths["quarry_fragmentation"])
+    if model is not None:
+        if not model.is_file():
+            raise RockfallInputError(f"--model: fragmentation model file '{model}' not found")
+        cfg_on.fragmentation.backend, cfg_on.fragmentation.model = "module", str(model.resolve())
+        print(f"fragmentation: model {model}")
+    else:
+        print("fragmentation: NO trained model given (--model PATH); using the rockfall TEST DOUBLE "
+              "(rockfall.fragmentation_double), not a physical prediction")
+    results = {}
+    for cfg, sub in ((cfg_off, "without_fragmentation"), (cfg_on, "with_fragmentation")):
+        s = run(cfg, out_dir / sub)
+        results[sub] = s
+        t = s["totals"]
+        print(f"{sub}: {t['trajectories']} trajectories ({t['fragments']} fragments), {t['impacts']} impacts, "
+              f"invasion {t['invasion_area_m2']:.0f} m2, traced in {s['run_time_s']['trace']:.1f} s")
+    cmp = compare_runs(out_dir / "without_fragmentation", out_dir / "with_fragmentation", out_dir / "comparison",
+                       dtm=paths["dtm"])
+    print(json.dumps({k: v for k, v in cmp.items() if not k.startswith("summary")}, indent=1))
+    print(f"maps and comparison in {out_dir}")
+    return cmp

@@ -1,0 +1,75 @@
+"""Per-cell rasters from trajectory points: passages, speed, energy, height above ground, stops."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .terrain import Grid, write_raster
+from .tracer import R_PIT, R_VELOCITY
+
+RASTERS = ("passage_count", "speed_max", "speed_p95", "energy_max", "energy_p95", "height_max",
+           "stop_count", "invasion")
+
+
+def _group_percentile(group: np.ndarray, values: np.ndarray, q: float, n_groups: int) -> np.ndarray:
+    """q-th percentile (linear, as numpy's default) of values in each group; NaN for empty groups."""
+    order = np.lexsort((values, group))
+    g, v = group[order], values[order]
+    out = np.full(n_groups, np.nan)
+    if g.size == 0:
+        return out
+    starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    counts = np.diff(np.r_[starts, g.size])
+    pos = q / 100.0 * (counts - 1)
+    lo = np.floor(pos).astype(np.int64)
+    hi = np.minimum(lo + 1, counts - 1)
+    frac = pos - lo
+    out[g[starts]] = v[starts + lo] * (1 - frac) + v[starts + hi] * frac
+    return out
+
+
+def point_cells(points: dict[str, np.ndarray], grid: Grid) -> np.ndarray:
+    iy, ix = grid.cell_index(points["x"], points["y"])
+    return iy * grid.nx + ix
+
+
+def cell_rasters(points: dict[str, np.ndarray], blocks: dict[str, np.ndarray], grid: Grid) -> dict[str, np.ndarray]:
+    """Statistics per raster cell; speed/energy/height percentiles are over passages (one per block and
+    cell, its maximum there), so a slow block sampled often does not outweigh a fast one."""
+    ncell = grid.nx * grid.ny
+    cell = point_cells(points, grid)
+    blk = points["block"].astype(np.int64)
+    speed = np.sqrt(points["vx"] ** 2 + points["vy"] ** 2 + points["vz"] ** 2)
+    energy = 0.5 * blocks["mass"][blk] * speed ** 2
+    key = blk * ncell + cell
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]]) if ks.size else np.zeros(0, dtype=np.int64)
+    pcell = ks[starts] % ncell
+    out: dict[str, np.ndarray] = {"passage_count": np.bincount(pcell, minlength=ncell).astype(float)}
+    for name, val in (("speed", speed), ("energy", energy), ("height", points["height"])):
+        pmax = np.maximum.reduceat(val[order], starts) if starts.size else np.zeros(0)
+        mx = np.full(ncell, -np.inf)
+        np.maximum.at(mx, pcell, pmax)
+        out[f"{name}_max"] = np.where(np.isfinite(mx), mx, np.nan)
+        if name != "height":
+            out[f"{name}_p95"] = _group_percentile(pcell, pmax, 95.0, ncell)
+    rest = np.isin(blocks["reason"], (R_VELOCITY, R_PIT))
+    sp = blocks["stop_pos"][rest]
+    siy, six = grid.cell_index(sp[:, 0], sp[:, 1])
+    out["stop_count"] = np.bincount(siy * grid.nx + six, minlength=ncell).astype(float)
+    out["invasion"] = (out["passage_count"] > 0).astype(float)
+    return {k: v.reshape(grid.ny, grid.nx) for k, v in out.items()}
+
+
+def write_rasters(rasters: dict[str, np.ndarray], grid: Grid, out_dir: Path) -> list[Path]:
+    """Each raster as GeoTIFF and ESRI ASCII grid (nodata -9999 where no block passed)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, arr in rasters.items():
+        for ext in (".tif", ".asc"):
+            p = out_dir / f"{name}{ext}"
+            write_raster(p, arr, grid)
+            paths.append(p)
+    return paths

@@ -1,0 +1,1 @@
+"""Bundled scenes: generators that write rasters and run configurations."""
