@@ -1,0 +1,95 @@
+"""Acceptance 3: with the test double, fragments carry the parent's mass, start at the impact point,
+the parent stops there; impacts go to the model batched; the real module is imported only when on."""
+import sys
+
+import numpy as np
+import pytest
+
+from rockfall.barrier import crossing_summary, crossings
+from rockfall.fragmentation_double import DoubleModel
+from rockfall.tracer import E_IMPACT, E_START, R_FRAGMENTED
+from tests.rockfall.helpers import exact_config, plane_scene, trace
+
+
+@pytest.fixture(scope="module")
+def frag_result():
+    """Blocks dropped from 30 m onto a slope: normal impacts of ~ 22 m/s break them (threshold 12 m/s)."""
+    sc = plane_scene(nx=150, ny=60, a=60.0, bx=-0.4, cor_n=0.4, cor_t=0.7, mu=0.6)
+    cfg = exact_config()
+    cfg.fragmentation.enabled = True
+    cfg.fragmentation.max_generation = 1
+    n = 40
+    rng = np.random.default_rng(3)
+    x = rng.uniform(20, 40, n)
+    y = rng.uniform(20, 40, n)
+    p = np.stack([x, y, 60.0 - 0.4 * x + 25.0], axis=1)
+    v = np.stack([rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), np.zeros(n)], axis=1)
+    model = DoubleModel()
+    res = trace(sc, cfg, p, v, model=model, radius=0.3)
+    return res, model, n, sc
+
+
+def test_fragment_masses_add_up(frag_result):
+    res, _, n, _ = frag_result
+    b = res.blocks
+    broken = np.flatnonzero(b["reason"] == R_FRAGMENTED)
+    assert len(broken) == n                        # every block breaks at its first impact
+    for k in broken:
+        kids = np.flatnonzero(b["parent"] == k)
+        assert len(kids) == 4
+        np.testing.assert_allclose(b["mass"][kids].sum(), b["mass"][k], rtol=1e-12)
+        assert (b["generation"][kids] == b["generation"][k] + 1).all()
+        assert (b["root"][kids] == b["root"][k]).all()
+
+
+def test_fragments_start_at_impact_and_parent_stops_there(frag_result):
+    res, _, _, _ = frag_result
+    pts, b = res.points, res.blocks
+    xyz = np.stack([pts["x"], pts["y"], pts["z"]], axis=1)
+    for k in np.flatnonzero(b["reason"] == R_FRAGMENTED):
+        mine = np.flatnonzero(pts["block"] == k)
+        last = mine[-1]
+        assert pts["event"][last] == E_IMPACT
+        np.testing.assert_array_equal(b["stop_pos"][k], xyz[last])
+        for kid in np.flatnonzero(b["parent"] == k):
+            first = np.flatnonzero(pts["block"] == kid)[0]
+            assert pts["event"][first] == E_START
+            np.testing.assert_array_equal(xyz[first], xyz[last])
+            assert pts["t"][first] == pts["t"][last]
+
+
+def test_impacts_are_batched(frag_result):
+    res, model, n, _ = frag_result
+    assert model.rows >= n                          # every first impact was offered
+    assert model.calls < model.rows / 4             # several impacts per call, not one call per block
+    assert model.calls <= res.iterations
+
+
+def test_fragments_do_not_break_beyond_max_generation(frag_result):
+    res, _, _, _ = frag_result
+    assert res.blocks["generation"].max() == 1
+    assert res.n_fragmenting == 40
+
+
+def test_barrier_separates_fragments(frag_result):
+    res, _, _, sc = frag_result
+    df = crossings(res.points, res.blocks, [[60.0, 0.0], [60.0, 59.0]], sc.terrain)
+    s = crossing_summary(df)
+    assert s["intact"]["crossings"] == 0                      # parents stopped where they broke
+    assert s["fragments"]["crossings"] == s["all"]["crossings"] > 0
+    assert (df["x"].sub(60.0).abs() < 1e-9).all()
+    row = df.iloc[0]
+    assert row["energy"] == pytest.approx(0.5 * row["mass"] * row["speed"] ** 2)
+
+
+def test_real_module_not_imported_when_off(tmp_path):
+    from rockfall.config import load_config
+    from rockfall.fragmentation_link import load_fragmentation
+    from tests.rockfall.helpers import write_scene_files
+    cfg = load_config(write_scene_files(tmp_path)["config"])
+    sys.modules.pop("fragmentation", None)
+    assert load_fragmentation(cfg.fragmentation) == (None, None)
+    cfg.fragmentation.enabled, cfg.fragmentation.backend = True, "test-double"
+    model, batch_cls = load_fragmentation(cfg.fragmentation)
+    assert isinstance(model, DoubleModel) and batch_cls.__module__ == "rockfall.fragmentation_double"
+    assert "fragmentation" not in sys.modules
