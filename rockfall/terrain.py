@@ -40,7 +40,7 @@ class Grid:
         """Raster cell (iy, ix) containing each point (cells are centred on the nodes)."""
         ix = np.floor((x - self.x0) / self.h + 0.5).astype(np.int64)
         iy = np.floor((y - self.y0) / self.h + 0.5).astype(np.int64)
-        return np.clip(iy, 0, self.ny - 1), np.clip(ix, 0, self.nx - 1)
+        return np.minimum(np.maximum(iy, 0), self.ny - 1), np.minimum(np.maximum(ix, 0), self.nx - 1)
 
     def node_xy(self) -> tuple[np.ndarray, np.ndarray]:
         return self.x0 + self.h * np.arange(self.nx), self.y0 + self.h * np.arange(self.ny)
@@ -96,8 +96,8 @@ class Terrain:
         """Flat patch index and local (u, w) of points (clipped to the grid)."""
         fx = (x - self.grid.x0) / self.h
         fy = (y - self.grid.y0) / self.h
-        px = np.clip(np.floor(fx).astype(np.int64), 0, self.npx - 1)
-        py = np.clip(np.floor(fy).astype(np.int64), 0, self.npy - 1)
+        px = np.minimum(np.maximum(np.floor(fx).astype(np.int64), 0), self.npx - 1)
+        py = np.minimum(np.maximum(np.floor(fy).astype(np.int64), 0), self.npy - 1)
         return py * self.npx + px, fx - px, fy - py
 
     def coefficients(self, patch: np.ndarray, where: str = "") -> np.ndarray:

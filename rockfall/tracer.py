@@ -162,11 +162,10 @@ class Tracer:
             f = (p[:, axis] - org) / s
             vel = v[:, axis]
             k = np.where(vel >= 0, np.floor(f), np.ceil(f) - 1).astype(np.int64)
-            k = np.clip(k, 0, kmax - 1)
+            k = np.minimum(np.maximum(k, 0), kmax - 1)
             step = np.sign(vel).astype(np.int64)
             edge = org + s * (k + (step > 0))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                tn = np.where(step != 0, (edge - p[:, axis]) / vel, np.inf)
+            tn = np.divide(edge - p[:, axis], vel, out=np.full(len(vel), np.inf), where=step != 0)
             getattr(B, k_name)[ids], getattr(B, step_name)[ids], getattr(B, t_name)[ids] = k, step, tn
 
     def _advance_flight(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -192,13 +191,12 @@ class Tracer:
         r = entering_root(A, Bq, C)
         below = C < -_BELOW_TOL
         hit = below | ((seg > _SEG_MIN) & (r >= -_ROOT_TOL) & (r <= seg))
-        r = np.where(below, 0.0, np.clip(r, 0.0, None))
+        r = np.where(below, 0.0, np.maximum(r, 0.0))
         end = np.where(hit, r, seg)
         # one sample per sub-cell, at the highest point above ground, kept strictly inside the sub-cell
         sample = end > _SEG_MIN
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ts = np.where(A < 0, -Bq / (2 * A), 0.5 * end)
-        ts = np.clip(np.nan_to_num(ts, nan=0.5), 0.05 * end, 0.95 * end)
+        ts = np.where(A < 0, -Bq / (2 * A), 0.5 * end)
+        ts = np.minimum(np.maximum(np.nan_to_num(ts, nan=0.5), 0.05 * end), 0.95 * end)
         if sample.any():
             j = np.nonzero(sample)[0]
             t_abs = tau[j] + ts[j]
@@ -222,9 +220,8 @@ class Tracer:
         B.kx[mx] += B.stepx[mx]
         B.ky[my] += B.stepy[my]
         s, x0, y0 = self.s, ter.grid.x0, ter.grid.y0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            B.tnx[mx] = (x0 + s * (B.kx[mx] + (B.stepx[mx] > 0)) - B.p0[mx, 0]) / B.v0[mx, 0]
-            B.tny[my] = (y0 + s * (B.ky[my] + (B.stepy[my] > 0)) - B.p0[my, 1]) / B.v0[my, 1]
+        B.tnx[mx] = (x0 + s * (B.kx[mx] + (B.stepx[mx] > 0)) - B.p0[mx, 0]) / B.v0[mx, 0]
+        B.tny[my] = (y0 + s * (B.ky[my] + (B.stepy[my] > 0)) - B.p0[my, 1]) / B.v0[my, 1]
         out = (B.kx[im] < 0) | (B.kx[im] >= self.kx_max) | (B.ky[im] < 0) | (B.ky[im] >= self.ky_max)
         late = B.tf0[im] + B.tau[im] > self.cfg.motion.max_time
         for mask, reason in ((out, R_LEFT), (late & ~out, R_MAXTIME)):
@@ -278,17 +275,15 @@ class Tracer:
         ids, p, v, n, mu, cosb, speed = ids[go], p[go], v[go], n[go], mu[go], cosb[go], speed[go]
         g_t = g * cosb[:, None] * n
         g_t[:, 2] -= g                                         # gravity in the tangent plane, |g_t| = g sin(beta)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gt_norm = np.linalg.norm(g_t, axis=1)
-            vhat = np.where(speed[:, None] > 0, v / speed[:, None], g_t / gt_norm[:, None])
+        gt_norm = np.linalg.norm(g_t, axis=1)
+        vhat = np.where(speed[:, None] > 0, v / speed[:, None], g_t / gt_norm[:, None])
         vhat = np.nan_to_num(vhat)
         acc = g_t - (mu * g * cosb)[:, None] * vhat
         a_par = np.einsum("ij,ij->i", acc, vhat)
         a_mag = np.linalg.norm(acc, axis=1)
         length = self.s
         dt = 2 * length / (speed + np.sqrt(speed * speed + 2 * a_mag * length))
-        with np.errstate(divide="ignore"):
-            t_stop = np.where(a_par < 0, speed / -a_par, np.inf)
+        t_stop = np.where(a_par < 0, speed / -a_par, np.inf)
         halt = t_stop <= dt
         dt = np.minimum(dt, t_stop)
         dt = np.where(np.isfinite(dt), dt, 0.0)     # flat ground at rest: nothing moves
@@ -308,8 +303,7 @@ class Tracer:
         # lifting the point onto a concave surface costs kinetic energy, so energy never increases
         rise = np.maximum(z1 - p1[:, 2], 0.0)
         sp1 = np.linalg.norm(v1, axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            scale = np.where(sp1 > 0, np.sqrt(np.maximum(sp1 * sp1 - 2 * g * rise, 0.0)) / sp1, 0.0)
+        scale = np.where(sp1 > 0, np.sqrt(np.maximum(sp1 * sp1 - 2 * g * rise, 0.0)) / sp1, 0.0)
         v1 *= scale[:, None]
         p1[:, 2] = z1
         vn = np.einsum("ij,ij->i", v1, n1)
@@ -338,8 +332,8 @@ class Tracer:
         B.pos[ids], B.vel[ids] = p, v
         self._record(ids, B.t[ids], p, v, 0.0, FLYING, E_IMPACT)
         iy, ix = self._cell(p)
-        cor_n = np.clip(self._vary(self.sc.cor_n[iy, ix], st.restitution_sd), 0.0, 1.0)
-        cor_t = np.clip(self._vary(self.sc.cor_t[iy, ix], st.restitution_sd), 0.0, 1.0)
+        cor_n = np.minimum(np.maximum(self._vary(self.sc.cor_n[iy, ix], st.restitution_sd), 0.0), 1.0)
+        cor_t = np.minimum(np.maximum(self._vary(self.sc.cor_t[iy, ix], st.restitution_sd), 0.0), 1.0)
         young = np.maximum(self._vary(self.sc.young[iy, ix], st.young_sd), 1.0)
         broken = np.zeros(len(ids), dtype=bool)
         if self.model is not None:
@@ -440,6 +434,17 @@ class Tracer:
         else:
             self._start_flight(ids, p, v)
         it = 0
+        err = np.seterr(divide="ignore", invalid="ignore")   # inf/NaN are masked explicitly below
+        try:
+            self._loop(max_iterations)
+        finally:
+            np.seterr(**err)
+        points = self.rec.arrays() if record else {}
+        return BatchResult(blocks=B.table(), points=points, n_impacts=self.n_impacts,
+                           n_fragmenting=self.n_fragmenting, iterations=self.iterations)
+
+    def _loop(self, max_iterations: int) -> None:
+        B, it = self.B, 0
         while True:
             act = np.nonzero(B.state[: B.n] != STOPPED)[0]
             if act.size == 0:
@@ -455,6 +460,4 @@ class Tracer:
             hits = [h for h in hits if len(h[0])]
             if hits:
                 self._impact(*(np.concatenate(parts) for parts in zip(*hits)))
-        points = self.rec.arrays() if record else {}
-        return BatchResult(blocks=B.table(), points=points, n_impacts=self.n_impacts,
-                           n_fragmenting=self.n_fragmenting, iterations=it)
+        self.iterations = it
