@@ -77,6 +77,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, executor: Executor, command: Imp
         bar = tqdm(total=spec.n_points, initial=len(records) - len(redo), unit="impact", disable=not progress,
                    dynamic_ncols=True, smoothing=0.05, desc=spec.name)
         last = time.monotonic()
+        n_failed = sum(r["status"] != "ok" for i, r in records.items() if i not in redo)
         try:
             for rec in executor.run(pending, command):
                 spool.put(rec)
@@ -85,8 +86,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, executor: Executor, command: Imp
                 n_run += 1
                 bar.update(1)
                 rate = bar.format_dict["rate"]
-                bar.set_postfix(failed=sum(r["status"] != "ok" for r in records.values()),
-                                per_hour=f"{3600 * rate:.0f}" if rate else "?", refresh=False)
+                n_failed += rec["status"] != "ok"
+                bar.set_postfix(failed=n_failed, per_hour=f"{3600 * rate:.0f}" if rate else "?", refresh=False)
                 if time.monotonic() - last >= checkpoint_s:
                     write_store(out, spec, records)
                     spool.remove(unmerged)

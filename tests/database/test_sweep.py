@@ -52,17 +52,32 @@ def _alive_with(marker: str) -> list[int]:
     return pids
 
 
+def _done(db: Path) -> int:
+    """Points finished so far: in the store (read while it may be replaced) plus spooled."""
+    n = 0
+    try:
+        n = check_store(db).n_stored if db.exists() else 0
+    except Exception:      # renamed away between exists() and open
+        pass
+    sp = spool_dir(db)
+    return n + (len(list(sp.glob("p*.json"))) if sp.exists() else 0)
+
+
 def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
     spec, spec_path, ref = reference
     db = tmp_path / "db.h5"
     marker = f"DB_TEST_MARKER={tmp_path}"
-    env = os.environ | {"FAKE_IMPACT_SLEEP": "0.15", "DB_TEST_MARKER": str(tmp_path)}
+    env = os.environ | {"FAKE_IMPACT_SLEEP": "0.2", "DB_TEST_MARKER": str(tmp_path)}
     argv = [sys.executable, "-m", "database", "run", str(spec_path), "--out", str(db), "-j", "2",
             "--checkpoint", "0", "--quiet", "--impact-cmd", FAKE_CMD]
     done_before = []
-    for delay in (1.3, 0.9, 1.1):       # kill during impacts, spool writes and store rewrites
+    # kill when 2, 6, 10 points are done, plus a jitter: during impacts, spool writes and store rewrites
+    for target, jitter in ((2, 0.0), (6, 0.03), (10, 0.11)):
         proc = subprocess.Popen(argv, cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
-        time.sleep(delay)
+        t0 = time.monotonic()
+        while _done(db) < target and time.monotonic() - t0 < 60:
+            time.sleep(0.01)
+        time.sleep(jitter)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         time.sleep(0.3)
@@ -70,8 +85,7 @@ def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
         stored = check_store(db, spec).n_stored if db.exists() else 0    # never left damaged
         spooled = len(list(spool_dir(db).glob("p*.json"))) if spool_dir(db).exists() else 0
         done_before.append(stored + spooled)
-    print("stored+spooled after each kill:", done_before)
-    assert 0 < done_before[-1] < 16 and done_before == sorted(done_before)
+    assert target <= done_before[-1] < 16 and done_before == sorted(done_before)
     out = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, check=True).stdout
     assert re.search(rf"16/16 points stored \(16 ok, 0 failed; {16 - done_before[-1]} run now\) -- complete", out), out
     assert not spool_dir(db).exists()
@@ -139,8 +153,10 @@ def test_retry_failed_and_interrupt(small_spec, tmp_path):
     argv = [sys.executable, "-m", "database", "run", str(tmp_path / "spec.json"), "--out", str(db2), "-j", "2",
             "--quiet", "--impact-cmd", FAKE_CMD]
     proc = subprocess.Popen(argv, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)
+    t0 = time.monotonic()
+    while _done(db2) < 2 and time.monotonic() - t0 < 60:
+        time.sleep(0.01)
     proc.send_signal(signal.SIGTERM)
     err = proc.communicate(timeout=20)[1]
     assert proc.returncode == 130 and "run the same command again to resume" in err
-    assert 0 < check_store(db2, spec).n_stored < 16
+    assert 2 <= check_store(db2, spec).n_stored < 16 and not spool_dir(db2).exists()

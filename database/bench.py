@@ -1,0 +1,55 @@
+"""Sweep throughput benchmark: python -m database.bench SPEC [-j 2] [--executor local|dask] [--repeat 3].
+
+Runs the spec into fresh stores (under out/bench/) `repeat` times and prints one Markdown row: impacts, the
+median elapsed time, impacts per hour, the median wall time of one impact and, with --project N, the
+core-hours of N such impacts (sum of impact wall times per impact x N).
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .executors import DaskExecutor, LocalExecutor
+from .runner import ImpactCommand
+from .spec import load_spec
+from .sweep import run_sweep
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m database.bench", description=__doc__)
+    ap.add_argument("spec")
+    ap.add_argument("-j", "--jobs", type=int, default=2)
+    ap.add_argument("--executor", choices=("local", "dask"), default="local")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--project", type=int, help="project core-hours for this many impacts")
+    ap.add_argument("--impact-cmd")
+    ap.add_argument("--workdir", default="out/bench")
+    a = ap.parse_args(argv)
+    spec = load_spec(a.spec)
+    command = ImpactCommand.from_text(a.impact_cmd)
+    elapsed, per_impact, n_ok = [], [], []
+    for r in range(a.repeat):
+        d = Path(a.workdir) / f"{spec.name}-{a.executor}-{r}"
+        shutil.rmtree(d, ignore_errors=True)
+        ex = DaskExecutor(a.jobs) if a.executor == "dask" else LocalExecutor(a.jobs)
+        t0 = time.perf_counter()
+        s = run_sweep(spec, d / "db.h5", ex, command, progress=False)
+        elapsed.append(time.perf_counter() - t0)
+        n_ok.append(s.n_ok)
+        with h5py.File(d / "db.h5") as f:
+            per_impact.extend(f["timing/runner_wall_time_s"][()])
+    t, w = float(np.median(elapsed)), np.asarray(per_impact)
+    row = (f"| {spec.name} | {a.executor} -j {a.jobs} | {spec.n_points} ({min(n_ok)} ok) | {t:.1f} s "
+           f"({', '.join(f'{e:.1f}' for e in elapsed)}) | {3600 * spec.n_points / t:.1f} | {np.median(w):.1f} s |")
+    if a.project:
+        row += f" {a.project * w.mean() / 3600:.1f} core-h for {a.project} |"
+    print(row)
+
+
+if __name__ == "__main__":
+    main()
