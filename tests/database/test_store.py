@@ -116,3 +116,16 @@ def test_overview_plot(built, tmp_path):
     from database.plots import plot_store
     [png] = plot_store(built[1], tmp_path)
     assert png.stat().st_size > 10_000
+
+
+def test_cli_info_and_errors(built, tmp_path, capsys):
+    from database.cli import main
+    spec, out = built
+    assert main(["info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "16/16 points stored: 8 ok, 8 failed -- complete" in text
+    assert "failed x8: ValueError: --velocity 150 is outside" in text
+    bad = tmp_path / "bad.h5"
+    bad.write_text("x")
+    assert main(["info", str(bad)]) == 2
+    assert "not a readable HDF5 file" in capsys.readouterr().err
