@@ -3,7 +3,8 @@
 killed run resumes without repeating finished rows; a plot OUT/learning_curve.png at the end.
 
 Without --database the synthetic database (Table 5-2's full 3⁴ × 5³ grid, fragmentation.synthetic) and a
-60-impact off-grid synthetic test set stand in for the DEM ones.
+500-impact off-grid synthetic test set (more than the DEM's 40 so that the curves are not dominated by the
+test set's own scatter) stand in for the DEM ones.
 """
 from __future__ import annotations
 
@@ -75,7 +76,7 @@ def subgrid_rows(ds: Dataset, step: int) -> np.ndarray:
 def _load_data(database: Path | None, test_database: Path | None) -> tuple[Dataset, Dataset, str]:
     if database is None:
         return (from_frame(synthetic_frame(grid_inputs(), seed=0)),
-                from_frame(synthetic_frame(offgrid_inputs(60, seed=1), seed=1)), "synthetic")
+                from_frame(synthetic_frame(offgrid_inputs(500, seed=1), seed=1)), "synthetic")
     if test_database is None:
         raise ValueError("--test-database is required with --database")
     return from_frame(read_database(database)), from_frame(read_database(test_database)), database.name
@@ -87,8 +88,9 @@ def run_bench(out: Path, database: Path | None, test_database: Path | None, mode
     state_path = out / "bench.json"
     train, test, source = _load_data(database, test_database)
     state = json.loads(state_path.read_text()) if state_path.is_file() else {}
-    if state.get("train_content_sha256") != train.content_sha256:
-        state = {"train_content_sha256": train.content_sha256, "source": source, "timing": {}, "curve": {}}
+    key = {"train_content_sha256": train.content_sha256, "test_content_sha256": test.content_sha256}
+    if any(state.get(k) != v for k, v in key.items()):
+        state = {**key, "source": source, "timing": {}, "curve": {}}
     state.update(code_version=code_version(), packages=package_versions(), seed=seed, repeats=repeats)
 
     def save() -> None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator, RegularGridInterpolator
+from scipy.spatial import Delaunay
 
 from .dataset import Dataset
 from .schema import FRAGMENTED_THRESHOLD, INPUTS, N_LARGEST
@@ -72,15 +73,19 @@ class InterpolationEstimator:
         self._build()
 
     def _build(self) -> None:
+        # Two interpolants, as the two stages: count and largest fraction for every impact, the other 39
+        # outputs only where stage 1 says heavily fragmented (the cost grows with the outputs interpolated).
+        parts = (slice(0, 2), slice(2, None))
         if self.kind == "grid":
             self.active = [j for j, a in enumerate(self.axes) if len(a) > 1]
             values = self.values.reshape(tuple(len(a) for a in self.axes if len(a) > 1) + (-1,))
-            self._f = RegularGridInterpolator([self.axes[j] for j in self.active], values, method="linear")
+            axes = [self.axes[j] for j in self.active]
+            self._f = [RegularGridInterpolator(axes, values[..., p], method="linear") for p in parts]
         else:
             self.active = [j for j in range(len(self.lo)) if self.hi[j] > self.lo[j]]
-            pts = self._unit(self.points)
-            self._f = LinearNDInterpolator(pts, self.values)
-            self._nearest = NearestNDInterpolator(pts, self.values)
+            tri = Delaunay(self._unit(self.points))
+            self._f = [LinearNDInterpolator(tri, self.values[:, p]) for p in parts]
+            self._nearest = [NearestNDInterpolator(tri.points, self.values[:, p]) for p in parts]
 
     def _unit(self, X: np.ndarray) -> np.ndarray:
         a = self.active
@@ -101,19 +106,28 @@ class InterpolationEstimator:
         return (f"scattered linear on {len(self.points)} impacts (LinearNDInterpolator + nearest outside the "
                 "hull; NOT the grid method of Eqs. 5-1…5-4: the training data are not a grid)")
 
-    def interpolate(self, X: np.ndarray) -> np.ndarray:
-        """(n, 41) interpolated outputs at inputs X (n, 7) inside the data's ranges."""
+    def _part(self, k: int, X: np.ndarray) -> np.ndarray:
         if self.kind == "grid":
-            return self._f(X[:, self.active])
+            return self._f[k](X[:, self.active])
         u = self._unit(X)
-        Y = self._f(u)
+        Y = self._f[k](u)
         outside = np.isnan(Y).any(axis=1)
         if outside.any():
-            Y[outside] = self._nearest(u[outside])
+            Y[outside] = self._nearest[k](u[outside])
         return Y
 
+    def interpolate(self, X: np.ndarray) -> np.ndarray:
+        """(n, 41) interpolated outputs at inputs X (n, 7) inside the data's ranges."""
+        return np.column_stack([self._part(0, X), self._part(1, X)])
+
     def predict_raw(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        Y = self.interpolate(X)
-        fractions = Y[:, 1:1 + N_LARGEST]
-        v = Y[:, 1 + N_LARGEST:].reshape(len(X), N_LARGEST, 3)
-        return fractions[:, 0] < self.threshold, Y[:, 0], fractions, v
+        stage1 = self._part(0, X)
+        frag = stage1[:, 1] < self.threshold
+        fractions = np.zeros((len(X), N_LARGEST))
+        fractions[:, 0] = stage1[:, 1]
+        v = np.zeros((len(X), N_LARGEST, 3))
+        if frag.any():
+            rest = self._part(1, X[frag])
+            fractions[frag, 1:] = rest[:, :N_LARGEST - 1]
+            v[frag] = rest[:, N_LARGEST - 1:].reshape(-1, N_LARGEST, 3)
+        return frag, stage1[:, 0], fractions, v

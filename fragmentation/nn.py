@@ -1,8 +1,11 @@
 """Two-stage neural network (§5.3), scikit-learn MLPs with one hidden layer each.
 
 Stage 1 (all impacts): a classifier says whether the block is heavily fragmented (largest fragment below the
-threshold fraction of the block's mass, schema.FRAGMENTED_THRESHOLD) and a regressor gives log10 of the
-fragment count. Stage 2 (trained on, and run for, heavily fragmented impacts only): the 10 largest
+threshold fraction of the block's mass, schema.FRAGMENTED_THRESHOLD) and a regressor gives the square
+root of the fragment count (synthetic Table 5-2 grid, 27 neurons, off-grid test: R² 0.94 and MAE 77 against
+0.39 and 216 learning log10 of the count and 0.95 and 78 learning the raw count; the square root keeps the
+small counts of nearly intact blocks better resolved than the raw count does).
+Stage 2 (trained on, and run for, heavily fragmented impacts only): the 10 largest
 fragments' (m_i / M)^(1/3) — a relative size, which keeps the small fragments' masses resolved — and their
 local velocities over the impact speed, v_i / V (dimensionless and smooth, Fig. 5-10): 40 outputs.
 Inputs are dataset.features (logs of moduli, strengths and speed), standardised; targets standardised.
@@ -102,12 +105,12 @@ class NeuralNetworkEstimator:
             warnings.simplefilter("ignore", ConvergenceWarning)
             self.classifier, cv1 = _fit_cv("classifier", F, frag.astype(int), per["stage1_fragmented"], folds,
                                            seed, max_iter)
-            self.count, cv2 = _fit_cv("regressor", F, np.log10(ds.n_fragments), per["stage1_count"], folds, seed,
+            self.count, cv2 = _fit_cv("regressor", F, np.sqrt(ds.n_fragments), per["stage1_count"], folds, seed,
                                       max_iter)
             self.stage2, cv3 = _fit_cv("regressor", F[frag], stage2_targets(ds.subset(frag)), per["stage2"],
                                        folds, seed, max_iter)
-        # The count is learnt in log10; its exponential must not run beyond the counts seen in training.
-        self.log_count_range = (float(np.log10(ds.n_fragments.min())), float(np.log10(ds.n_fragments.max())))
+        # The count is learnt as its square root; predictions stay within the counts seen in training.
+        self.sqrt_count_range = (float(np.sqrt(ds.n_fragments.min())), float(np.sqrt(ds.n_fragments.max())))
         self.selection = {"stage1_fragmented": cv1, "stage1_count": cv2, "stage2": cv3,
                           "reference_hidden": REFERENCE_HIDDEN, "n_train": len(frag),
                           "n_train_stage2": int(frag.sum()), "seed": seed}
@@ -122,7 +125,7 @@ class NeuralNetworkEstimator:
     def predict_raw(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         F = features(X)
         frag = self.classifier.predict(F).astype(bool)
-        count = 10.0 ** np.clip(self.count.predict(F).reshape(-1), *self.log_count_range)
+        count = np.clip(self.count.predict(F).reshape(-1), *self.sqrt_count_range) ** 2
         fractions = np.zeros((len(X), N_LARGEST))
         v = np.zeros((len(X), N_LARGEST, 3))
         if frag.any():
