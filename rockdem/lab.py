@@ -4,7 +4,7 @@ dynamic compression and SHPB, with their recorders and the derived macro-propert
 The cylinder's axis is z, from −H/2 to H/2. Compression: rigid platens (YADE walls with a FrictMat)
 at both ends, the bottom one fixed; stresses σ_top, σ_bot = end-platen force / initial cross-section.
 Tension and SHPB grip the end layers of particles instead (a "strong interface", §3.4.4).
-Lateral strain is the mean radial displacement of the membrane boundary particles divided by R.
+Lateral strain is the mean relative radial displacement of the membrane boundary particles.
 """
 from __future__ import annotations
 
@@ -25,7 +25,8 @@ CONFINEMENTS = ("membrane", "rigid")
 
 def macro_properties(eps_a: np.ndarray, eps_l: np.ndarray, sigma1: np.ndarray, sigma3: float = 0.0,
                      band: tuple[float, float] = (0.4, 0.6)) -> dict:
-    """E (tangent at 50 % of the peak deviator), ν (−dε_lat/dε_ax there, ε_lat < 0 in contraction),
+    """E (tangent at 50 % of the peak deviator), ν (dε_lat/dε_ax there; compression and lateral
+    expansion positive),
     peak σ1 and the axial strain at the peak, from a compression curve (compression positive).
 
     The tangent is the least-squares slope over the pre-peak points whose deviator lies in `band` of
@@ -47,7 +48,7 @@ def macro_properties(eps_a: np.ndarray, eps_l: np.ndarray, sigma1: np.ndarray, s
         young = poisson = float("nan")
     else:
         young = float(np.polyfit(ea[sel], q[sel], 1)[0])
-        poisson = float(-np.polyfit(ea[sel], el[sel], 1)[0])
+        poisson = float(np.polyfit(ea[sel], el[sel], 1)[0])
     return {"young": young, "poisson": poisson, "peak_stress": float(s1[ip]), "peak_deviator": float(qp),
             "failure_strain": float(ea[ip])}
 
@@ -92,7 +93,7 @@ class Lab:
         self.h0 = self.z_hi - self.z_lo
         self.curve = Curve()
         self.membrane = Membrane(self.ids, self.radii, radius, self.h0, 0.0)   # also the lateral-strain gauge
-        install(self.membrane, self.spec.add_engine)
+        self._membrane_runner = install(self.membrane, self.spec.add_engine)
         self.sleeve: Optional[RigidSleeve] = None
         self.top = self.bottom = None
         self.grip_top = self.grip_bottom = np.empty(0, np.int64)
@@ -141,7 +142,8 @@ class Lab:
             raise ValueError(f"confinement = {kind!r}, allowed: {CONFINEMENTS}")
         check_range("confinement", pressure, 0, 1e9)
         if kind == "membrane":
-            self.membrane.interval = int(interval)
+            self.membrane.set_interval(interval)
+            self._membrane_runner.iterPeriod = self.membrane.period
         else:
             self.sleeve = RigidSleeve(self.ids, self.radii, self.micro.young_c, self.radius, self.height, 0.0)
             install(self.sleeve, self.spec.add_engine)
@@ -197,7 +199,11 @@ class Lab:
         if b.size == 0:
             return 0.0
         pos = self.membrane.positions(b)
-        return float(np.mean(np.hypot(pos[:, 0], pos[:, 1]) - self.rho_ref[b]) / self.radius)
+        # relative radial displacement: unbiased also for boundary particles inside the outer layer,
+        # which the cell rule of §3.3.1 selects at coarse resolutions (few particles across the radius)
+        ref = self.rho_ref[b]
+        ok = ref > 0.25 * self.radius
+        return float(np.mean(np.hypot(pos[ok, 0], pos[ok, 1]) / ref[ok] - 1.0))
 
     def record(self) -> None:
         from yade import O

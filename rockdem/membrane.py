@@ -3,15 +3,18 @@
 Membrane: the boundary particles are the outermost particle of each cell of a pipe-like cell grid, cells
 of axial and circumferential size = the smallest sphere diameter (at the specimen radius), inner radius =
 specimen radius − 2 × the largest diameter, no outer limit (the specimen may bulge). They are
-re-identified every `interval` steps; between identifications each gets, every step, the radial inward force
+re-identified every `interval` steps; between identifications each carries the radial inward force
 F_i = π R_i² · A_b / Σ_j π R_j² · p (Eq. 3-4), A_b = 2π R H the initial lateral area, so Σ F_i = p·A_b.
+The forces are YADE permanent forces (O.forces.setPermF), re-aimed at the particles' current radial
+direction every `update` steps (default 10: a particle turns by far less than a degree in that time) —
+a Python loop over the boundary particles every step would cost several times the DEM step itself.
 
 RigidSleeve: the comparison boundary, a rigid cylindrical wall whose radius is servo-controlled so that
 the mean wall pressure is p; particles crossing it are pushed back by a linear spring of the stiffness a
 bond of the same particle would have (K_n = π E_c D/4, D = 2 R_i).
 
-Both are callables run every step by a YADE PyRunner (`install`); positions are read in bulk from cached
-State objects, forces applied with O.forces.addF on the boundary particles only.
+Both are callables run by a YADE PyRunner every `period` steps (`install`); positions are read in bulk
+from cached State objects, forces applied on the boundary particles only.
 """
 from __future__ import annotations
 
@@ -57,22 +60,31 @@ class Membrane:
     """Membrane boundary of §3.3.1 for the particles `ids` (body ids) of a specimen of radius R, height H."""
 
     def __init__(self, ids: Sequence[int], radii: np.ndarray, radius: float, height: float, pressure: float,
-                 interval: int = 100):
+                 interval: int = 100, update: int = 10):
         if pressure < 0:
             raise ValueError(f"pressure = {pressure} must be >= 0 (Pa)")
         if interval < 1:
             raise ValueError(f"interval = {interval} must be >= 1 step")
+        if update < 1:
+            raise ValueError(f"update = {update} must be >= 1 step")
         self.ids = np.asarray(ids, dtype=np.int64)
         self.radii = np.asarray(radii, float)
         self.radius, self.height = float(radius), float(height)
         self.d_min, self.d_max = 2.0 * self.radii.min(), 2.0 * self.radii.max()
         self.area = 2.0 * math.pi * self.radius * self.height          # A_b, initial lateral area
         self.pressure = float(pressure)
-        self.interval = int(interval)
+        self.set_interval(interval, update)
         self._states = _states(self.ids)
         self._calls = 0
+        self._applied = np.empty(0, np.int64)                          # body ids carrying a force now
         self.boundary = np.empty(0, np.int64)                           # indices into ids
         self.identifications = 0
+
+    def set_interval(self, interval: int, update: int = 10) -> None:
+        """Re-identify every `interval` steps, re-aim the forces every min(update, interval) steps."""
+        self.period = max(1, min(int(update), int(interval)))
+        self.interval = int(interval)
+        self._every = max(1, int(round(self.interval / self.period)))
 
     def positions(self, idx: Optional[np.ndarray] = None) -> np.ndarray:
         st = self._states if idx is None else [self._states[i] for i in idx]
@@ -102,15 +114,16 @@ class Membrane:
 
     def __call__(self) -> None:
         from yade import O
-        if self._calls % self.interval == 0 or self.boundary.size == 0:
+        if self._calls % self._every == 0 or self.boundary.size == 0:
             self.identify()
         self._calls += 1
-        if self.pressure == 0.0:
-            return
-        bid, f = self.forces()
-        add = O.forces.addF
+        bid, f = self.forces() if self.pressure > 0 else (np.empty(0, np.int64), np.empty((0, 3)))
+        setf = O.forces.setPermF
+        for i in np.setdiff1d(self._applied, bid).tolist():        # left the boundary: release
+            setf(i, (0.0, 0.0, 0.0))
         for i, fi in zip(bid.tolist(), f.tolist()):
-            add(i, fi)
+            setf(i, tuple(fi))
+        self._applied = bid
 
 
 class RigidSleeve:
@@ -167,6 +180,6 @@ def install(engine, add_engine: Callable) -> object:
     import yade
     key = id(engine)
     ACTIVE[key] = engine
-    runner = yade.PyRunner(iterPeriod=1, initRun=True, command=f"import rockdem.membrane as _m; _m.ACTIVE[{key}]()")
+    runner = yade.PyRunner(iterPeriod=int(getattr(engine, "period", 1)), initRun=True, command=f"import rockdem.membrane as _m; _m.ACTIVE[{key}]()")
     add_engine(runner)
     return runner

@@ -76,6 +76,7 @@ class Specimen:
     n_bonds_initial: int
     neverErase: bool
     watcher: object = None
+    hooks: list = field(default_factory=list)
     crack_history: list = field(default_factory=list)   # (time, tensile, shear) at every change
     _seen_shear: int = 0
     _seen_tens: int = 0
@@ -134,12 +135,21 @@ class Specimen:
 
         spec = cls(micro, ids, law, newton, 0, never_erase, _tan_residual=math.tan(phi_r))
         spec._set_bond_parameters(np.random.default_rng(seed), fractures)
-        spec.watcher = yade.PyRunner(iterPeriod=1, command="", label="bondWatcher")
+        # one PyRunner per step runs every Python hook; its command is a bare call (compiled each step)
+        import __main__
+        __main__._rockdem_step = spec._run_hooks
+        spec.hooks = [spec.watch]
+        spec.watcher = yade.PyRunner(iterPeriod=1, command="_rockdem_step()", label="pythonHooks")
         O.engines = O.engines[:3] + [spec.watcher] + O.engines[3:]
-        spec.watcher.command = "import rockdem.specimen as _s; _s.ACTIVE.watch()"
-        global ACTIVE
-        ACTIVE = spec
         return spec
+
+    def _run_hooks(self) -> None:
+        for h in self.hooks:
+            h()
+
+    def add_hook(self, fn) -> None:
+        """Run fn every step after the contact laws and before NewtonIntegrator (forces go in there)."""
+        self.hooks.append(fn)
 
     def _set_bond_parameters(self, rng: np.random.Generator, fractures: Sequence[FractureDisc]) -> None:
         from yade import O
@@ -275,5 +285,3 @@ class Specimen:
         eng.insert(len(eng) - 1, engine)
         O.engines = eng
 
-
-ACTIVE: Optional[Specimen] = None

@@ -1,0 +1,144 @@
+"""Elastic half-space ground (§4.2): a Python engine with Richart's spring-dashpot under each particle.
+
+The ground is the plane z = 0 of the local impact frame (normal +z). A particle i whose sphere penetrates it,
+δ_i = r_i − z_i > 0, gets a normal and a tangential spring-dashpot of a rigid disk of its radius r₀ on an
+elastic half-space (Eqs. 4-1, 4-2): k_n = 4 G r₀/(1−ν), k_s = 32(1−ν)/(7−8ν) G r₀, c_n = 3.4 r₀² √(ρG)/(1−ν),
+c_s = 18.4(1−ν)/(7−8ν) r₀² √(ρG). No pull: the normal force is max(0, k_n δ + c_n δ̇). No coupling between
+particles. The tangential force acts at the particle's centre (no torque on the particle: a bonded block still
+turns through the lever arms between its particles); with `friction` set it is limited to friction·F_n.
+
+Cost: positions of all particles are read in C++ bulk (utils.coordsAndDisplacements, three axes), velocities
+come from the position difference of consecutive steps (exactly the leapfrog mid-step velocity), and Python
+touches only the particles in contact (forces via O.forces.addF).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .params import Ground
+
+
+def richart_constants(g: Ground, r0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """k_n, k_s, c_n, c_s of Eqs. 4-1, 4-2 for disks of radii r0."""
+    G, nu = g.shear_modulus, g.poisson
+    root = math.sqrt(g.density * G)
+    kn = 4.0 * G * r0 / (1.0 - nu)
+    ks = 32.0 * (1.0 - nu) / (7.0 - 8.0 * nu) * G * r0
+    cn = 3.4 * r0 ** 2 * root / (1.0 - nu)
+    cs = 18.4 * (1.0 - nu) / (7.0 - 8.0 * nu) * r0 ** 2 * root
+    return kn, ks, cn, cs
+
+
+class GroundEngine:
+    """Holds the per-particle ground springs; `step()` is called by a PyRunner every step."""
+
+    def __init__(self, ground: Ground, ids: np.ndarray, radius: np.ndarray, dt: float) -> None:
+        from yade import utils
+        if not np.array_equal(ids, np.arange(len(ids))):
+            raise ValueError("GroundEngine needs the particles to be bodies 0..N-1 and nothing else")
+        self.g = ground
+        self.r = radius
+        self.kn, self.ks, self.cn, self.cs = richart_constants(ground, radius)
+        self.dt = dt
+        self._utils = utils
+        self.prev = self._positions()
+        self.xy_stale = False
+        n = len(ids)
+        self.u_t = np.zeros((n, 2))          # tangential spring elongation (incremental)
+        self.f_dash = np.zeros((n, 3))        # dashpot forces applied in the previous step (for E_D)
+        self.contact = np.zeros(n, bool)
+        self.strain = 0.0                     # E_S of the ground springs now
+        self.damping = 0.0                    # E_D, Eq. 4-7
+        self.friction = 0.0                   # E_F of ground slip (only with a Coulomb limit)
+        self.n_contacts = 0
+        self.ever_touched = False
+        self.last_contact_time = -np.inf
+        self.first_contact_time = np.inf
+        self.max_normal_stress = 0.0          # max over particles of F_n / (π r²)
+        self.total_force = 0.0                # Σ F_n now
+        self.peak_total_force = 0.0
+
+    def _positions(self) -> np.ndarray:
+        c = self._utils.coordsAndDisplacements
+        return np.column_stack([c(0)[0], c(1)[0], c(2)[0]])
+
+    def step(self) -> None:
+        from yade import O, Vector3
+        z = np.array(self._utils.coordsAndDisplacements(2)[0])
+        # x, y are read only when a particle is within reach of the ground (margin: 3 steps at the
+        # fastest vertical speed seen), so free flight costs one bulk read
+        vz_max = float(np.max(np.abs(z - self.prev[:, 2]))) if len(z) else 0.0
+        if not np.any(z - self.r < 3.0 * vz_max) and not self.contact.any():
+            self.prev[:, 2] = z
+            self.xy_stale = True
+            return
+        c = self._utils.coordsAndDisplacements
+        x = np.column_stack([c(0)[0], c(1)[0], z])
+        if self.xy_stale:                     # no particle can touch before the next step
+            self.prev[:, :2] = x[:, :2]
+            self.xy_stale = False
+        dx = x - self.prev
+        self.prev = x
+        # work of last step's dashpot forces over the displacement they acted on (Eq. 4-7)
+        if self.n_contacts:
+            self.damping -= float(np.sum(self.f_dash * dx))
+            self.f_dash[:] = 0.0
+        pen = self.r - x[:, 2]
+        on = pen > 0
+        left = self.contact & ~on
+        if left.any():
+            # the tangential spring's energy stays in the ground when the particle leaves it
+            self.damping += float(np.sum(0.5 * self.ks[left, None] * self.u_t[left] ** 2))
+            self.u_t[left] = 0.0
+        self.contact = on
+        idx = np.flatnonzero(on)
+        self.n_contacts = len(idx)
+        if not len(idx):
+            self.strain = 0.0
+            self.total_force = 0.0
+            return
+        t = O.time
+        self.ever_touched = True
+        self.first_contact_time = min(self.first_contact_time, t)
+        self.last_contact_time = t
+        dt = self.dt
+        d = pen[idx]
+        vz = dx[idx, 2] / dt
+        vt = dx[idx, :2] / dt
+        self.u_t[idx] += dx[idx, :2]
+        kn, ks, cn, cs = self.kn[idx], self.ks[idx], self.cn[idx], self.cs[idx]
+        f_spring_n = kn * d
+        fn = np.maximum(0.0, f_spring_n - cn * vz)          # no pull at separation
+        f_spring_t = -ks[:, None] * self.u_t[idx]
+        if self.g.friction is not None:
+            lim = self.g.friction * fn
+            mag = np.linalg.norm(f_spring_t, axis=1)
+            slip = mag > lim
+            if slip.any():
+                scale = lim[slip] / mag[slip]
+                f_new = f_spring_t[slip] * scale[:, None]
+                du = self.u_t[idx[slip]] + f_new / ks[slip, None]
+                self.friction += float(np.sum(np.linalg.norm(du, axis=1) * lim[slip]))
+                self.u_t[idx[slip]] = -f_new / ks[slip, None]
+                f_spring_t[slip] = f_new
+        f_dash_t = -cs[:, None] * vt
+        ft = f_spring_t + f_dash_t
+        self.f_dash[idx, 2] = fn - f_spring_n
+        self.f_dash[idx, :2] = f_dash_t
+        self.strain = float(np.sum(0.5 * kn * d * d) + np.sum(0.5 * ks[:, None] * self.u_t[idx] ** 2))
+        self.total_force = float(fn.sum())
+        self.peak_total_force = max(self.peak_total_force, self.total_force)
+        self.max_normal_stress = max(self.max_normal_stress,
+                                     float(np.max(fn / (math.pi * self.r[idx] ** 2))))
+        addF = O.forces.addF
+        for i, fx, fy, fz in zip(idx.tolist(), ft[:, 0].tolist(), ft[:, 1].tolist(), fn.tolist()):
+            addF(i, Vector3(fx, fy, fz))
+
+    def stiffness(self) -> np.ndarray:
+        """k_n + k_s per particle, for the critical time step."""
+        return self.kn + self.ks
+
+    def damping_ratio(self, mass: np.ndarray) -> np.ndarray:
+        return self.cn / (2.0 * np.sqrt(self.kn * mass))

@@ -1,0 +1,203 @@
+"""The impact scene (§4): a bonded block hits the ground in the local impact frame of §5.5.3.
+
+Z is the ground normal (up), X the tangential direction of the impact velocity, so fragment velocities are
+what the database stores. Gravity is off during the impact (§4.3.5): it cannot act noticeably in a few ms.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from . import code_version
+from .ground import GroundEngine
+from .packing import PackingSpec, make_packing
+from .params import Ground, Micro, check_range
+from .specimen import FractureDisc, Specimen
+
+
+class BlowUp(RuntimeError):
+    """The run became unstable (energy growth or NaN)."""
+
+
+@dataclass
+class ImpactParams:
+    velocity: float = 60.0            # m/s
+    incidence: float = 90.0           # deg, acute angle between velocity and ground; 90 = normal
+    ground_young: float = 20e9
+    ground_poisson: float = 0.3
+    ground_density: float = 2650.0
+    ground_friction: Optional[float] = None
+    particles: int = 600
+    block_radius: float = 0.1
+    porosity: float = 0.4
+    radius_ratio: float = 1.66
+    young_c: float = 27.2e9           # granite, Table 3-3
+    ks_kn: float = 0.098
+    cohesion: float = 385e6
+    friction: float = 60.0
+    tensile: float = 110.2e6
+    density: float = 2590.0
+    interaction_range: float = 1.2
+    residual_ratio: float = 0.5
+    weibull_k: Optional[float] = None
+    fractures: Optional[str] = None   # JSON file: list of {centre, normal, radius, aperture, friction_deg}
+    seed: int = 0
+    dt_safety: float = 0.3            # Δt = dt_safety × critical time step
+    time_cap: float = 0.02            # s
+    quiet_time: float = 2.5e-4        # s without ground contact and without new cracks before stopping
+    samples: int = 60                 # energy samples over the run (minimum)
+    blowup_tolerance: float = 0.1     # stop when E_T grows by more than this fraction
+
+    def validate(self) -> tuple[Micro, Ground]:
+        check_range("velocity", self.velocity, 0, 1000, lo_open=True)
+        check_range("incidence", self.incidence, 0, 90, lo_open=True)
+        check_range("particles", self.particles, 1, 200000)
+        check_range("block_radius", self.block_radius, 0, 100, lo_open=True)
+        check_range("porosity", self.porosity, 0.2, 1, hi_open=True)
+        check_range("dt_safety", self.dt_safety, 0, 1, lo_open=True)
+        check_range("time_cap", self.time_cap, 0, 10, lo_open=True)
+        check_range("quiet_time", self.quiet_time, 0, 1, lo_open=True)
+        check_range("samples", self.samples, 2, 1e5)
+        micro = Micro(young_c=self.young_c, ks_kn=self.ks_kn, cohesion=self.cohesion,
+                      friction_deg=self.friction, tensile=self.tensile, density=self.density,
+                      interaction_range=self.interaction_range, residual_ratio=self.residual_ratio,
+                      weibull_k=self.weibull_k)
+        ground = Ground(young=self.ground_young, poisson=self.ground_poisson, density=self.ground_density,
+                        friction=self.ground_friction)
+        return micro, ground
+
+
+def load_fractures(path: Optional[str]) -> list[FractureDisc]:
+    if not path:
+        return []
+    with open(path) as f:
+        items = json.load(f)
+    discs = []
+    for k, it in enumerate(items):
+        try:
+            disc = FractureDisc(centre=it["centre"], normal=it["normal"], radius=float(it["radius"]),
+                                aperture=float(it.get("aperture", 0.0)),
+                                friction_deg=float(it.get("friction_deg", 20.0)))
+        except (KeyError, TypeError) as e:
+            raise ValueError(f"fractures[{k}] in {path}: needs centre, normal, radius ({e})") from None
+        check_range(f"fractures[{k}].aperture", disc.aperture, 0, 0.5)
+        discs.append(disc)
+    return discs
+
+
+def _energy(spec: Specimen, ground: GroundEngine) -> dict:
+    from yade import O
+    e = O.energy
+    get = lambda k: float(e[k]) if k in e.keys() else 0.0
+    kinetic = get("kinetic")
+    strain = spec.bond_strain_energy() + get("elastPotential") + ground.strain
+    friction = get("plastDissip") + ground.friction
+    damping = ground.damping + get("nonviscDamp")
+    cracking = spec.cracking_energy()
+    return {"kinetic": kinetic, "strain": strain, "friction": friction, "damping": damping,
+            "cracking": cracking, "total": kinetic + strain + friction + damping + cracking}
+
+
+def run_impact(p: ImpactParams, progress=None) -> dict:
+    """Run one impact; returns the result record (see docs/INTERFACES.md §1)."""
+    from yade import O
+    micro, ground_par = p.validate()
+    fractures = load_fractures(p.fractures)
+    t0 = time.time()
+    packing = make_packing(PackingSpec("sphere", p.block_radius, 0.0, p.particles, porosity=p.porosity,
+                                       radius_ratio=p.radius_ratio, seed=p.seed))
+    sph = packing.spheres.copy()
+    lift = -np.min(sph[:, 2] - sph[:, 3]) + 0.02 * packing.mean_radius   # lowest point just above ground
+    sph[:, 2] += lift
+    th = math.radians(p.incidence)
+    v0 = (p.velocity * math.cos(th), 0.0, -p.velocity * math.sin(th))
+    spec = Specimen.build(sph, micro, seed=p.seed, damping=0.0, fractures=fractures, velocity=v0)
+    _, _, mass, rad = spec.particle_arrays()
+
+    # time step against the critical one of bonds and ground springs together (a 50 GPa ground can be the
+    # stiffer one); a ground dashpot of damping ratio ζ lowers the limit by (√(1+ζ²) − ζ)
+    k_bond = spec.bond_stiffness_per_particle()
+    from .ground import richart_constants
+    kn_g, ks_g, cn_g, _ = richart_constants(ground_par, rad)
+    zeta = cn_g / (2.0 * np.sqrt(kn_g * mass))
+    dt_crit = float(np.min(math.sqrt(2.0) * np.sqrt(mass / (k_bond + kn_g + ks_g))
+                           * (np.sqrt(1 + zeta ** 2) - zeta)))
+    dt = p.dt_safety * dt_crit
+    O.dt = dt
+    ground = GroundEngine(ground_par, spec.ids, rad, dt)
+    ground.prev = ground.prev - np.array(v0) * dt        # consistent first-step velocity
+    spec.add_hook(ground.step)
+    O.trackEnergy = True
+
+    e0 = 0.5 * float(np.sum(mass)) * p.velocity ** 2 * 1.0
+    series = {k: [] for k in ("time", "kinetic", "strain", "friction", "damping", "cracking", "total")}
+    # sample often enough for the contact phase: about samples per expected contact+quiet time
+    t_expect = min(p.time_cap, 4.0 * p.block_radius / max(p.velocity, 1e-9) + p.quiet_time)
+    chunk = max(1, int(t_expect / dt / p.samples))
+    last_cracks = -1
+    last_crack_time = 0.0
+    stop_reason = "time_cap"
+    while True:
+        O.run(chunk, True)
+        t = O.time
+        en = _energy(spec, ground)
+        series["time"].append(t)
+        for k in en:
+            series[k].append(en[k])
+        if not all(math.isfinite(v) for v in en.values()) or not math.isfinite(sum(ground.prev[:, 2])):
+            raise BlowUp(f"NaN at t = {t:.3e} s (step {O.iter}): the time step {dt:.3e} s is unstable")
+        if en["total"] > (1.0 + p.blowup_tolerance) * e0:
+            raise BlowUp(f"total energy grew by {100 * (en['total'] / e0 - 1):.1f} % at t = {t:.3e} s "
+                         f"(step {O.iter}): reduce dt_safety (now {p.dt_safety})")
+        cracks = sum(spec.cracks().values())
+        if cracks != last_cracks:
+            last_cracks, last_crack_time = cracks, t
+        if progress:
+            progress(t, en, cracks)
+        window = max(p.quiet_time, t - ground.first_contact_time if ground.ever_touched else 0.0)
+        window = min(window, 4 * p.quiet_time)
+        if ground.ever_touched and t - last_crack_time > window and (
+                ground.n_contacts == 0 and t - ground.last_contact_time > window
+                or ground.total_force < 1e-3 * ground.peak_total_force):
+            stop_reason = ("separated: ground force below 1e-3 of its peak and no new crack for %.3g s"
+                           % window)
+            break
+        if ground.n_contacts and en["kinetic"] < 1e-4 * e0 and t - last_crack_time > window:
+            stop_reason = "at_rest: kinetic energy below 1e-4 of the initial one"
+            break
+        if t >= p.time_cap:
+            stop_reason = f"time_cap: {p.time_cap} s reached"
+            break
+    fr = spec.fragments()
+    totals = np.array(series["total"])
+    balance = float(np.max(np.abs(totals - e0)) / e0)
+    return {
+        "n_fragments": len(fr),
+        "n_broken_off": len(fr) - 1,
+        "fragments": [f.as_dict() for f in fr],
+        "block_mass": float(np.sum(mass)),
+        "block_radius": p.block_radius,
+        "n_particles": int(len(mass)),
+        "packing": packing.info(),
+        "bonds_initial": spec.n_bonds_initial,
+        "cracks": spec.cracks(),
+        "max_ground_stress": ground.max_normal_stress,
+        "energy": {**series, "initial": e0, "final": {k: series[k][-1] for k in series if k != "time"}},
+        "balance_error": balance,
+        "steps": int(O.iter),
+        "dt": dt,
+        "dt_critical": dt_crit,
+        "wall_time_s": time.time() - t0,
+        "stop_reason": stop_reason,
+        "skipped": ["gravity (impact lasts milliseconds, §4.3.5)",
+                    "particle rotation at ground contacts (tangential ground force at particle centres)"],
+        "parameters": asdict(p),
+        "seed": p.seed,
+        "code_version": code_version(),
+    }
+

@@ -1,0 +1,83 @@
+"""One impact of a bonded block on the ground (SPEC §5).
+
+    yade -n -j1 -x yade_scripts/impact.py --velocity 60 --incidence 90 --ground-young 20e9 --out r.json
+Under yade-batch the same names (with underscores) come from the parameter table.
+"""
+import argparse
+import dataclasses
+import json
+import os
+import sys
+from pathlib import Path
+
+# under `yade -x` __file__ is yade's own path; sys.argv[0] is this script
+sys.path.insert(0, str(Path(sys.argv[0]).resolve().parents[1]))
+
+from rockdem.impact import BlowUp, ImpactParams, run_impact  # noqa: E402
+
+FIELDS = {f.name: f for f in dataclasses.fields(ImpactParams)}
+
+
+def _number(text: str):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number")
+    return int(v) if v.is_integer() and "." not in text and "e" not in text.lower() else v
+
+
+def parse(argv) -> tuple[ImpactParams, str, str]:
+    ap = argparse.ArgumentParser(prog="impact.py", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    for name, f in FIELDS.items():
+        kind = str if name == "fractures" else _number
+        ap.add_argument("--" + name.replace("_", "-"), type=kind, default=None,
+                        help=f"default {f.default!r}")
+    ap.add_argument("--out", default=None, help="result JSON file")
+    ap.add_argument("--plots", default=None, help="directory for energy and fragment plots")
+    a = ap.parse_args(argv)
+    values = {k: getattr(a, k) for k in FIELDS if getattr(a, k) is not None}
+    if os.environ.get("PARAM_TABLE"):
+        from yade import utils
+        defaults = {k: (v.default if v.default is not None else "") for k, v in FIELDS.items()}
+        defaults.update(values)
+        defaults.update(out="", plots="")
+        utils.readParamsFromTable(noTableOk=True, **defaults)
+        from yade.params import table
+        values = {k: getattr(table, k) for k in FIELDS if getattr(table, k) != ""}
+        a.out = a.out or getattr(table, "out", "") or None
+        a.plots = a.plots or getattr(table, "plots", "") or None
+    for k in ("seed", "particles", "samples"):
+        if k in values:
+            if float(values[k]) != int(float(values[k])):
+                raise ValueError(f"{k} = {values[k]!r} must be a whole number")
+            values[k] = int(float(values[k]))
+    return ImpactParams(**values), a.out, a.plots
+
+
+def main(argv) -> int:
+    try:
+        params, out, plots = parse(argv)
+        result = run_impact(params, progress=None)
+    except (ValueError, BlowUp, OSError) as e:
+        print(f"impact.py: error: {e}", file=sys.stderr)
+        return 2
+    summary = {k: result[k] for k in ("n_fragments", "balance_error", "steps", "wall_time_s", "stop_reason")}
+    print(json.dumps(summary))
+    if out:
+        tmp = out + ".tmp"
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "w") as f:
+            json.dump(result, f)
+        os.replace(tmp, out)
+    if plots:
+        from rockdem.plots import plot_impact
+        plot_impact(result, plots)
+    return 0
+
+
+if __name__ == "__main__":
+    code = main(sys.argv[1:])
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)   # yade's shell would otherwise keep running after a script
