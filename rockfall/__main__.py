@@ -1,4 +1,4 @@
-"""Command line: `python -m rockfall run CONFIG.toml`, `scene OUTDIR`, `demo OUTDIR`, `compare A B OUTDIR`."""
+"""Command line: `python -m rockfall run CONFIG.toml`, `scene OUTDIR`, `demo OUTDIR`, `compare A B OUTDIR`, `bench`."""
 from __future__ import annotations
 
 import argparse
@@ -27,6 +27,10 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("with_frag", type=Path)
     c.add_argument("outdir", type=Path)
     c.add_argument("--dtm", type=Path)
+    b = sub.add_parser("bench", help="speed benchmarks (Markdown rows for docs/benchmarks/rockfall.md)")
+    b.add_argument("--case", choices=("default", "blocks", "grid"), required=True)
+    b.add_argument("--repeats", type=int, default=3)
+    b.add_argument("--work", type=Path, default=Path("out/rockfall_bench"))
     a = ap.parse_args(argv)
     try:
         if a.cmd == "run":
@@ -44,6 +48,11 @@ def main(argv: list[str] | None = None) -> int:
         elif a.cmd == "demo":
             from .demo import demo
             demo(a.outdir, a.model, a.blocks_per_cell)
+        elif a.cmd == "bench":
+            from .bench import HEADER, run_case
+            print(HEADER)
+            for line in run_case(a.case, a.work, a.repeats):
+                print(line, flush=True)
         else:
             from .compare import compare_runs
             print(json.dumps(compare_runs(a.without, a.with_frag, a.outdir, a.dtm), indent=1))

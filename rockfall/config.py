@@ -49,6 +49,7 @@ class FragmentationConfig:
     clamp: bool = False
     max_generation: int = 1         # fragments of this generation do not break again
     min_radius: float = 0.0         # m: blocks smaller than this are not offered to the model
+    min_velocity: float = 0.0       # m/s: slower impacts are not offered (rebound with restitution)
     young_c: float = 59.0e9         # Pa, micro-parameters of the block material (Table 6-1)
     cohesion: float = 108.5e6       # Pa
     friction_deg: float = 57.0      # deg
@@ -144,6 +145,7 @@ def validate(cfg: RunConfig) -> RunConfig:
         raise RockfallInputError(f"fragmentation.backend = {f.backend!r}; allowed: 'module', 'test-double'")
     _check("fragmentation.max_generation", f.max_generation, 0, 100)
     _check("fragmentation.min_radius", f.min_radius, 0, 100)
+    _check("fragmentation.min_velocity", f.min_velocity, 0, 1e3)
     if f.enabled and f.backend == "module":
         if not f.model:
             raise RockfallInputError("fragmentation.model: a model file is required when fragmentation.enabled = true")

@@ -23,8 +23,9 @@ def demo(out_dir: Path, model: Path | None = None, blocks_per_cell: int | None =
     if model is not None:
         if not model.is_file():
             raise RockfallInputError(f"--model: fragmentation model file '{model}' not found")
-        cfg_on.fragmentation.backend, cfg_on.fragmentation.model = "module", str(model.resolve())
-        print(f"fragmentation: model {model}")
+        fc = cfg_on.fragmentation
+        fc.backend, fc.model, fc.clamp = "module", str(model.resolve()), True
+        print(f"fragmentation: model {model} (inputs outside its training ranges are clamped)")
     else:
         print("fragmentation: NO trained model given (--model PATH); using the rockfall TEST DOUBLE "
               "(rockfall.fragmentation_double), not a physical prediction")

@@ -338,7 +338,8 @@ class Tracer:
         broken = np.zeros(len(ids), dtype=bool)
         if self.model is not None:
             fc = self.cfg.fragmentation
-            ask = (B.generation[ids] < fc.max_generation) & (B.radius[ids] >= fc.min_radius)
+            ask = (B.generation[ids] < fc.max_generation) & (B.radius[ids] >= fc.min_radius) & \
+                (np.linalg.norm(v, axis=1) >= fc.min_velocity)
             if ask.any():
                 broken[ask] = self._fragment(ids[ask], p[ask], v[ask], n[ask], cor_n[ask], cor_t[ask], young[ask])
         keep = ~broken

@@ -41,11 +41,11 @@ def trace(scene: Scene, cfg: RunConfig, p, v, rolling: bool = False, radius: flo
 
 
 def write_scene_files(d: Path, nx: int = 60, ny: int = 50, h: float = 2.0) -> dict[str, Path]:
-    """A small tilted slope with a bench as raster files, and a run config using them."""
+    """A 45 m cliff under a 35 degree slope, over gently dipping ground, as raster files, and a run config."""
     grid = Grid(nx=nx, ny=ny, h=h, x0=h / 2, y0=h / 2)
     xs, ys = grid.node_xy()
     X, Y = np.meshgrid(xs, ys)
-    z = np.maximum(0.0, 0.9 * (Y - 30.0)) + 0.02 * X
+    z = np.where(Y > 55, 45 + 0.7 * (Y - 55), np.maximum(-0.1 * (50 - Y), 9.0 * (Y - 50))) + 0.02 * X
     d.mkdir(parents=True, exist_ok=True)
     paths = {k: d / f"{k}.asc" for k in ("dtm", "sources", "cor_n")}
     write_raster(paths["dtm"], z, grid)
@@ -69,7 +69,7 @@ young = 1.0e9
 batch_size = 7
 plot_trajectories = 10
 [barrier]
-points = [[0.0, 20.0], [{nx * h}, 20.0]]
+points = [[0.0, 35.0], [{nx * h}, 35.0]]
 [section]
 points = [[60.0, {ny * h - 2}], [60.0, 2.0]]
 ''')

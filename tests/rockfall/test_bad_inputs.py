@@ -43,11 +43,11 @@ def test_raster_of_different_georeferencing(files):
 
 def test_nodata_inside_area_reached(files, tmp_path):
     z, g = read_raster(files["dtm"], "x")
-    z[5:10, :] = np.nan                     # a band across the runout zone
+    z[12:17, :] = np.nan                    # a band across the runout zone, y = 25 .. 33 m
     write_raster(files["dtm"], z, g)
     cfg = load_config(files["config"])
     cfg.output.plots = False
-    with pytest.raises(RockfallInputError, match=r"terrain.dtm: nodata in the area reached .* y = 20.00 m"):
+    with pytest.raises(RockfallInputError, match=r"terrain.dtm: nodata in the area reached .* y = 3\d.\d\d m"):
         run(cfg, tmp_path / "out", progress=False)
 
 
@@ -96,3 +96,14 @@ def test_cli_reports_error_and_exit_code(files, tmp_path):
                        cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 2
     assert "error: ground.cor_t = 1.2 is outside the allowed range [0, 1]" in p.stderr
+
+
+def test_geotiff_and_ascii_dtm_give_the_same_scene(files):
+    z, g = read_raster(files["dtm"], "x")
+    write_raster(files["dtm"].with_suffix(".tif"), z, g)
+    a = load_scene(load_config(files["config"]))
+    edit(files["config"], 'dtm = "dtm.asc"', 'dtm = "dtm.tif"')
+    b = load_scene(load_config(files["config"]))
+    np.testing.assert_allclose(a.terrain.z, b.terrain.z, rtol=1e-6)   # ASCII text vs float32 GeoTIFF
+    assert a.grid.same_as(b.grid)
+    np.testing.assert_array_equal(a.sources, b.sources)

@@ -93,3 +93,35 @@ def test_real_module_not_imported_when_off(tmp_path):
     model, batch_cls = load_fragmentation(cfg.fragmentation)
     assert isinstance(model, DoubleModel) and batch_cls.__module__ == "rockfall.fragmentation_double"
     assert "fragmentation" not in sys.modules
+
+
+def test_comparison_with_and_without_fragmentation(tmp_path):
+    """Full runs of one scene without and with the test double; the difference raster and areas agree."""
+    import json
+
+    from rockfall.compare import compare_runs
+    from rockfall.config import load_config
+    from rockfall.run import run
+    from rockfall.terrain import read_raster
+    from tests.rockfall.helpers import write_scene_files
+    paths = write_scene_files(tmp_path / "scene")
+    cfg = load_config(paths["config"])
+    cfg.output.plots = False
+    run(cfg, tmp_path / "off", progress=False)
+    cfg.fragmentation.enabled, cfg.fragmentation.backend = True, "test-double"
+    cfg.output.plots = True
+    s_on = run(cfg, tmp_path / "on", progress=False)
+    assert s_on["totals"]["fragments"] > 0 and "TEST DOUBLE" in s_on["fragmentation"]["note"]
+    assert {"map.png", "profile.png", "barrier_hist.png"} <= {p.name for p in (tmp_path / "on").iterdir()}
+    res = compare_runs(tmp_path / "off", tmp_path / "on", tmp_path / "cmp", dtm=paths["dtm"])
+    a, g = read_raster(tmp_path / "off" / "rasters" / "invasion.asc", "a")
+    b, _ = read_raster(tmp_path / "on" / "rasters" / "invasion.asc", "b")
+    d, _ = read_raster(tmp_path / "cmp" / "invasion_difference.tif", "d")
+    np.testing.assert_array_equal(d, b - a)
+    cell = g.h ** 2
+    assert res["invasion_area_without_m2"] == a.sum() * cell
+    assert res["invasion_area_with_m2"] == b.sum() * cell
+    assert res["only_with_fragmentation_m2"] - res["only_without_fragmentation_m2"] == \
+        pytest.approx(res["invasion_area_with_m2"] - res["invasion_area_without_m2"])
+    assert json.loads((tmp_path / "cmp" / "comparison.json").read_text())["invasion_area_with_m2"] == b.sum() * cell
+    assert (tmp_path / "cmp" / "comparison.png").is_file()
