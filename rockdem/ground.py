@@ -82,35 +82,38 @@ class GroundEngine:
         dx = x - self.prev
         self.prev = x
         # work of last step's dashpot forces over the displacement they acted on (Eq. 4-7)
-        if self.n_contacts:
+        if self.f_dash.any():
             self.damping -= float(np.sum(self.f_dash * dx))
             self.f_dash[:] = 0.0
         pen = self.r - x[:, 2]
-        on = pen > 0
-        left = self.contact & ~on
+        idx = np.flatnonzero(pen > 0)
+        dt = self.dt
+        d = pen[idx]
+        vz = dx[idx, 2] / dt
+        kn, ks, cn, cs = self.kn[idx], self.ks[idx], self.cn[idx], self.cs[idx]
+        f_spring_n = kn * d
+        fn = np.maximum(0.0, f_spring_n - cn * vz)          # no pull at separation
+        active = np.zeros_like(self.contact)
+        active[idx[fn > 0]] = True
+        left = self.contact & ~active
         if left.any():
-            # the tangential spring's energy stays in the ground when the particle leaves it
+            # without normal force there is no grip: the tangential spring's energy stays in the ground
             self.damping += float(np.sum(0.5 * self.ks[left, None] * self.u_t[left] ** 2))
             self.u_t[left] = 0.0
-        self.contact = on
-        idx = np.flatnonzero(on)
-        self.n_contacts = len(idx)
+        self.contact = active
+        self.n_contacts = int(active.sum())
         if not len(idx):
             self.strain = 0.0
             self.total_force = 0.0
             return
-        t = O.time
-        self.ever_touched = True
-        self.first_contact_time = min(self.first_contact_time, t)
-        self.last_contact_time = t
-        dt = self.dt
-        d = pen[idx]
-        vz = dx[idx, 2] / dt
-        vt = dx[idx, :2] / dt
-        self.u_t[idx] += dx[idx, :2]
-        kn, ks, cn, cs = self.kn[idx], self.ks[idx], self.cn[idx], self.cs[idx]
-        f_spring_n = kn * d
-        fn = np.maximum(0.0, f_spring_n - cn * vz)          # no pull at separation
+        if self.n_contacts:
+            t = O.time
+            self.ever_touched = True
+            self.first_contact_time = min(self.first_contact_time, t)
+            self.last_contact_time = t
+        grip = (fn > 0)[:, None]
+        vt = dx[idx, :2] / dt * grip
+        self.u_t[idx] += dx[idx, :2] * grip
         f_spring_t = -ks[:, None] * self.u_t[idx]
         if self.g.friction is not None:
             lim = self.g.friction * fn
@@ -133,7 +136,8 @@ class GroundEngine:
         self.max_normal_stress = max(self.max_normal_stress,
                                      float(np.max(fn / (math.pi * self.r[idx] ** 2))))
         addF = O.forces.addF
-        for i, fx, fy, fz in zip(idx.tolist(), ft[:, 0].tolist(), ft[:, 1].tolist(), fn.tolist()):
+        on = fn > 0
+        for i, fx, fy, fz in zip(idx[on].tolist(), ft[on, 0].tolist(), ft[on, 1].tolist(), fn[on].tolist()):
             addF(i, Vector3(fx, fy, fz))
 
     def stiffness(self) -> np.ndarray:

@@ -70,6 +70,21 @@ class Curve:
         return {k: self.array(k).tolist() for k in self.keys}
 
 
+def _tolerate_rebonded_pairs(spec: Specimen) -> None:
+    """Workaround (reported to the core's owner): Specimen._convert_failed_bonds reads phys.isCohesive of
+    every bond key, but a bond broken in tension is erased and its pair may touch again as a FrictPhys
+    contact, which has no isCohesive. Such pairs are no longer bonds: drop them from the keys first."""
+    original = spec._convert_failed_bonds
+
+    def convert() -> None:
+        from yade import O
+        spec._bond_keys = [k for k in spec._bond_keys
+                           if not (O.interactions.has(*k) and type(O.interactions[k[0], k[1]].phys).__name__
+                                   not in ("JCFpmPhys", "NoneType"))]
+        original()
+    spec._convert_failed_bonds = convert
+
+
 class Lab:
     """A bonded cylinder in YADE with the engines and recorders of the laboratory scenes."""
 
@@ -85,6 +100,7 @@ class Lab:
                                                 seed=seed))
         sph = self.packing.spheres
         self.spec = Specimen.build(sph, micro, seed=seed, damping=damping)
+        _tolerate_rebonded_pairs(self.spec)
         self.ids = self.spec.ids
         self.radii = sph[:, 3].copy()
         self.area = math.pi * radius ** 2                             # initial cross-section
@@ -215,8 +231,8 @@ class Lab:
 
     # ------------------------------------------------------------------ loading
     def compress(self, strain_rate: float = 1.0, mode: str = "velocity", increment: float = 2e-5,
-                 balance: float = 0.01, max_strain: float = 0.03, post_peak_drop: float = 0.3,
-                 post_peak_strain: float = 0.004, record_every: int = 20, max_hold_steps: int = 5000,
+                 balance: float = 0.01, max_strain: float = 0.03, post_peak_drop: float = 0.2,
+                 post_peak_strain: float = 0.002, record_every: int = 20, max_hold_steps: int = 5000,
                  progress: Optional[Callable[[str], None]] = None) -> dict:
         """Axial loading by the top platen, bottom fixed, until the deviator has fallen by post_peak_drop
         of its peak (or post_peak_strain past the peak, or max_strain).
@@ -377,7 +393,7 @@ def _parser(kind: str):
         g.add_argument("--mode", choices=("velocity", "incremental"), default="velocity")
         g.add_argument("--increment", type=float, default=2e-5, help="axial strain per increment (incremental)")
         g.add_argument("--max-strain", type=float, default=0.03)
-        g.add_argument("--post-peak-drop", type=float, default=0.3)
+        g.add_argument("--post-peak-drop", type=float, default=0.2)
     if kind == "triaxial":
         g.add_argument("--confinement", type=float, default=10e6, help="Pa")
         g.add_argument("--boundary", choices=CONFINEMENTS, default="membrane")

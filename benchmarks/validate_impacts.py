@@ -1,0 +1,54 @@
+"""Reference runs of Tables 4-1, 4-2, 4-3 (600-sphere block, R = 0.1 m, granite Table 3-3).
+
+    .venv/bin/python benchmarks/validate_impacts.py --out out/validation   # writes validation.md + JSONs
+Each case is its own yade process; finished cases are kept and skipped on a rerun.
+"""
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+YADE = [str(ROOT / ".venv/bin/python"), "/usr/bin/yade", "-n", "-j1", "-x", str(ROOT / "yade_scripts/impact.py")]
+
+# (table, label, velocity, incidence, ground E, reference fragment count)
+CASES = [
+    ("4-1", "V = 40 m/s", 40, 90, 20e9, 0), ("4-1", "V = 50 m/s", 50, 90, 20e9, 43),
+    ("4-1", "V = 60 m/s", 60, 90, 20e9, 334),
+    ("4-2", "θ = 30°", 60, 30, 20e9, 0), ("4-2", "θ = 60°", 60, 60, 20e9, 175),
+    ("4-3", "E_grd = 1 GPa", 60, 90, 1e9, 0), ("4-3", "E_grd = 10 GPa", 60, 90, 10e9, 36),
+    ("-", "30 m/s homogeneous", 30, 90, 20e9, 0),
+]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", default="out/validation")
+    ap.add_argument("--particles", type=int, default=600)
+    a = ap.parse_args()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for table, label, v, th, eg, ref in CASES:
+        f = out / f"t{table}_v{v}_th{th}_e{eg:.0e}.json"
+        if not f.exists():
+            cmd = YADE + ["--velocity", str(v), "--incidence", str(th), "--ground-young", str(eg),
+                          "--particles", str(a.particles), "--out", str(f)]
+            print(" ".join(cmd[4:]), flush=True)
+            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        r = json.loads(f.read_text())
+        largest = r["fragments"][0]
+        rows.append(f"| {table} | {label} | {ref} | {r['n_broken_off']} | {largest['n_particles']} | "
+                    f"{largest['velocity'][2]:.1f} | {r['max_ground_stress'] / 1e6:.0f} | "
+                    f"{100 * r['balance_error']:.2f} | {r['wall_time_s']:.0f} |")
+    head = ("| table | case | reference fragments | ours: pieces broken off (fragments − 1) | largest fragment "
+            "(particles) | its V_z (m/s) | peak particle ground stress (MPa) | balance error % | wall s |\n"
+            "|---|---|---|---|---|---|---|---|---|")
+    (out / "validation.md").write_text(head + "\n" + "\n".join(rows) + "\n")
+    print(head)
+    print("\n".join(rows))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

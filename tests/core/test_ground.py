@@ -1,0 +1,58 @@
+"""Acceptance 3: one sphere on Richart's spring-dashpot ground against the closed-form damped oscillator."""
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from rockdem.ground import GroundEngine, richart_constants
+from rockdem.params import Ground, Micro
+from rockdem.specimen import Specimen
+
+R, RHO = 0.01, 2590.0
+GROUND = Ground(young=20e9, poisson=0.3, density=2650.0)
+
+
+def oscillator(m, k, c, v0):
+    """x(t), ẋ(t) of m ẍ + c ẋ + k x = 0 with x(0) = 0, ẋ(0) = v0 (underdamped)."""
+    w = math.sqrt(k / m)
+    z = c / (2 * math.sqrt(k * m))
+    wd = w * math.sqrt(1 - z * z)
+    x = lambda t: v0 / wd * math.exp(-z * w * t) * math.sin(wd * t)
+    v = lambda t: v0 * math.exp(-z * w * t) * (math.cos(wd * t) - z * w / wd * math.sin(wd * t))
+    return x, v, wd
+
+
+def drop(vn, vt, dt):
+    from yade import O
+    spec = Specimen.build(np.array([[0, 0, R + 1e-9, R]]), Micro(density=RHO), velocity=(vt, 0, -vn))
+    O.dt = dt
+    g = GroundEngine(GROUND, spec.ids, np.array([R]), dt)
+    g.prev = g.prev - np.array([vt, 0, -vn]) * dt
+    spec.add_hook(g.step)
+    while not (g.ever_touched and g.n_contacts == 0):
+        O.step()
+    return g, O.bodies[0].state.vel, O.bodies[0].state.mass
+
+
+@pytest.mark.parametrize("vt", [0.0, 3.0])
+def test_sphere_rebound_matches_damped_oscillator(vt):
+    vn = 5.0
+    kn, ks, cn, cs = (float(a[0]) for a in richart_constants(GROUND, np.array([R])))
+    m = RHO * 4 / 3 * math.pi * R ** 3
+    xn, vnf, wd = oscillator(m, kn, cn, vn)
+    # no pull: contact ends when k x + c ẋ = 0, before x returns to zero
+    t_end = brentq(lambda t: kn * xn(t) + cn * vnf(t), 0.5 / wd, math.pi / wd)
+    dt = 1e-3 * t_end
+    g, vel, mass = drop(vn, vt, dt)
+    assert mass == pytest.approx(m, rel=1e-12)
+    duration = g.last_contact_time - g.first_contact_time + dt
+    assert duration == pytest.approx(t_end, rel=0.01)
+    assert vel[2] == pytest.approx(-vnf(t_end), rel=0.01)
+    if vt:
+        _, vtf, _ = oscillator(m, ks, cs, vt)
+        assert vel[0] == pytest.approx(vtf(t_end), rel=0.01, abs=0.01 * vt)
+    # the energy lost is what the dashpots took (Eq. 4-7), the tangential spring kept, and what the
+    # normal spring still holds while the sphere flies off faster than the ground relaxes
+    lost = 0.5 * m * (vn ** 2 + vt ** 2) - 0.5 * m * (vel[0] ** 2 + vel[2] ** 2)
+    assert g.damping + g.strain == pytest.approx(lost, rel=0.01)

@@ -1,0 +1,79 @@
+"""Acceptance 4–7 of the DEM core: energy balance, fragments, reproducibility, bad input."""
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rockdem import ROOT
+from rockdem.impact import ImpactParams, run_impact
+from rockdem.packing import pack_sphere
+from rockdem.params import Micro
+from rockdem.specimen import FractureDisc, Specimen
+
+
+def test_600_sphere_block_at_60_m_s_balances_energy():
+    r = run_impact(ImpactParams(velocity=60, incidence=90, ground_young=20e9, particles=600))
+    assert r["balance_error"] <= 0.02
+    assert r["n_fragments"] > 10                       # it breaks (Table 4-1)
+    assert r["stop_reason"].startswith("separated")
+    fin = r["energy"]["final"]
+    assert all(fin[k] >= 0 for k in ("kinetic", "strain", "friction", "damping", "cracking"))
+    assert sum(f["mass"] for f in r["fragments"]) == pytest.approx(r["block_mass"], rel=1e-12)
+
+
+def test_intact_block_is_one_fragment_with_the_block_mass():
+    spheres = pack_sphere(0.05, 100, seed=3)
+    spec = Specimen.build(spheres, Micro())
+    fr = spec.fragments()
+    _, _, mass, _ = spec.particle_arrays()
+    assert len(fr) == 1 and fr[0].n_particles == 100
+    assert fr[0].mass == pytest.approx(mass.sum(), rel=1e-12)
+
+
+def test_block_cut_by_a_full_fracture_separates_into_two():
+    from yade import O
+    spheres = pack_sphere(0.05, 100, seed=3)
+    cut = FractureDisc(centre=(0, 0, 0), normal=(1, 0, 0), radius=0.06)   # 100 % persistent
+    spec = Specimen.build(spheres, Micro(), fractures=[cut])
+    for i in spec.ids:                                   # pull the halves apart
+        b = O.bodies[int(i)]
+        b.state.vel = (math.copysign(0.5, b.state.pos[0]), 0, 0)
+    O.dt = 0.3 * spec.critical_time_step()
+    O.run(300, True)
+    fr = spec.fragments()
+    assert len(fr) == 2
+    assert sum(f.n_particles for f in fr) == 100
+    assert spec.cracks() == {"tensile": 0, "shear": 0}   # nothing intact was broken
+
+
+def test_same_seed_same_fragment_list():
+    p = ImpactParams(velocity=60, particles=100, seed=7)
+    a, b = run_impact(p), run_impact(p)
+    assert a["n_fragments"] > 1
+    assert json.dumps(a["fragments"]) == json.dumps(b["fragments"])
+    assert a["energy"]["total"] == b["energy"]["total"]
+
+
+@pytest.mark.parametrize("args, name", [
+    (["--young-c=-1e9"], "young_c"), (["--incidence", "120"], "incidence"),
+    (["--porosity", "1.2"], "porosity"), (["--interaction-range", "2"], "interaction_range"),
+    (["--ground-poisson", "0.6"], "ground_poisson"), (["--particles", "2.5"], "particles"),
+])
+def test_bad_input_names_the_parameter_and_range(args, name, tmp_path):
+    cmd = [str(ROOT / ".venv/bin/python"), "/usr/bin/yade", "-n", "-j1", "-x",
+           str(ROOT / "yade_scripts/impact.py"), *args, "--out", str(tmp_path / "r.json")]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2
+    assert f"impact.py: error: {name} =" in p.stderr
+    assert "range" in p.stderr or "whole number" in p.stderr
+    assert not (tmp_path / "r.json").exists()
+
+
+def test_hard_case_stiff_ground_stays_stable():
+    r = run_impact(ImpactParams(velocity=60, ground_young=50e9, particles=100))
+    assert r["dt"] < r["dt_critical"]
+    assert r["balance_error"] < 0.03
+    assert np.isfinite(r["energy"]["final"]["total"])
