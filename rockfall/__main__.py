@@ -28,9 +28,10 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("outdir", type=Path)
     c.add_argument("--dtm", type=Path)
     b = sub.add_parser("bench", help="speed benchmarks (Markdown rows for docs/benchmarks/rockfall.md)")
-    b.add_argument("--case", choices=("default", "blocks", "grid"), required=True)
+    b.add_argument("--case", choices=("accuracy", "default", "blocks", "grid"), required=True)
     b.add_argument("--repeats", type=int, default=3)
     b.add_argument("--work", type=Path, default=Path("out/rockfall_bench"))
+    b.add_argument("--model", type=Path, help="fragmentation model file for --case default (else the test double)")
     a = ap.parse_args(argv)
     try:
         if a.cmd == "run":
@@ -49,9 +50,9 @@ def main(argv: list[str] | None = None) -> int:
             from .demo import demo
             demo(a.outdir, a.model, a.blocks_per_cell)
         elif a.cmd == "bench":
-            from .bench import HEADER, run_case
-            print(HEADER)
-            for line in run_case(a.case, a.work, a.repeats):
+            from .bench import ACCURACY_HEADER, HEADER, run_case
+            print(ACCURACY_HEADER if a.case == "accuracy" else HEADER)
+            for line in run_case(a.case, a.work, a.repeats, a.model):
                 print(line, flush=True)
         else:
             from .compare import compare_runs

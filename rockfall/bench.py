@@ -8,12 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import load_config
+from .config import RunConfig, StochasticConfig, load_config
 from .fragmentation_link import load_fragmentation
-from .scene import load_scene
+from .scene import Scene, load_scene
 from .scenes.quarry import make_scene
 from .trajectories import runout
-from .tracer import R_PIT, R_VELOCITY, Tracer
+from .terrain import Grid, Terrain
+from .tracer import E_IMPACT, R_PIT, R_VELOCITY, Tracer
 
 
 def _scene(work: Path, **geo):
@@ -23,9 +24,13 @@ def _scene(work: Path, **geo):
 
 
 def time_trace(paths: dict, n_blocks: int, fragmentation: bool, repeats: int, record: bool,
-               batch: int = 10_000, seed: int = 0) -> dict:
-    """Median wall time over repeats of tracing n_blocks source blocks drawn from the scene's sources."""
+               batch: int = 10_000, seed: int = 0, model: Path | None = None) -> dict:
+    """Median wall time over repeats of tracing n_blocks source blocks drawn from the scene's sources;
+    with fragmentation, the test double unless a model file is given."""
     cfg = load_config(paths["quarry_fragmentation" if fragmentation else "quarry_intact"])
+    if fragmentation and model is not None:
+        fc = cfg.fragmentation
+        fc.backend, fc.model, fc.clamp = "module", str(model), True
     sc = load_scene(cfg)
     model, batch_cls = load_fragmentation(cfg.fragmentation)
     tracer = Tracer(sc, cfg, model, batch_cls)
@@ -60,15 +65,67 @@ HEADER = ("| case | grid | source blocks | time (s, median) | source blocks/s | 
           "| trajectories/s | runout p50 / p95 of intact blocks (m) | command |\n|---|---|---|---|---|---|---|---|---|")
 
 
-def run_case(case: str, work: Path, repeats: int) -> list[str]:
-    cmd = f"python -m rockfall bench --case {case} --repeats {repeats}"
+def _plane(n: int, a: float, bx: float, by: float, mu: float) -> tuple[Scene, RunConfig]:
+    grid = Grid(nx=n, ny=n, h=1.0, x0=0.0, y0=0.0)
+    X, Y = np.meshgrid(*grid.node_xy())
+    full = lambda v: np.full((n, n), float(v))  # noqa: E731
+    sc = Scene(Terrain(a + bx * X + by * Y, grid), full(0.5), full(0.7), full(mu), full(1e9), np.zeros((0, 2)))
+    cfg = RunConfig(dtm=Path("-"), sources=Path("-"), cor_n=0.5, cor_t=0.7, rolling_friction=mu, young=1e9,
+                    stochastic=StochasticConfig(0.0, 0.0, 0.0, 0.0, 0.0))
+    return sc, cfg
+
+
+def accuracy_rows(cmd: str) -> list[str]:
+    """Closed-form errors: landing of random parabolas on a tilted plane; sliding stopping distances."""
+    g, rng, n = 9.81, np.random.default_rng(0), 2000
+    sc, cfg = _plane(400, 2.0, -0.3, 0.12, 0.4)
+    p0 = np.stack([rng.uniform(50, 150, n), rng.uniform(50, 150, n), rng.uniform(20, 60, n)], 1)
+    v0 = np.stack([rng.uniform(-20, 20, n), rng.uniform(-20, 20, n), rng.uniform(-5, 10, n)], 1)
+    res = Tracer(sc, cfg).trace_states(p0, v0, np.full(n, 0.3), rng)
+    pts = res.points
+    imp = np.flatnonzero(pts["event"] == E_IMPACT)
+    ub, k = np.unique(pts["block"][imp], return_index=True)
+    first = imp[k]
+    B = v0[:, 2] + 0.3 * v0[:, 0] - 0.12 * v0[:, 1]
+    C = p0[:, 2] - 2.0 + 0.3 * p0[:, 0] - 0.12 * p0[:, 1]
+    t = ((B + np.sqrt(B * B + 2 * g * C)) / g)[ub]
+    ex = p0[ub] + v0[ub] * t[:, None]
+    ex[:, 2] -= 0.5 * g * t * t
+    got = np.stack([pts["x"][first], pts["y"][first], pts["z"][first]], 1)
+    e_pos = np.max(np.abs(got - ex) / np.abs(ex))
+    e_t = np.max(np.abs(pts["t"][first] - t) / t)
+    rows = [f"| landing point / time of {len(ub):,} random parabolas on a tilted plane | {e_pos:.1e} / {e_t:.1e} | `{cmd}` |"]
+    errs = []
+    for beta_deg, mu in ((20.0, 0.6), (10.0, 0.4)):
+        beta = np.radians(beta_deg)
+        sc, cfg = _plane(400, 400 * np.tan(beta), -np.tan(beta), 0.0, mu)
+        cfg.motion.stop_velocity = 1e-9
+        v = np.linspace(1, 15, 50)
+        p = np.stack([np.full(50, 30.0), np.full(50, 40.0), np.full(50, 370 * np.tan(beta))], 1)
+        vel = v[:, None] * np.array([np.cos(beta), 0.0, -np.sin(beta)])
+        r = Tracer(sc, cfg).trace_states(p, vel, np.full(50, 0.3), rng, rolling=True, record=False)
+        d = (r.blocks["stop_pos"][:, 0] - 30.0) / np.cos(beta)
+        d_ex = v ** 2 / (2 * g * (mu * np.cos(beta) - np.sin(beta)))
+        errs.append(np.max(np.abs(d - d_ex) / d_ex))
+    rows.append(f"| sliding stopping distance v²/(2g(μ cos β − sin β)), 100 cases, β = 10°, 20° | {max(errs):.1e} | `{cmd}` |")
+    return rows
+
+
+ACCURACY_HEADER = "| check | max relative error | command |\n|---|---|---|"
+
+
+def run_case(case: str, work: Path, repeats: int, model: Path | None = None) -> list[str]:
+    cmd = f"python -m rockfall bench --case {case} --repeats {repeats}" + (f" --model {model}" if model else "")
     rows = []
+    if case == "accuracy":
+        return accuracy_rows(cmd)
     if case == "default":
         p = _scene(work)
+        frag_name = f"with fragmentation (model {model.name})" if model else "with fragmentation (test double)"
         for frag in (False, True):
             for rec in (False, True):
-                r = time_trace(p, 2400, frag, repeats, rec)
-                label = ("with fragmentation (test double)" if frag else "intact") + (", recording points" if rec else "")
+                r = time_trace(p, 2400, frag, repeats, rec, model=model)
+                label = (frag_name if frag else "intact") + (", recording points" if rec else "")
                 rows.append(row(cmd, f"default quarry, {label}", r))
     elif case == "blocks":
         p = _scene(work, width=500.0, length=500.0)
@@ -82,5 +139,5 @@ def run_case(case: str, work: Path, repeats: int) -> list[str]:
         p = _scene(work, width=500.0, length=500.0)
         rows.append(row(cmd, "intact, 500×500 m quarry (target ≥ 1,000/s)", time_trace(p, 10_000, False, repeats, False)))
     else:
-        raise ValueError(f"--case must be default, blocks or grid, got {case!r}")
+        raise ValueError(f"--case must be accuracy, default, blocks or grid, got {case!r}")
     return rows

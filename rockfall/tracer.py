@@ -77,27 +77,37 @@ class Blocks:
 
 
 class Recorder:
-    """Trajectory points, appended per iteration in chunks."""
+    """Trajectory points, appended per iteration as row blocks (float and int8 parts)."""
 
-    FIELDS = ("block", "t", "x", "y", "z", "vx", "vy", "vz", "height", "state", "event")
+    FLOATS = ("t", "x", "y", "z", "vx", "vy", "vz", "height")
 
     def __init__(self) -> None:
-        self.chunks: list[tuple[np.ndarray, ...]] = []
+        self.rows: list[np.ndarray] = []
+        self.blocks: list[np.ndarray] = []
+        self.codes: list[np.ndarray] = []
 
     def add(self, block, t, pos, vel, height, state, event) -> None:
         n = len(block)
         if n:
-            st = np.broadcast_to(np.asarray(state, dtype=np.int8), (n,))
-            ev = np.broadcast_to(np.asarray(event, dtype=np.int8), (n,))
-            self.chunks.append((block, t, pos[:, 0], pos[:, 1], pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2],
-                                np.broadcast_to(height, (n,)), st, ev))
+            f = np.empty((n, 8))
+            f[:, 0], f[:, 1:4], f[:, 4:7], f[:, 7] = t, pos, vel, height
+            c = np.empty((n, 2), dtype=np.int8)
+            c[:, 0], c[:, 1] = state, event
+            self.rows.append(f)
+            self.blocks.append(block)
+            self.codes.append(c)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        if not self.chunks:
-            return {f: np.zeros(0) for f in self.FIELDS}
-        out = {f: np.concatenate([c[i] for c in self.chunks]) for i, f in enumerate(self.FIELDS)}
-        order = np.argsort(out["block"], kind="stable")   # chronological within each block
-        return {k: v[order] for k, v in out.items()}
+        if not self.rows:
+            return {k: np.zeros(0) for k in ("block", *self.FLOATS, "state", "event")}
+        blk = np.concatenate(self.blocks)
+        order = np.argsort(blk, kind="stable")   # chronological within each block
+        f = np.concatenate(self.rows)[order]
+        c = np.concatenate(self.codes)[order]
+        out = {"block": blk[order]}
+        out.update({k: np.ascontiguousarray(f[:, i]) for i, k in enumerate(self.FLOATS)})
+        out["state"], out["event"] = c[:, 0].copy(), c[:, 1].copy()
+        return out
 
 
 @dataclass
