@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
@@ -57,6 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--seed", type=int, default=0)
 
     args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="[fragmentation] %(message)s", stream=sys.stderr)
     if args.command == "train":
         from .train import run_train
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]

@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .schema import (FRAGMENTED_THRESHOLD, INPUTS, MASS_COLS, N_LARGEST, OUTPUTS, VEL_COLS, check_frame,
-                     database_block_radius)
+from .schema import FRAGMENTED_THRESHOLD, INPUTS, MASS_COLS, N_LARGEST, VEL_COLS, check_frame, database_block_radius
 
 
 @dataclass
@@ -20,15 +19,23 @@ class Dataset:
     fractions: np.ndarray    # (n, 10) mass of the 10 largest / block mass
     v_local: np.ndarray      # (n, 10, 3) their velocities in the local impact frame, m/s
     block_radius: float      # R_db, m
-    content_sha256: str      # hash of the inputs and outputs used (identifies the training data)
+    content_sha256: str      # sha256 of the arrays above (identifies the training data)
 
     def fragmented(self, threshold: float = FRAGMENTED_THRESHOLD) -> np.ndarray:
         """Heavily fragmented: the largest fragment holds less than `threshold` of the block's mass."""
         return self.fractions[:, 0] < threshold
 
     def subset(self, rows: np.ndarray) -> "Dataset":
-        return Dataset(self.X[rows], self.n_fragments[rows], self.fractions[rows], self.v_local[rows],
-                       self.block_radius, self.content_sha256 + f"[subset of {len(self.X)}]")
+        return _dataset(self.X[rows], self.n_fragments[rows], self.fractions[rows], self.v_local[rows],
+                        self.block_radius)
+
+
+def _dataset(X: np.ndarray, n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray,
+             block_radius: float) -> Dataset:
+    h = hashlib.sha256()
+    for a in (X, n_fragments, fractions, v_local, np.array([block_radius])):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return Dataset(X, n_fragments, fractions, v_local, block_radius, h.hexdigest())
 
 
 def from_frame(df: pd.DataFrame) -> Dataset:
@@ -38,11 +45,8 @@ def from_frame(df: pd.DataFrame) -> Dataset:
     mass = ok[MASS_COLS].to_numpy(dtype=float)
     block_mass = ok["block_mass"].to_numpy(dtype=float)
     v = np.stack([ok[cols].to_numpy(dtype=float) for cols in VEL_COLS], axis=1)
-    content = np.ascontiguousarray(ok[list(INPUTS) + OUTPUTS].to_numpy(dtype=np.float64))
-    return Dataset(X=X, n_fragments=ok["n_fragments"].to_numpy(dtype=float),
-                   fractions=mass / block_mass[:, None], v_local=v.reshape(len(ok), N_LARGEST, 3),
-                   block_radius=database_block_radius(ok),
-                   content_sha256=hashlib.sha256(content.tobytes()).hexdigest())
+    return _dataset(X, ok["n_fragments"].to_numpy(dtype=float), mass / block_mass[:, None],
+                    v.reshape(len(ok), N_LARGEST, 3), database_block_radius(ok))
 
 
 def features(X: np.ndarray) -> np.ndarray:

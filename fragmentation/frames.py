@@ -11,6 +11,7 @@ import numpy as np
 
 _UNIT_TOL = 1e-6          # accepted deviation of |normal| from 1
 _NORMAL_IMPACT = 1e-12    # |v_tangential| / |v| below which X_loc is undefined (θ = 90°)
+_GRAZING = 1e-6           # v·n / |v| up to which a grazing contact still counts as an impact (θ ≈ 0°)
 
 
 def _rows(a: np.ndarray, name: str) -> np.ndarray:
@@ -42,9 +43,10 @@ def local_frames(velocity: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, 
     if np.any(speed <= 0.0):
         raise ValueError(f"velocity must be non-zero; rows {np.flatnonzero(speed <= 0)[:5].tolist()} are zero")
     vn = np.einsum("ij,ij->i", v, z)
-    if np.any(vn > 0.0):
-        raise ValueError("velocity must point into the ground (velocity · normal ≤ 0); rows "
-                         f"{np.flatnonzero(vn > 0)[:5].tolist()} move away from it")
+    away = vn > _GRAZING * speed
+    if away.any():
+        raise ValueError(f"velocity must point into the ground (velocity · normal ≤ {_GRAZING} |velocity|); "
+                         f"rows {np.flatnonzero(away)[:5].tolist()} move away from it")
     vt = v - vn[:, None] * z
     vt_norm = np.linalg.norm(vt, axis=1)
     normal_impact = vt_norm <= _NORMAL_IMPACT * speed

@@ -16,6 +16,8 @@ its weights.
 """
 from __future__ import annotations
 
+import logging
+import time
 import warnings
 
 import numpy as np
@@ -29,6 +31,7 @@ from sklearn.preprocessing import StandardScaler
 from .dataset import Dataset, features
 from .schema import FRAGMENTED_THRESHOLD, N_LARGEST
 
+log = logging.getLogger(__name__)
 HIDDEN_SIZES = (5, 10, 20, 27, 40)    # candidates, including the reference's 27 and 20
 REFERENCE_HIDDEN = {"stage1_fragmented": 27, "stage1_count": 27, "stage2": 20}
 
@@ -72,7 +75,10 @@ def _fit_cv(kind: str, F: np.ndarray, y: np.ndarray, sizes: tuple[int, ...], fol
         return _one_se_rule(res)
 
     search = GridSearchCV(est, {key: [(h,) for h in sizes]}, cv=splitter, refit=refit, n_jobs=1)
+    t0 = time.perf_counter()
+    log.info("%s on %d impacts: %d hidden sizes × %d folds ...", kind, len(y), len(sizes), n_splits)
     search.fit(F, y)
+    log.info("%s: hidden %s chosen (%.0f s)", kind, search.best_params_[key][0], time.perf_counter() - t0)
     res = search.cv_results_
     table = [{"hidden": int(p[0]), "mean_score": float(m), "std_score": float(s)}
              for p, m, s in zip(res[f"param_{key}"], res["mean_test_score"], res["std_test_score"])]
