@@ -29,6 +29,7 @@ class MotionConfig:
     rolling_transition_velocity: float = 0.5  # m/s: rebound normal velocity below which the block rolls
     pit_reversals: int = 5                   # stalls on slopes too steep to hold before "pit" is declared
     max_time: float = 600.0                  # s of motion per block
+    max_impacts: int = 10_000                # impacts per block
 
 
 @dataclass
@@ -138,6 +139,7 @@ def validate(cfg: RunConfig) -> RunConfig:
     _check("motion.rolling_transition_velocity", m.rolling_transition_velocity, 0, 100)
     _check("motion.pit_reversals", m.pit_reversals, 1, 1e6)
     _check("motion.max_time", m.max_time, 0, 1e6, lo_open=True)
+    _check("motion.max_impacts", m.max_impacts, 1, 1e9)
     for k in ("restitution_sd", "friction_sd", "start_velocity_sd", "young_sd"):
         _check(f"stochastic.{k}", getattr(s, k), 0, 1)
     _check("stochastic.start_direction_sd_deg", s.start_direction_sd_deg, 0, 90)

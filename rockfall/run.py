@@ -16,7 +16,7 @@ from .config import RunConfig
 from .fragmentation_link import load_fragmentation
 from .rasters import cell_rasters, write_rasters
 from .scene import Scene, load_scene
-from .tracer import REASONS, R_PIT, R_VELOCITY, BatchResult, Tracer
+from .tracer import REASONS, R_FRAGMENTED, R_PIT, R_VELOCITY, BatchResult, Tracer
 from .trajectories import runout, write_trajectories
 
 
@@ -114,6 +114,9 @@ def run(cfg: RunConfig, out_dir: Path, progress: bool = True) -> dict:
         df.to_csv(out_dir / "barrier_crossings.csv", index=False)
         barrier = crossing_summary(df)
     gen = blocks["generation"]
+    kids = blocks["parent"] >= 0
+    listed = np.bincount(blocks["parent"][kids], weights=blocks["mass"][kids], minlength=len(gen))
+    broken = blocks["reason"] == R_FRAGMENTED
     rest = np.isin(blocks["reason"], (R_VELOCITY, R_PIT))
     ro = runout(blocks)
     h2 = scene.grid.h ** 2
@@ -130,6 +133,8 @@ def run(cfg: RunConfig, out_dir: Path, progress: bool = True) -> dict:
                    "points": int(len(points["t"])),
                    "stop_reasons": {REASONS[i]: int((blocks["reason"] == i).sum()) for i in range(1, len(REASONS))},
                    "source_mass_kg": float(blocks["mass"][blocks["parent"] < 0].sum()),
+                   # mass of broken blocks beyond the fragments the model lists (not followed)
+                   "unfollowed_fragment_mass_kg": float((blocks["mass"][broken] - listed[broken]).sum()),
                    "invasion_area_m2": float(rasters["invasion"].sum() * h2)},
         "runout_m": {"intact": _stats(ro[rest & (gen == 0)]), "fragments": _stats(ro[rest & (gen > 0)])},
         "max_speed_m_s": float(np.nanmax(rasters["speed_max"])),

@@ -23,8 +23,8 @@ from .terrain import normal_from_gradient
 FLYING, ROLLING, STOPPED = 0, 1, 2
 STATE_NAMES = ("flying", "rolling", "stopped")
 # stop reasons (code = index)
-REASONS = ("active", "velocity", "pit", "left_grid", "fragmented", "max_time")
-R_VELOCITY, R_PIT, R_LEFT, R_FRAGMENTED, R_MAXTIME = 1, 2, 3, 4, 5
+REASONS = ("active", "velocity", "pit", "left_grid", "fragmented", "max_time", "max_impacts")
+R_VELOCITY, R_PIT, R_LEFT, R_FRAGMENTED, R_MAXTIME, R_MAXIMPACTS = 1, 2, 3, 4, 5, 6
 # trajectory point events
 EVENTS = ("flight", "impact", "roll", "start", "stop")
 E_FLIGHT, E_IMPACT, E_ROLL, E_START, E_STOP = range(5)
@@ -367,6 +367,12 @@ class Tracer:
         fly = ~roll
         if fly.any():
             self._start_flight(ids[fly], p[fly], v_out[fly])
+        # limits: e.g. a block bouncing in place forever with restitution 1
+        for over, reason in ((B.t[ids] > mo.max_time, R_MAXTIME), (B.n_impacts[ids] >= mo.max_impacts, R_MAXIMPACTS)):
+            if over.any():
+                e = ids[over]
+                self._stop(e, reason)
+                self._record(e, B.t[e], p[over], B.vel[e], 0.0, STOPPED, E_STOP)
 
     def _fragment(self, ids, p, v, n, cor_n, cor_t, young) -> np.ndarray:
         """Ask the model about all these impacts in one call; replace broken blocks by their fragments."""
