@@ -1,8 +1,9 @@
 """Sweep throughput benchmark: python -m database.bench SPEC [-j 2] [--executor local|dask] [--repeat 3].
 
 Runs the spec into fresh stores (under out/bench/) `repeat` times and prints one Markdown row: impacts, the
-median elapsed time, impacts per hour, the median wall time of one impact and, with --project N, the
-core-hours of N such impacts (sum of impact wall times per impact x N).
+median elapsed time (and each run's), impacts per hour, the median wall and CPU time of one impact and, with
+--project N, the core-hours of N such impacts (mean CPU time per impact x N; CPU, not wall, because this
+machine's cores are shared).
 """
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     spec = load_spec(a.spec)
     command = ImpactCommand.from_text(a.impact_cmd)
-    elapsed, per_impact, n_ok = [], [], []
+    elapsed, wall, cpu, n_ok = [], [], [], []
     for r in range(a.repeat):
         d = Path(a.workdir) / f"{spec.name}-{a.executor}-{r}"
         shutil.rmtree(d, ignore_errors=True)
@@ -42,12 +43,14 @@ def main(argv: list[str] | None = None) -> None:
         elapsed.append(time.perf_counter() - t0)
         n_ok.append(s.n_ok)
         with h5py.File(d / "db.h5") as f:
-            per_impact.extend(f["timing/runner_wall_time_s"][()])
-    t, w = float(np.median(elapsed)), np.asarray(per_impact)
+            wall.extend(f["timing/runner_wall_time_s"][()])
+            cpu.extend(f["timing/cpu_time_s"][()])
+    t = float(np.median(elapsed))
     row = (f"| {spec.name} | {a.executor} -j {a.jobs} | {spec.n_points} ({min(n_ok)} ok) | {t:.1f} s "
-           f"({', '.join(f'{e:.1f}' for e in elapsed)}) | {3600 * spec.n_points / t:.1f} | {np.median(w):.1f} s |")
+           f"({', '.join(f'{e:.1f}' for e in elapsed)}) | {3600 * spec.n_points / t:.1f} | "
+           f"{np.median(wall):.1f} s | {np.median(cpu):.1f} s |")
     if a.project:
-        row += f" {a.project * w.mean() / 3600:.1f} core-h for {a.project} |"
+        row += f" {a.project * np.mean(cpu) / 3600:.1f} core-h for {a.project} |"
     print(row)
 
 

@@ -103,4 +103,4 @@ class CollectExecutor:
         for p in points:
             f = self.dir / f"{result_name(p.index)}.json"
             if f.exists():
-                yield runner.record_from_json(p, f.read_text(), float("nan"), command.code_version)
+                yield runner.record_from_json(p, f.read_text(), runner.NO_TIMING, command.code_version)

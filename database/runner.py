@@ -96,54 +96,71 @@ def terminate_all() -> None:
             p.kill()
 
 
+def _run(argv: list[str], cwd: str, timeout_s: float | None) -> tuple[int | None, str, float, float]:
+    """Run argv; return (exit code or None on timeout, stderr, wall s, CPU s of the process and its children)."""
+    with tempfile.TemporaryFile("w+") as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=err, text=True,
+                                preexec_fn=_die_with_parent)
+        with _live_lock:
+            _live.add(proc)
+        expired = threading.Event()
+
+        def expire():
+            expired.set()
+            proc.kill()
+        timer = threading.Timer(timeout_s, expire) if timeout_s else None
+        try:
+            if timer:
+                timer.start()
+            _, status, usage = os.wait4(proc.pid, 0)      # wait4: the impact's own CPU time
+            proc.returncode = os.waitstatus_to_exitcode(status)
+        finally:
+            if timer:
+                timer.cancel()
+            with _live_lock:
+                _live.discard(proc)
+        wall = time.perf_counter() - t0
+        err.seek(0)
+        return (None if expired.is_set() else proc.returncode), err.read(), wall, usage.ru_utime + usage.ru_stime
+
+
 def run_point(point: Point, command: ImpactCommand) -> dict:
     """Run one impact; return its record (status 'ok' or 'failed' with the error message)."""
     with tempfile.TemporaryDirectory(prefix="impact_") as tmp:
         out = Path(tmp) / "impact.json"
         argv = list(command.argv) + impact_options(point) + ["--out", str(out)]
-        t0 = time.perf_counter()
-        proc = subprocess.Popen(argv, cwd=command.cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                text=True, preexec_fn=_die_with_parent)
-        with _live_lock:
-            _live.add(proc)
-        try:
-            _, stderr = proc.communicate(timeout=command.timeout_s)
-            timed_out = False
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            _, stderr = proc.communicate()
-            timed_out = True
-        finally:
-            with _live_lock:
-                _live.discard(proc)
-        wall = time.perf_counter() - t0
-        if timed_out:
-            return failed_record(point, f"timeout: no result after {command.timeout_s:g} s", wall,
+        rc, stderr, wall, cpu = _run(argv, command.cwd, command.timeout_s)
+        timing = {"runner_wall_time_s": wall, "cpu_time_s": cpu}
+        if rc is None:
+            return failed_record(point, f"timeout: no result after {command.timeout_s:g} s", timing,
                                  command.code_version)
-        if proc.returncode != 0:
+        if rc != 0:
             lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
             msg = lines[-1] if lines else "no message on stderr"
-            return failed_record(point, f"{msg} (exit code {proc.returncode})", wall, command.code_version)
+            return failed_record(point, f"{msg} (exit code {rc})", timing, command.code_version)
         try:
             text = out.read_text()
         except OSError:
-            return failed_record(point, "exit code 0 but no JSON written to --out", wall, command.code_version)
-        return record_from_json(point, text, wall, command.code_version)
+            return failed_record(point, "exit code 0 but no JSON written to --out", timing, command.code_version)
+        return record_from_json(point, text, timing, command.code_version)
 
 
-def failed_record(point: Point, error: str, runner_wall: float, version: str) -> dict:
+NO_TIMING = {"runner_wall_time_s": float("nan"), "cpu_time_s": float("nan")}
+
+
+def failed_record(point: Point, error: str, timing: dict, version: str) -> dict:
     return {"index": point.index, "seed": point.seed, "inputs": dict(point.values), "status": "failed",
-            "error": error[:ERROR_CHARS], "code_version": version, "runner_wall_time_s": runner_wall,
-            "result": None}
+            "error": error[:ERROR_CHARS], "code_version": version, **timing, "result": None}
 
 
-def record_from_json(point: Point, text: str, runner_wall: float, version: str) -> dict:
+def record_from_json(point: Point, text: str, timing: dict, version: str) -> dict:
     """Record of a finished impact; an output that breaks INTERFACES.md §1 makes the point failed."""
     try:
         result, impact_version = parse_result(json.loads(text))
     except (ValueError, KeyError, TypeError, IndexError) as e:
-        return failed_record(point, f"invalid impact output: {e}", runner_wall, version)
-    rec = failed_record(point, "", runner_wall, impact_version)
+        return failed_record(point, f"invalid impact output: {e}", timing, version)
+    rec = failed_record(point, "", timing, impact_version)
     return rec | {"status": "ok", "result": result}
 
 

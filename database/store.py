@@ -13,8 +13,8 @@ Layout (N stored points, sorted by point index; M fragments in all):
   energy/       final kinetic, strain, friction, damping, cracking, total (N,) J; time (N,) s
   fragments/    offset (N+1,) int64 (rows offset[k]:offset[k+1] belong to point k); n_particles, mass, radius (M,);
                 velocity (M, 3)
-  timing/       wall_time_s (reported by the impact), runner_wall_time_s (N,): measured, so the only content
-                that differs between two runs of the same spec
+  timing/       wall_time_s (reported by the impact), runner_wall_time_s (whole process), cpu_time_s (its user +
+                system CPU) (N,): measured, so the only content that differs between two runs of the same spec
 Failed points have NaN (floats) / -1 (integers) outputs and no fragments.
 
 The file is written to a temporary name, fsynced and renamed, so it is never left half-written by this code;
@@ -187,8 +187,8 @@ def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict]) -> 
         put("fragments/radius", cat("radius", np.float64), unit="m")
         put("fragments/velocity", cat("velocity", np.float64, (3,)), unit="m/s")
         put("timing/wall_time_s", col("wall_time_s", np.nan, np.float64), unit="s")
-        put("timing/runner_wall_time_s", np.array([r["runner_wall_time_s"] for r in recs], dtype=np.float64),
-            unit="s")
+        for key in ("runner_wall_time_s", "cpu_time_s"):
+            put(f"timing/{key}", np.array([r[key] for r in recs], dtype=np.float64), unit="s")
     fd = os.open(tmp, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -220,11 +220,12 @@ def load_records(path: str | Path) -> dict[int, dict]:
         fr = {k: f[f"fragments/{k}"][()] for k in ("n_particles", "mass", "radius", "velocity")}
         wall = f["timing/wall_time_s"][()].tolist()
         rwall = f["timing/runner_wall_time_s"][()].tolist()
+        cpu = f["timing/cpu_time_s"][()].tolist()
     out = {}
     for k, i in enumerate(idx):
         rec = {"index": i, "seed": seed[k], "inputs": {p: v[k] for p, v in inputs.items()},
                "status": status[k], "error": error[k], "code_version": version[k],
-               "runner_wall_time_s": rwall[k], "result": None}
+               "runner_wall_time_s": rwall[k], "cpu_time_s": cpu[k], "result": None}
         if status[k] == "ok":
             sl = slice(off[k], off[k + 1])
             rec["result"] = {
