@@ -8,7 +8,7 @@ import numpy as np
 from .terrain import Grid, write_raster
 from .tracer import R_PIT, R_VELOCITY
 
-RASTERS = ("passage_count", "speed_max", "speed_p95", "energy_max", "energy_p95", "height_max",
+RASTERS = ("passage_count", "point_count", "speed_max", "speed_p95", "energy_max", "energy_p95", "height_max",
            "stop_count", "invasion")
 
 
@@ -47,7 +47,8 @@ def cell_rasters(points: dict[str, np.ndarray], blocks: dict[str, np.ndarray], g
     ks = key[order]
     starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]]) if ks.size else np.zeros(0, dtype=np.int64)
     pcell = ks[starts] % ncell
-    out: dict[str, np.ndarray] = {"passage_count": np.bincount(pcell, minlength=ncell).astype(float)}
+    out: dict[str, np.ndarray] = {"passage_count": np.bincount(pcell, minlength=ncell).astype(float),
+                                  "point_count": np.bincount(cell, minlength=ncell).astype(float)}
     for name, val in (("speed", speed), ("energy", energy), ("height", points["height"])):
         pmax = np.maximum.reduceat(val[order], starts) if starts.size else np.zeros(0)
         mx = np.full(ncell, -np.inf)

@@ -52,8 +52,8 @@ def test_no_point_below_terrain(quarry_run):
 
 
 def test_passage_counts_match_points(quarry_run):
-    """Each cell's passage count = number of distinct blocks with a trajectory point in that cell,
-    cells located through the GeoTIFF's own georeferencing."""
+    """Each cell's passage count = number of distinct blocks with a trajectory point in that cell, and its
+    point count = number of trajectory points there; cells located through the GeoTIFF's georeferencing."""
     out, _ = quarry_run
     pts, _, _ = read_trajectories(out / "trajectories.h5")
     with rasterio.open(out / "rasters" / "passage_count.tif") as ds:
@@ -67,6 +67,12 @@ def test_passage_counts_match_points(quarry_run):
     np.testing.assert_array_equal(count, expect)
     with rasterio.open(out / "rasters" / "passage_count.asc") as ds:
         np.testing.assert_array_equal(ds.read(1), count)
+    with rasterio.open(out / "rasters" / "point_count.tif") as ds:
+        n_points = ds.read(1)
+    expect = np.zeros(count.shape)
+    np.add.at(expect, (rows, cols), 1)
+    np.testing.assert_array_equal(n_points, expect)
+    assert n_points.sum() == len(pts["x"])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["totals"]["invasion_area_m2"] == pytest.approx((count > 0).sum() * 4.0)
 
