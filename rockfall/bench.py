@@ -94,7 +94,8 @@ def accuracy_rows(cmd: str) -> list[str]:
     got = np.stack([pts["x"][first], pts["y"][first], pts["z"][first]], 1)
     e_pos = np.max(np.abs(got - ex) / np.abs(ex))
     e_t = np.max(np.abs(pts["t"][first] - t) / t)
-    rows = [f"| landing point / time of {len(ub):,} random parabolas on a tilted plane | {e_pos:.1e} / {e_t:.1e} | `{cmd}` |"]
+    rows = [f"| landing point / time of {len(ub):,} random parabolas on a tilted plane "
+            f"| {e_pos:.1e} / {e_t:.1e} | `{cmd}` |"]
     errs = []
     for beta_deg, mu in ((20.0, 0.6), (10.0, 0.4)):
         beta = np.radians(beta_deg)
@@ -107,7 +108,8 @@ def accuracy_rows(cmd: str) -> list[str]:
         d = (r.blocks["stop_pos"][:, 0] - 30.0) / np.cos(beta)
         d_ex = v ** 2 / (2 * g * (mu * np.cos(beta) - np.sin(beta)))
         errs.append(np.max(np.abs(d - d_ex) / d_ex))
-    rows.append(f"| sliding stopping distance v²/(2g(μ cos β − sin β)), 100 cases, β = 10°, 20° | {max(errs):.1e} | `{cmd}` |")
+    rows.append(f"| sliding stopping distance v²/(2g(μ cos β − sin β)), 100 cases, β = 10°, 20° "
+                f"| {max(errs):.1e} | `{cmd}` |")
     return rows
 
 
@@ -131,13 +133,14 @@ def run_case(case: str, work: Path, repeats: int, model: Path | None = None) -> 
         p = _scene(work, width=500.0, length=500.0)
         for n in (100, 1_000, 10_000, 100_000):
             r = time_trace(p, n, False, repeats if n < 100_000 else 1, False)
-            rows.append(row(cmd, f"intact, 500×500 m" + (" (1 run)" if n == 100_000 else ""), r))
+            rows.append(row(cmd, "intact, 500×500 m" + (" (1 run)" if n == 100_000 else ""), r))
     elif case == "grid":
         for h in (2.0, 1.0, 0.5):
             p = _scene(work, cell_size=h)
             rows.append(row(cmd, "intact, default quarry", time_trace(p, 2400, False, repeats, False)))
         p = _scene(work, width=500.0, length=500.0)
-        rows.append(row(cmd, "intact, 500×500 m quarry (target ≥ 1,000/s)", time_trace(p, 10_000, False, repeats, False)))
+        r = time_trace(p, 10_000, False, repeats, False)
+        rows.append(row(cmd, "intact, 500×500 m quarry (target ≥ 1,000/s)", r))
     else:
         raise ValueError(f"--case must be accuracy, default, blocks or grid, got {case!r}")
     return rows

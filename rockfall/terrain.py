@@ -54,7 +54,8 @@ def read_raster(path: str | Path, name: str) -> tuple[np.ndarray, Grid]:
     with rasterio.open(path) as ds:
         t = ds.transform
         if t.b != 0 or t.d != 0 or t.e >= 0 or abs(abs(t.e) - t.a) > 1e-9 * t.a:
-            raise RockfallInputError(f"{name}: raster '{path}' must be north-up with square cells, got transform {tuple(t)[:6]}")
+            raise RockfallInputError(f"{name}: raster '{path}' must be north-up with square cells, "
+                                     f"got transform {tuple(t)[:6]}")
         band = ds.read(1, masked=True).astype(np.float64).filled(np.nan)
         grid = Grid(nx=ds.width, ny=ds.height, h=float(t.a), x0=t.c + 0.5 * t.a,
                     y0=t.f + t.e * (ds.height - 0.5), crs=ds.crs)

@@ -70,7 +70,8 @@ def test_source_outside_dtm(files):
     z, g = read_raster(files["dtm"], "x")
     z[-3, 20] = np.nan                      # under a source cell
     write_raster(files["dtm"], z, g)
-    with pytest.raises(RockfallInputError, match="sources.raster: source cell at x = 41.00 m, y = 95.00 m lies outside the DTM"):
+    msg = "sources.raster: source cell at x = 41.00 m, y = 95.00 m lies outside the DTM"
+    with pytest.raises(RockfallInputError, match=msg):
         load_scene(load_config(files["config"]))
 
 
