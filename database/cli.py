@@ -50,6 +50,7 @@ def cmd_table(a) -> int:
     results = a.results or f"out/{spec.name}-batch"
     text = table_text(spec, results)
     if a.output:
+        Path(a.output).parent.mkdir(parents=True, exist_ok=True)
         Path(a.output).write_text(text)
         print(f"{a.output}: {spec.n_points} rows; jobs write {results}/p*.json", file=sys.stderr)
     else:

@@ -160,3 +160,14 @@ def test_retry_failed_and_interrupt(small_spec, tmp_path):
     err = proc.communicate(timeout=20)[1]
     assert proc.returncode == 130 and "run the same command again to resume" in err
     assert 2 <= check_store(db2, spec).n_stored < 16 and not spool_dir(db2).exists()
+
+
+def test_scale_check_report(tmp_path):
+    from database.scale_check import compare
+    spec = load_spec(REPO / "database" / "specs" / "scale_check.toml")
+    assert [p.values["block_radius"] for p in spec.points()] == [0.1, 0.4]
+    assert len({p.seed for p in spec.points()}) == 1                     # the same packing, scaled
+    run_sweep(spec, tmp_path / "s.h5", LocalExecutor(2), CMD, progress=False)
+    text, ok = compare(tmp_path / "s.h5", tolerance=0.1)
+    assert "λ = 4: fragment count differs by 0.0%" in text               # the stand-in ignores R in its count
+    assert ok == ("PASS" in text)
