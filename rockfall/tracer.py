@@ -17,6 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .config import RunConfig
+from .errors import RockfallInputError
 from .scene import Scene
 from .terrain import normal_from_gradient
 
@@ -382,7 +383,12 @@ class Tracer:
                                friction_deg=np.full(m, fc.friction_deg), tensile=np.full(m, fc.tensile),
                                ground_young=young, velocity=v, normal=n, cor_n=cor_n, cor_s=cor_t,
                                block_radius=B.radius[ids].copy(), block_mass=B.mass[ids].copy())
-        pred = self.model.predict(batch, clamp=fc.clamp)
+        try:
+            pred = self.model.predict(batch, clamp=fc.clamp)
+        except ValueError as e:
+            raise RockfallInputError(f"fragmentation model refused an impact: {e}. Set [fragmentation] "
+                                     "clamp = true to clamp inputs to its training ranges, or raise "
+                                     "min_velocity / min_radius to keep such impacts away from it") from e
         broken = np.asarray(pred.fragmented, dtype=bool)
         if not broken.any():
             return broken

@@ -125,3 +125,17 @@ def test_comparison_with_and_without_fragmentation(tmp_path):
         pytest.approx(res["invasion_area_with_m2"] - res["invasion_area_without_m2"])
     assert json.loads((tmp_path / "cmp" / "comparison.json").read_text())["invasion_area_with_m2"] == b.sum() * cell
     assert (tmp_path / "cmp" / "comparison.png").is_file()
+
+
+def test_model_refusing_an_impact_gives_a_clear_error():
+    from rockfall.errors import RockfallInputError
+    sc = plane_scene(a=10.0)
+    cfg = exact_config()
+    cfg.fragmentation.enabled = True
+    model = DoubleModel()
+    model.SPEED_RANGE = (0.0, 5.0)                 # a 20 m drop lands at ~ 20 m/s
+    with pytest.raises(RockfallInputError, match=r"model refused an impact: velocity: .* clamp = true"):
+        trace(sc, cfg, [30.0, 30.0, 30.0], [0.0, 0.0, 0.0], model=model)
+    cfg.fragmentation.min_velocity = 50.0         # slower impacts are not offered: no error
+    res = trace(sc, cfg, [30.0, 30.0, 30.0], [0.0, 0.0, 0.0], model=model)
+    assert res.n_fragmenting == 0
