@@ -8,7 +8,7 @@ APT_PACKAGES := yade python3-venv python3-numpy python3-scipy python3-matplotlib
 	python3-sklearn python3-pandas python3-networkx python3-dask python3-distributed \
 	python3-rasterio python3-tqdm python3-pytest python3-optuna
 
-.PHONY: setup test demo impact-demo clean-cache
+.PHONY: setup test demo rockfall-demo impact-demo clean-cache
 
 setup: $(STAMP)
 
@@ -22,8 +22,12 @@ $(STAMP): requirements.txt constraints.txt
 test: setup
 	$(PY) -m pytest -q tests
 
-# The main job on the bundled default scene.
-demo: setup impact-demo
+# The main job on the bundled default scene: the quarry slope with and without fragmentation, one DEM impact.
+demo: setup rockfall-demo impact-demo
+
+MODEL := fragmentation/models/nn.joblib
+rockfall-demo: setup
+	$(PY) -m rockfall demo out/rockfall_demo $(if $(wildcard $(MODEL)),--model $(MODEL),)
 
 # One impact of the bundled default block, with its plots (out/impact_demo/).
 impact-demo: setup

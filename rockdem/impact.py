@@ -129,8 +129,9 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
                            * (np.sqrt(1 + zeta ** 2) - zeta)))
     dt = p.dt_safety * dt_crit
     O.dt = dt
-    ground = GroundEngine(ground_par, spec.ids, rad, dt)
-    ground.prev = ground.prev - np.array(v0) * dt        # consistent first-step velocity
+    # no particle moves faster than the whole initial kinetic energy in that particle would allow
+    v_max = p.velocity * math.sqrt(float(np.sum(mass)) / float(np.min(mass)))
+    ground = GroundEngine(ground_par, spec.ids, rad, dt, v_max=min(v_max, 20 * p.velocity))
     spec.add_hook(ground.step)
     O.trackEnergy = True
 

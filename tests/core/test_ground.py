@@ -25,10 +25,9 @@ def oscillator(m, k, c, v0):
 
 def drop(vn, vt, dt):
     from yade import O
-    spec = Specimen.build(np.array([[0, 0, R + 1e-9, R]]), Micro(density=RHO), velocity=(vt, 0, -vn))
+    spec = Specimen.build(np.array([[0, 0, R + 1e-6, R]]), Micro(density=RHO), velocity=(vt, 0, -vn))
     O.dt = dt
-    g = GroundEngine(GROUND, spec.ids, np.array([R]), dt)
-    g.prev = g.prev - np.array([vt, 0, -vn]) * dt
+    g = GroundEngine(GROUND, spec.ids, np.array([R]), dt, v_max=2 * math.hypot(vn, vt))
     spec.add_hook(g.step)
     while not (g.ever_touched and g.n_contacts == 0):
         O.step()
