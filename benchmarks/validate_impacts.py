@@ -12,13 +12,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 YADE = [str(ROOT / ".venv/bin/python"), "/usr/bin/yade", "-n", "-j1", "-x", str(ROOT / "yade_scripts/impact.py")]
 
-# (table, label, velocity, incidence, ground E, reference fragment count)
+# (table, label, velocity, incidence, ground E, ground friction limit, reference fragment count)
 CASES = [
-    ("4-1", "V = 40 m/s", 40, 90, 20e9, 0), ("4-1", "V = 50 m/s", 50, 90, 20e9, 43),
-    ("4-1", "V = 60 m/s", 60, 90, 20e9, 334),
-    ("4-2", "θ = 30°", 60, 30, 20e9, 0), ("4-2", "θ = 60°", 60, 60, 20e9, 175),
-    ("4-3", "E_grd = 1 GPa", 60, 90, 1e9, 0), ("4-3", "E_grd = 10 GPa", 60, 90, 10e9, 36),
-    ("-", "30 m/s homogeneous", 30, 90, 20e9, 0),
+    ("4-1", "V = 40 m/s", 40, 90, 20e9, None, 0), ("4-1", "V = 50 m/s", 50, 90, 20e9, None, 43),
+    ("4-1", "V = 60 m/s", 60, 90, 20e9, None, 334),
+    ("4-2", "θ = 30°", 60, 30, 20e9, None, 0), ("4-2", "θ = 60°", 60, 60, 20e9, None, 175),
+    ("4-3", "E_grd = 1 GPa", 60, 90, 1e9, None, 0), ("4-3", "E_grd = 10 GPa", 60, 90, 10e9, None, 36),
+    ("-", "30 m/s homogeneous", 30, 90, 20e9, None, 0),
+    # sensitivity to a Coulomb limit on the ground's tangential force (SPEC §8; the reference states none)
+    ("4-2", "θ = 30°, ground friction 0.6", 60, 30, 20e9, 0.6, 0),
+    ("4-2", "θ = 30°, ground friction 0.3", 60, 30, 20e9, 0.3, 0),
+    ("4-2", "θ = 60°, ground friction 0.6", 60, 60, 20e9, 0.6, 175),
 ]
 
 
@@ -30,11 +34,13 @@ def main() -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    for table, label, v, th, eg, ref in CASES:
-        f = out / f"t{table}_v{v}_th{th}_e{eg:.0e}.json"
+    for table, label, v, th, eg, mu, ref in CASES:
+        f = out / f"t{table}_v{v}_th{th}_e{eg:.0e}{'' if mu is None else f'_mu{mu}'}.json"
         if not f.exists():
             cmd = YADE + ["--velocity", str(v), "--incidence", str(th), "--ground-young", str(eg),
                           "--particles", str(a.particles), "--out", str(f)]
+            if mu is not None:
+                cmd += ["--ground-friction", str(mu)]
             print(" ".join(cmd[4:]), flush=True)
             subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         r = json.loads(f.read_text())
