@@ -45,7 +45,8 @@ class ImpactParams:
     interaction_range: float = 1.2
     residual_ratio: float = 0.5
     weibull_k: Optional[float] = None
-    fractures: Optional[str] = None   # JSON file: list of {centre, normal, radius, aperture, friction_deg}
+    fractures: Optional[str] = None   # JSON file: list of {centre (from the block centre), normal, radius,
+    #                                   aperture, friction_deg}; see rockdem/fractures.py for the patterns
     seed: int = 0
     dt_safety: float = 0.3            # Δt = dt_safety × critical time step
     time_cap: float = 0.02            # s
@@ -114,6 +115,8 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
     sph = packing.spheres.copy()
     lift = -np.min(sph[:, 2] - sph[:, 3]) + 0.02 * packing.mean_radius   # lowest point just above ground
     sph[:, 2] += lift
+    for disc in fractures:               # fracture files give centres relative to the block centre
+        disc.centre = (disc.centre[0], disc.centre[1], disc.centre[2] + lift)
     th = math.radians(p.incidence)
     v0 = (p.velocity * math.cos(th), 0.0, -p.velocity * math.sin(th))
     spec = Specimen.build(sph, micro, seed=p.seed, damping=0.0, fractures=fractures, velocity=v0)

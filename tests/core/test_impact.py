@@ -77,3 +77,24 @@ def test_hard_case_stiff_ground_stays_stable():
     assert r["dt"] < r["dt_critical"]
     assert r["balance_error"] < 0.03
     assert np.isfinite(r["energy"]["final"]["total"])
+
+
+def test_weibull_disorder_is_seeded_with_the_given_mean():
+    from rockdem.specimen import weibull_factors
+    a = weibull_factors(np.random.default_rng(1), 3.0, 200000)
+    b = weibull_factors(np.random.default_rng(1), 3.0, 200000)
+    assert np.array_equal(a, b)
+    assert a.mean() == pytest.approx(1.0, abs=0.01)
+    # larger k = less disorder (Eq. 6-8)
+    assert weibull_factors(np.random.default_rng(1), 10.0, 200000).std() < a.std()
+    assert np.all(weibull_factors(np.random.default_rng(1), None, 5) == 1.0)
+
+
+def test_fracture_pattern_cuts_the_bonds_across_its_planes(tmp_path):
+    from rockdem.fractures import pattern
+    discs = [FractureDisc(**d) for d in pattern("+", 1.0, 0.05)]
+    spec = Specimen.build(pack_sphere(0.05, 100, seed=3), Micro(), fractures=discs)
+    assert len(spec.fragments()) == 4                      # two full planes: four quarters
+    half = [FractureDisc(**d) for d in pattern("+", 0.5, 0.05)]
+    spec = Specimen.build(pack_sphere(0.05, 100, seed=3), Micro(), fractures=half)
+    assert len(spec.fragments()) == 1                      # 50 % persistence leaves the rim bonded
