@@ -49,8 +49,9 @@ class ImpactParams:
     #                                   aperture, friction_deg}; see rockdem/fractures.py for the patterns
     seed: int = 0
     dt_safety: float = 0.3            # Δt = dt_safety × critical time step
-    time_cap: float = 0.02            # s
-    quiet_time: float = 2.5e-4        # s without ground contact and without new cracks before stopping
+    time_cap: Optional[float] = None  # s; default 0.02 s × block_radius / 0.1 m
+    quiet_time: Optional[float] = None  # s without ground force and new cracks before stopping;
+    #                                     default 0.25 ms × block_radius / 0.1 m (times scale with size)
     samples: int = 60                 # energy samples over the run (minimum)
     blowup_tolerance: float = 0.1     # stop when E_T grows by more than this fraction
 
@@ -61,9 +62,12 @@ class ImpactParams:
         check_range("block_radius", self.block_radius, 0, 100, lo_open=True)
         check_range("porosity", self.porosity, 0.2, 1, hi_open=True)
         check_range("dt_safety", self.dt_safety, 0, 1, lo_open=True)
-        check_range("time_cap", self.time_cap, 0, 10, lo_open=True)
-        check_range("quiet_time", self.quiet_time, 0, 1, lo_open=True)
+        if self.time_cap is not None:
+            check_range("time_cap", self.time_cap, 0, 10, lo_open=True)
+        if self.quiet_time is not None:
+            check_range("quiet_time", self.quiet_time, 0, 1, lo_open=True)
         check_range("samples", self.samples, 2, 1e5)
+        check_range("blowup_tolerance", self.blowup_tolerance, -1, 10)
         micro = Micro(young_c=self.young_c, ks_kn=self.ks_kn, cohesion=self.cohesion,
                       friction_deg=self.friction, tensile=self.tensile, density=self.density,
                       interaction_range=self.interaction_range, residual_ratio=self.residual_ratio,
@@ -108,6 +112,9 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
     """Run one impact; returns the result record (see docs/INTERFACES.md §1)."""
     from yade import O
     micro, ground_par = p.validate()
+    scale = p.block_radius / 0.1
+    time_cap = p.time_cap if p.time_cap is not None else 0.02 * scale
+    quiet = p.quiet_time if p.quiet_time is not None else 2.5e-4 * scale
     fractures = load_fractures(p.fractures)
     t0 = time.time()
     packing = make_packing(PackingSpec("sphere", p.block_radius, 0.0, p.particles, porosity=p.porosity,
@@ -141,7 +148,7 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
     e0 = 0.5 * float(np.sum(mass)) * p.velocity ** 2 * 1.0
     series = {k: [] for k in ("time", "kinetic", "strain", "friction", "damping", "cracking", "total")}
     # sample often enough for the contact phase: about samples per expected contact+quiet time
-    t_expect = min(p.time_cap, 4.0 * p.block_radius / max(p.velocity, 1e-9) + p.quiet_time)
+    t_expect = min(time_cap, 4.0 * p.block_radius / max(p.velocity, 1e-9) + quiet)
     chunk = max(1, int(t_expect / dt / p.samples))
     last_cracks = -1
     last_crack_time = 0.0
@@ -163,8 +170,8 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
             last_cracks, last_crack_time = cracks, t
         if progress:
             progress(t, en, cracks)
-        window = max(p.quiet_time, t - ground.first_contact_time if ground.ever_touched else 0.0)
-        window = min(window, 4 * p.quiet_time)
+        window = max(quiet, t - ground.first_contact_time if ground.ever_touched else 0.0)
+        window = min(window, 4 * quiet)
         if ground.ever_touched and t - last_crack_time > window and (
                 ground.n_contacts == 0 and t - ground.last_contact_time > window
                 or ground.total_force < 1e-3 * ground.peak_total_force):
@@ -174,8 +181,8 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
         if ground.n_contacts and en["kinetic"] < 1e-4 * e0 and t - last_crack_time > window:
             stop_reason = "at_rest: kinetic energy below 1e-4 of the initial one"
             break
-        if t >= p.time_cap:
-            stop_reason = f"time_cap: {p.time_cap} s reached"
+        if t >= time_cap:
+            stop_reason = f"time_cap: {time_cap} s reached"
             break
     fr = spec.fragments()
     totals = np.array(series["total"])

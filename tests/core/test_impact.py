@@ -72,11 +72,21 @@ def test_bad_input_names_the_parameter_and_range(args, name, tmp_path):
     assert not (tmp_path / "r.json").exists()
 
 
-def test_hard_case_stiff_ground_stays_stable():
-    r = run_impact(ImpactParams(velocity=60, ground_young=50e9, particles=100))
+@pytest.mark.parametrize("kw", [dict(ground_young=50e9), dict(ground_young=0.1e9),
+                                dict(block_radius=0.005, velocity=30)],
+                         ids=["60 m/s on 50 GPa", "soft ground", "tiny particles"])
+def test_hard_cases_stay_stable_and_balanced(kw):
+    r = run_impact(ImpactParams(**{"velocity": 60, "particles": 100, **kw}))
     assert r["dt"] < r["dt_critical"]
     assert r["balance_error"] < 0.03
     assert np.isfinite(r["energy"]["final"]["total"])
+    assert not r["stop_reason"].startswith("time_cap")
+
+
+def test_energy_growth_stops_the_run_with_a_clear_message():
+    from rockdem.impact import BlowUp
+    with pytest.raises(BlowUp, match="total energy grew .* reduce dt_safety"):
+        run_impact(ImpactParams(velocity=30, particles=50, blowup_tolerance=-0.5))
 
 
 def test_weibull_disorder_is_seeded_with_the_given_mean():
