@@ -57,19 +57,25 @@ def test_same_seed_same_fragment_list():
     assert a["energy"]["total"] == b["energy"]["total"]
 
 
-@pytest.mark.parametrize("args, name", [
-    (["--young-c=-1e9"], "young_c"), (["--incidence", "120"], "incidence"),
-    (["--porosity", "1.2"], "porosity"), (["--interaction-range", "2"], "interaction_range"),
-    (["--ground-poisson", "0.6"], "ground_poisson"), (["--particles", "2.5"], "particles"),
+@pytest.mark.parametrize("kw, name", [
+    (dict(young_c=-1e9), "young_c"), (dict(incidence=120), "incidence"), (dict(porosity=1.2), "porosity"),
+    (dict(interaction_range=2), "interaction_range"), (dict(ground_poisson=0.6), "ground_poisson"),
+    (dict(friction=95), "friction_deg"), (dict(velocity=0), "velocity"), (dict(dt_safety=1.5), "dt_safety"),
 ])
-def test_bad_input_names_the_parameter_and_range(args, name, tmp_path):
+def test_bad_input_names_the_parameter_and_range(kw, name):
+    with pytest.raises(ValueError, match=rf"^{name} = .* allowed range"):
+        ImpactParams(**kw).validate()
+
+
+def test_cli_refuses_bad_input_before_running(tmp_path):
     cmd = [str(ROOT / ".venv/bin/python"), "/usr/bin/yade", "-n", "-j1", "-x",
-           str(ROOT / "yade_scripts/impact.py"), *args, "--out", str(tmp_path / "r.json")]
+           str(ROOT / "yade_scripts/impact.py"), "--young-c=-1e9", "--out", str(tmp_path / "r.json")]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert p.returncode == 2
-    assert f"impact.py: error: {name} =" in p.stderr
-    assert "range" in p.stderr or "whole number" in p.stderr
+    assert "impact.py: error: young_c = -1000000000.0 is outside the allowed range (0, 1e+13]" in p.stderr
     assert not (tmp_path / "r.json").exists()
+    p = subprocess.run(cmd[:-3] + ["--particles", "2.5"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "particles = 2.5 must be a whole number" in p.stderr
 
 
 @pytest.mark.parametrize("kw", [dict(ground_young=50e9), dict(ground_young=0.1e9),
