@@ -53,6 +53,7 @@ class ImpactParams:
     quiet_time: Optional[float] = None  # s without ground force and new cracks before stopping;
     #                                     default 0.25 ms × block_radius / 0.1 m (times scale with size)
     samples: int = 60                 # energy samples over the run (minimum)
+    crack_tolerance: float = 0.0      # stop once a quiet window adds at most this fraction of the cracks
     blowup_tolerance: float = 0.1     # stop when E_T grows by more than this fraction
 
     def validate(self) -> tuple[Micro, Ground]:
@@ -67,6 +68,7 @@ class ImpactParams:
         if self.quiet_time is not None:
             check_range("quiet_time", self.quiet_time, 0, 1, lo_open=True)
         check_range("samples", self.samples, 2, 1e5)
+        check_range("crack_tolerance", self.crack_tolerance, 0, 1)
         check_range("blowup_tolerance", self.blowup_tolerance, -1, 10)
         micro = Micro(young_c=self.young_c, ks_kn=self.ks_kn, cohesion=self.cohesion,
                       friction_deg=self.friction, tensile=self.tensile, density=self.density,
@@ -150,8 +152,7 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
     # sample often enough for the contact phase: about samples per expected contact+quiet time
     t_expect = min(time_cap, 4.0 * p.block_radius / max(p.velocity, 1e-9) + quiet)
     chunk = max(1, int(t_expect / dt / p.samples))
-    last_cracks = -1
-    last_crack_time = 0.0
+    crack_log = []                                   # (time, cracks so far) at every sample
     stop_reason = "time_cap"
     while True:
         O.run(chunk, True)
@@ -166,19 +167,21 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
             raise BlowUp(f"total energy grew by {100 * (en['total'] / e0 - 1):.1f} % at t = {t:.3e} s "
                          f"(step {O.iter}): reduce dt_safety (now {p.dt_safety})")
         cracks = sum(spec.cracks().values())
-        if cracks != last_cracks:
-            last_cracks, last_crack_time = cracks, t
+        crack_log.append((t, cracks))
         if progress:
             progress(t, en, cracks)
         window = max(quiet, t - ground.first_contact_time if ground.ever_touched else 0.0)
         window = min(window, 4 * quiet)
-        if ground.ever_touched and t - last_crack_time > window and (
+        # breakage has died out when the last window added at most crack_tolerance of all cracks so far
+        before = [c for (tc, c) in crack_log if tc <= t - window]
+        settled = bool(before) and cracks - before[-1] <= p.crack_tolerance * cracks
+        if ground.ever_touched and settled and (
                 ground.n_contacts == 0 and t - ground.last_contact_time > window
                 or ground.total_force < 1e-3 * ground.peak_total_force):
-            stop_reason = ("separated: ground force below 1e-3 of its peak and no new crack for %.3g s"
-                           % window)
+            stop_reason = (f"separated: ground force below 1e-3 of its peak and at most "
+                           f"{p.crack_tolerance:g} of the cracks in the last {window:.3g} s")
             break
-        if ground.n_contacts and en["kinetic"] < 1e-4 * e0 and t - last_crack_time > window:
+        if ground.n_contacts and en["kinetic"] < 1e-4 * e0 and settled:
             stop_reason = "at_rest: kinetic energy below 1e-4 of the initial one"
             break
         if t >= time_cap:
@@ -197,6 +200,9 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
         "packing": packing.info(),
         "bonds_initial": spec.n_bonds_initial,
         "cracks": spec.cracks(),
+        "crack_history": {"time": [c[0] for c in spec.crack_history],
+                          "tensile": [c[1] for c in spec.crack_history],
+                          "shear": [c[2] for c in spec.crack_history]},
         "max_ground_stress": ground.max_normal_stress,
         "energy": {**series, "initial": e0, "final": {k: series[k][-1] for k in series if k != "time"}},
         "balance_error": balance,
