@@ -9,6 +9,7 @@ test set's own scatter) stand in for the DEM ones.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -117,7 +118,8 @@ def run_bench(out: Path, database: Path | None, test_database: Path | None, mode
             if key not in state["timing"]:
                 reps = repeats if n > 1 else 50 * repeats
                 state["timing"][key] = {"method": method, "batch": n, "s_per_impact": time_per_impact(model, n, reps),
-                                        "repeats": reps, "accuracy": evaluate(model, test)[0]}
+                                        "repeats": reps, "load_average_1min": os.getloadavg()[0],
+                                        "accuracy": evaluate(model, test)[0]}
                 _log(f"timing {key}: {state['timing'][key]['s_per_impact'] * 1e6:.2f} µs/impact")
                 save()
 
@@ -172,9 +174,10 @@ def _plot_curve(state: dict, path: Path) -> None:
 
 def markdown(state: dict) -> str:
     """The benchmark tables (timing; learning curve) as Markdown."""
-    lines = ["| method | batch | µs per impact | stage-1 accuracy | m_1/M MAE |", "|---|---|---|---|---|"]
+    lines = ["| method | batch | µs per impact | machine load (1 min) | stage-1 accuracy | m_1/M MAE |",
+             "|---|---|---|---|---|---|"]
     for r in state["timing"].values():
-        lines.append(f"| {r['method']} | {r['batch']} | {r['s_per_impact'] * 1e6:.2f} | "
+        lines.append(f"| {r['method']} | {r['batch']} | {r['s_per_impact'] * 1e6:.2f} | {r['load_average_1min']:.1f} | "
                      f"{r['accuracy']['stage1_accuracy']:.3f} | {r['accuracy']['m1_mae']:.3f} |")
     lines += ["", "| method | training design | training impacts | train s | stage-1 accuracy | count R² | "
               "m_1/M MAE | V_z MAE m/s |", "|---|---|---|---|---|---|---|---|"]

@@ -106,7 +106,7 @@ def write_report(models: dict[str, FragmentationModel], test: Dataset, out: Path
               "models": {n: {"description": m.metadata["description"], "selection": m.metadata["selection"],
                              "database": m.metadata["database"]} for n, m in models.items()},
               "code_version": md.get("code_version"), "packages": md.get("packages")}
-    (out / "evaluation.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
+    (out / "evaluation.json").write_text(json.dumps(report, indent=2, default=str, ensure_ascii=False) + "\n")
     text = ["# Fragmentation module: evaluation on the off-grid test set", "",
             markdown_table(results) if results else "(no model trained)", "",
             "Metric definitions: see fragmentation/evaluate.py. Parity plots: parity.png.", ""]

@@ -158,7 +158,7 @@ class FragmentationModel:
         path.parent.mkdir(parents=True, exist_ok=True)
         joblib.dump({"format": FORMAT, "format_version": FORMAT_VERSION, "metadata": self.metadata,
                      "estimator": self.estimator}, path, compress=3)
-        path.with_suffix(".json").write_text(json.dumps(self.metadata, indent=2, default=str) + "\n")
+        path.with_suffix(".json").write_text(json.dumps(self.metadata, indent=2, default=str, ensure_ascii=False) + "\n")
         return path
 
 

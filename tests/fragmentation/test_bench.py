@@ -1,0 +1,30 @@
+"""The benchmark command's machinery on a tiny synthetic database (speed is not asserted)."""
+import numpy as np
+
+from fragmentation.bench import markdown, run_bench, subgrid_rows
+from fragmentation.dataset import from_frame
+from fragmentation.schema import INPUTS
+from fragmentation.synthetic import grid_inputs, offgrid_inputs, synthetic_frame
+
+
+def test_subgrid_keeps_every_kth_level_and_both_ends():
+    ds = from_frame(synthetic_frame(grid_inputs(dict(zip(INPUTS, (3, 2, 1, 2, 5, 5, 3))))))
+    rows = subgrid_rows(ds, 2)
+    assert len(rows) == 2 * 2 * 1 * 2 * 3 * 3 * 2
+    assert set(np.unique(ds.X[rows, 4])) == set(np.unique(ds.X[:, 4])[[0, 2, 4]])
+    assert len(subgrid_rows(ds, 1)) == len(ds.X)
+
+
+def test_bench_runs_and_resumes(tmp_path):
+    synthetic_frame(grid_inputs(dict(zip(INPUTS, (2, 2, 2, 2, 3, 3, 3)))), seed=0).to_csv(tmp_path / "db.csv",
+                                                                                         index=False)
+    synthetic_frame(offgrid_inputs(40, seed=1), seed=1).to_csv(tmp_path / "test.csv", index=False)
+    out = tmp_path / "bench"
+    state = run_bench(out, tmp_path / "db.csv", tmp_path / "test.csv", None, [100, 200], repeats=1, seed=0)
+    assert set(state["timing"]) == {"nn/1000", "nn/1", "interp/1000", "interp/1"}
+    assert all(r["s_per_impact"] > 0 for r in state["timing"].values())
+    assert {"nn/random/100", "nn/random/200", "interp/subgrid/1/432"} <= set(state["curve"])
+    assert (out / "learning_curve.png").is_file() and (out / "bench.json").is_file()
+    assert "| interp | subgrid/1 | 432 |" in markdown(state)
+    again = run_bench(out, tmp_path / "db.csv", tmp_path / "test.csv", None, [100, 200], repeats=1, seed=0)
+    assert again["curve"]["nn/random/100"]["train_s"] == state["curve"]["nn/random/100"]["train_s"]
