@@ -47,6 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--nn-sizes", type=_ints, default=[125, 250, 500, 1000, 2000, 4000, 10125],
                    help="training-set sizes of the random-subset learning curve")
     b.add_argument("--repeats", type=int, default=7, help="timed calls per batch (median)")
+    b.add_argument("--curve-seeds", type=int, default=3, help="seeds per learning-curve point (median)")
     b.add_argument("--seed", type=int, default=0)
 
     s = sub.add_parser("synth", help="write a synthetic grid database and off-grid test set (CSV)")
@@ -71,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     elif args.command == "bench":
         from .bench import markdown, run_bench
         state = run_bench(args.out, args.database, args.test_database, args.models, args.nn_sizes,
-                          args.repeats, args.seed)
+                          args.repeats, args.seed, args.curve_seeds)
         print(markdown(state))
     else:
         from .synthetic import grid_inputs, offgrid_inputs, synthetic_frame

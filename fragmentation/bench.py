@@ -84,7 +84,9 @@ def _load_data(database: Path | None, test_database: Path | None) -> tuple[Datas
 
 
 def run_bench(out: Path, database: Path | None, test_database: Path | None, models_dir: Path | None,
-              nn_sizes: list[int], repeats: int, seed: int) -> dict:
+              nn_sizes: list[int], repeats: int, seed: int, curve_seeds: int = 3) -> dict:
+    """Timing of both methods, then the learning curve: the networks on random subsets (and both methods on
+    coarser sub-grids) of the training set, each network over `curve_seeds` seeds (subset and weights)."""
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / "bench.json"
     train, test, source = _load_data(database, test_database)
@@ -92,7 +94,8 @@ def run_bench(out: Path, database: Path | None, test_database: Path | None, mode
     key = {"train_content_sha256": train.content_sha256, "test_content_sha256": test.content_sha256}
     if any(state.get(k) != v for k, v in key.items()):
         state = {**key, "source": source, "timing": {}, "curve": {}}
-    state.update(code_version=code_version(), packages=package_versions(), seed=seed, repeats=repeats)
+    state.update(code_version=code_version(), packages=package_versions(), seed=seed, repeats=repeats,
+                 curve_seeds=curve_seeds)
 
     def save() -> None:
         state_path.write_text(json.dumps(state, indent=2) + "\n")
@@ -123,25 +126,28 @@ def run_bench(out: Path, database: Path | None, test_database: Path | None, mode
                 _log(f"timing {key}: {state['timing'][key]['s_per_impact'] * 1e6:.2f} µs/impact")
                 save()
 
-    rng = np.random.default_rng(seed)
-    order = rng.permutation(len(train.X))
-    jobs = [("nn", "random", n, order[:n]) for n in nn_sizes if n <= len(train.X)]
-    for step in (4, 2, 1):
-        rows = subgrid_rows(train, step)
-        jobs += [("interp", f"subgrid/{step}", len(rows), rows), ("nn", f"subgrid/{step}", len(rows), rows)]
-    for method, design, n, rows in jobs:
-        key = f"{method}/{design}/{n}"
+    jobs = []
+    for r in range(curve_seeds):
+        order = np.random.default_rng(seed + r).permutation(len(train.X))
+        jobs += [("nn", "random", n, order[:n], seed + r) for n in nn_sizes if n <= len(train.X)]
+        for step in (4, 2, 1):
+            rows = subgrid_rows(train, step)
+            if r == 0:                     # interpolation is deterministic: once
+                jobs.append(("interp", f"subgrid/{step}", len(rows), rows, seed))
+            jobs.append(("nn", f"subgrid/{step}", len(rows), rows, seed + r))
+    for method, design, n, rows, s in jobs:
+        key = f"{method}/{design}/{n}/seed{s}"
         if key in state["curve"]:
             continue
         t0 = time.perf_counter()
         try:
-            opts = {"sizes": sizes, "seed": seed} if method == "nn" else {}
+            opts = {"sizes": sizes, "seed": s} if method == "nn" else {}
             model = train_model(train.subset(rows), method, **opts)
         except ValueError as exc:
             state["curve"][key] = {"method": method, "design": design, "n_train": int(n), "error": str(exc)}
             save()
             continue
-        state["curve"][key] = {"method": method, "design": design, "n_train": int(n),
+        state["curve"][key] = {"method": method, "design": design, "n_train": int(n), "seed": s,
                                "train_s": time.perf_counter() - t0, "metrics": evaluate(model, test)[0]}
         _log(f"curve {key}: accuracy {state['curve'][key]['metrics']['stage1_accuracy']:.3f}")
         save()
@@ -149,12 +155,29 @@ def run_bench(out: Path, database: Path | None, test_database: Path | None, mode
     return state
 
 
+def curve_medians(state: dict) -> list[dict]:
+    """Learning-curve rows: median over seeds of each (method, design, size)."""
+    groups: dict[tuple, list] = {}
+    for row in state["curve"].values():
+        groups.setdefault((row["method"], row["design"], row["n_train"]), []).append(row)
+    out = []
+    for (method, design, n), rows in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1].split("/")[0], kv[0][2])):
+        ok = [r for r in rows if "metrics" in r]
+        row = {"method": method, "design": design, "n_train": n, "runs": len(ok),
+               "error": next((r["error"] for r in rows if "error" in r), None)}
+        if ok:
+            row["train_s"] = float(np.median([r["train_s"] for r in ok]))
+            row["metrics"] = {k: float(np.median([r["metrics"][k] for r in ok])) for k in ok[0]["metrics"]}
+        out.append(row)
+    return out
+
+
 def _plot_curve(state: dict, path: Path) -> None:
     panels = [("stage1_accuracy", "stage-1 accuracy"), ("m1_mae", "largest mass fraction MAE"),
               ("count_r2", "fragment count R²"), ("vz1_mae", "largest V_z MAE (m/s)")]
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
     groups: dict[str, list] = {}
-    for row in state["curve"].values():
+    for row in curve_medians(state):
         if "metrics" in row:
             groups.setdefault(f"{row['method']}, {row['design'].split('/')[0]}", []).append(row)
     for ax, (key, label) in zip(axes, panels):
@@ -165,7 +188,7 @@ def _plot_curve(state: dict, path: Path) -> None:
         ax.set_xlabel("training impacts")
         ax.set_ylabel(label)
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"learning curve ({state['source']} database, test n = "
+    fig.suptitle(f"learning curve, medians over seeds ({state['source']} database, test n = "
                  f"{next(iter(state['timing'].values()))['accuracy']['n_test'] if state['timing'] else '?'})")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -179,13 +202,13 @@ def markdown(state: dict) -> str:
     for r in state["timing"].values():
         lines.append(f"| {r['method']} | {r['batch']} | {r['s_per_impact'] * 1e6:.2f} | {r['load_average_1min']:.1f} | "
                      f"{r['accuracy']['stage1_accuracy']:.3f} | {r['accuracy']['m1_mae']:.3f} |")
-    lines += ["", "| method | training design | training impacts | train s | stage-1 accuracy | count R² | "
-              "m_1/M MAE | V_z MAE m/s |", "|---|---|---|---|---|---|---|---|"]
-    for r in sorted(state["curve"].values(), key=lambda r: (r["method"], r["design"].split("/")[0], r["n_train"])):
+    lines += ["", "| method | training design | training impacts | runs (median) | train s | stage-1 accuracy | "
+              "count R² | m_1/M MAE | V_z MAE m/s |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in curve_medians(state):
         if "metrics" not in r:
-            lines.append(f"| {r['method']} | {r['design']} | {r['n_train']} | — | failed: {r['error'][:60]} | | | |")
+            lines.append(f"| {r['method']} | {r['design']} | {r['n_train']} | 0 | — | failed: {r['error'][:60]} | | | |")
             continue
         m = r["metrics"]
-        lines.append(f"| {r['method']} | {r['design']} | {r['n_train']} | {r['train_s']:.1f} | "
+        lines.append(f"| {r['method']} | {r['design']} | {r['n_train']} | {r['runs']} | {r['train_s']:.1f} | "
                      f"{m['stage1_accuracy']:.3f} | {m['count_r2']:.3f} | {m['m1_mae']:.3f} | {m['vz1_mae']:.2f} |")
     return "\n".join(lines)

@@ -20,11 +20,15 @@ def test_bench_runs_and_resumes(tmp_path):
                                                                                          index=False)
     synthetic_frame(offgrid_inputs(40, seed=1), seed=1).to_csv(tmp_path / "test.csv", index=False)
     out = tmp_path / "bench"
-    state = run_bench(out, tmp_path / "db.csv", tmp_path / "test.csv", None, [100, 200], repeats=1, seed=0)
+    state = run_bench(out, tmp_path / "db.csv", tmp_path / "test.csv", None, [100, 200], repeats=1, seed=0,
+                      curve_seeds=2)
     assert set(state["timing"]) == {"nn/1000", "nn/1", "interp/1000", "interp/1"}
     assert all(r["s_per_impact"] > 0 for r in state["timing"].values())
-    assert {"nn/random/100", "nn/random/200", "interp/subgrid/1/432"} <= set(state["curve"])
+    assert {"nn/random/100/seed0", "nn/random/200/seed1", "interp/subgrid/1/432/seed0"} <= set(state["curve"])
+    assert "interp/subgrid/1/432/seed1" not in state["curve"]                # deterministic: once
     assert (out / "learning_curve.png").is_file() and (out / "bench.json").is_file()
-    assert "| interp | subgrid/1 | 432 |" in markdown(state)
-    again = run_bench(out, tmp_path / "db.csv", tmp_path / "test.csv", None, [100, 200], repeats=1, seed=0)
-    assert again["curve"]["nn/random/100"]["train_s"] == state["curve"]["nn/random/100"]["train_s"]
+    assert "| interp | subgrid/1 | 432 | 1 |" in markdown(state) and "| nn | random | 100 | 2 |" in markdown(state)
+    again = run_bench(out, tmp_path / "db.csv", tmp_path / "test.csv", None, [100, 200], repeats=1, seed=0,
+                      curve_seeds=2)
+    key = "nn/random/100/seed1"
+    assert again["curve"][key]["train_s"] == state["curve"][key]["train_s"]
