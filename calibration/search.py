@@ -93,24 +93,20 @@ class SnobfitSearch:
 
 
 class OptunaSearch:
-    """Optuna 3.1 samplers (TPE, multivariate, or CMA-ES) rebuilt from the history at each ask."""
+    """Optuna 3.1's TPE sampler (multivariate), rebuilt from the history at each ask. (Optuna's CMA-ES keeps
+    its state in trial attributes that a rebuilt study lacks, so it is not offered.)"""
+    name = "optuna-tpe"
 
-    def __init__(self, bounds: np.ndarray, seed: int = 0, sampler: str = "tpe", n_startup: int = 8,
-                 batch: int = 1, names: tuple[str, ...] = ("cohesion", "friction_deg", "tensile")):
+    def __init__(self, bounds: np.ndarray, seed: int = 0, n_startup: int = 8, batch: int = 1,
+                 names: tuple[str, ...] = ("cohesion", "friction_deg", "tensile")):
         self.bounds = _check_bounds(bounds)
-        if sampler not in ("tpe", "cmaes"):
-            raise ValueError(f"sampler = {sampler!r}, allowed: 'tpe', 'cmaes'")
-        self.name = f"optuna-{sampler}"
-        self.seed, self.sampler, self.n_startup, self.batch = int(seed), sampler, int(n_startup), int(batch)
+        self.seed, self.n_startup, self.batch = int(seed), int(n_startup), int(batch)
         self.names = names[: len(self.bounds)]
 
     def _make_sampler(self, seed: int):
         import optuna
-        if self.sampler == "tpe":
-            return optuna.samplers.TPESampler(seed=seed, n_startup_trials=self.n_startup, multivariate=True,
-                                              constant_liar=True)
-        return optuna.samplers.CmaEsSampler(seed=seed, n_startup_trials=self.n_startup,
-                                            warn_independent_sampling=False)
+        return optuna.samplers.TPESampler(seed=seed, n_startup_trials=self.n_startup, multivariate=True,
+                                          constant_liar=True)
 
     def ask(self, X: np.ndarray, F: np.ndarray) -> np.ndarray:
         import optuna
@@ -131,9 +127,9 @@ class OptunaSearch:
 
 
 def make_search(name: str, bounds: np.ndarray, seed: int = 0, **kwargs):
-    """'snobfit', 'optuna-tpe' or 'optuna-cmaes'."""
+    """'snobfit' or 'optuna-tpe'."""
     if name == "snobfit":
         return SnobfitSearch(bounds, seed=seed, **kwargs)
-    if name in ("optuna-tpe", "optuna-cmaes"):
-        return OptunaSearch(bounds, seed=seed, sampler=name.split("-")[1], **kwargs)
-    raise ValueError(f"optimiser = {name!r}, allowed: 'snobfit', 'optuna-tpe', 'optuna-cmaes'")
+    if name == "optuna-tpe":
+        return OptunaSearch(bounds, seed=seed, **kwargs)
+    raise ValueError(f"optimiser = {name!r}, allowed: 'snobfit', 'optuna-tpe'")

@@ -1,0 +1,140 @@
+"""One material end to end: deformability sweep and fit (§3.4.2), strength search (§3.4.3), result JSON
+and plots. Resumable: every simulation is cached in <out>/cache."""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .cache import EvaluationCache
+from .deformability import fit_deformability
+from .materials import load_material
+from .search import make_search
+from .standin import standin_simulator
+from .strength import PARAMS, EnvelopeEvaluator, _write_json_atomic, calibrate_strength
+
+log = logging.getLogger("calibration")
+STRONG = 1e11      # Pa: bond strengths of the non-failing deformability sweep (Micro allows <= 1e11)
+
+
+def _code_version() -> str:
+    from rockdem import code_version
+    return code_version()
+
+
+def base_spec(mat: dict) -> dict:
+    """Everything but the micro-parameters being calibrated: the cache key's packing/scene part."""
+    sp, sc = mat["specimen"], mat["scene"]
+    return {"scene": "triaxial", "radius": float(sp["radius"]), "height": float(sp["height"]),
+            "particles": int(sp["particles"]), "seed": int(sp.get("seed", 0)), "density": float(sp["density"]),
+            "interaction_range": float(sp.get("interaction_range", 1.1)), "damping": float(sc.get("damping", 0.7)),
+            "strain_rate": float(sc.get("strain_rate", 5.0)), "mode": sc.get("mode", "velocity"),
+            "boundary": sc.get("boundary", "membrane"), "interval": int(sc.get("interval", 100)),
+            "dt_safety": float(sc.get("dt_safety", 0.5))}
+
+
+def deformability_sweep(mat: dict, simulate, cache: EvaluationCache, workers: int) -> tuple[dict, list[dict]]:
+    """Non-failing UCS runs over (E_c, K_s/K_n) and the fit of Eqs. 3-7, 3-8 solved for the targets."""
+    from concurrent.futures import ThreadPoolExecutor
+    t = mat["resolved_targets"]
+    dcfg = mat["deformability"]
+    base = dict(base_spec(mat), scene="ucs", cohesion=STRONG, tensile=STRONG, friction_deg=60.0,
+                max_strain=float(dcfg.get("max_strain", 2e-3)), strain_rate=float(dcfg.get("strain_rate", 1.0)))
+    specs = [dict(base, young_c=float(f * t.young), ks_kn=float(r))
+             for f in dcfg.get("young_c_factors", [1.0, 2.0]) for r in dcfg["ks_kn"]]
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        res = list(pool.map(lambda s: cache.get_or_run(s, simulate), specs))
+    pts = [{"young_c": s["young_c"], "ks_kn": s["ks_kn"], "young": r["young"], "poisson": r["poisson"]}
+           for s, r in zip(specs, res)]
+    fit = fit_deformability(*(np.array([p[k] for p in pts]) for k in ("young_c", "ks_kn", "young", "poisson")))
+    young_c, ks_kn = fit.solve(t.young, t.poisson)
+    return {"fit": fit.as_dict(), "young_c": young_c, "ks_kn": ks_kn, "fit_object": fit,
+            "predicted": {"young": float(fit.young(young_c, ks_kn)), "poisson": float(fit.poisson(ks_kn))}}, pts
+
+
+def run_material(path: str, out: str, optimiser: str | None = None, workers: int | None = None,
+                 simulator: str = "yade", max_evaluations: int | None = None, seed: int | None = None) -> dict:
+    t0 = time.time()
+    mat = load_material(path)
+    tg = mat["resolved_targets"]
+    outdir = Path(out)
+    outdir.mkdir(parents=True, exist_ok=True)
+    cache = EvaluationCache(outdir / "cache")
+    simulate = standin_simulator if simulator == "analytic" else None
+    if simulate is None:
+        from .simulator import YadeScene
+        simulate = YadeScene()
+    workers = workers or min(len(tg.sigma3), os.cpu_count() or 1)
+    scfg = mat["strength"]
+    name = optimiser or scfg.get("optimiser", "snobfit")
+    seed = int(mat["specimen"].get("seed", 0) if seed is None else seed)
+
+    if simulator == "analytic":
+        deform = {"young_c": tg.young, "ks_kn": 0.1, "fit": None, "predicted": None}
+        sweep = []
+    else:
+        log.info("deformability sweep (%d runs)", len(mat["deformability"]["ks_kn"]) *
+                 len(mat["deformability"].get("young_c_factors", [1, 2])))
+        deform, sweep = deformability_sweep(mat, simulate, cache, workers)
+        log.info("E_c = %.2f GPa, K_s/K_n = %.4f", deform["young_c"] / 1e9, deform["ks_kn"])
+
+    bounds = np.array([scfg.get(k, d) for k, d in zip(PARAMS, ([10e6, 500e6], [10.0, 80.0], [10e6, 150e6]))], float)
+    base = dict(base_spec(mat), young_c=deform["young_c"], ks_kn=deform["ks_kn"])
+    evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers)
+    kw = {"batch": int(scfg.get("batch", 5))} if name == "snobfit" else {}
+    search = make_search(name, bounds, seed=seed, **kw)
+    res = calibrate_strength(evaluator, tg.sigma1, search, tol=float(scfg.get("tol", 0.05)),
+                             max_evaluations=int(max_evaluations or scfg.get("max_evaluations", 100)),
+                             history_path=outdir / f"history_{name}.json")
+    best_points = evaluator(res.x)                       # cached: the best envelope's runs
+    i_ucs = int(np.argmin(tg.sigma3))
+    refinements = []
+    fit = deform.pop("fit_object", None)
+    # E and nu of the failing lowest-confinement run (tangent at 50 % of peak, some bonds already broken)
+    # differ from the non-failing sweep's: shift the targets given to Eqs. 3-7, 3-8 by that difference
+    # and re-evaluate the envelope with the same (c, phi, T); at most `refine` times.
+    for _ in range(int(mat["deformability"].get("refine", 2)) if fit is not None else 0):
+        run0 = best_points[i_ucs]
+        e_fit, nu_fit = float(fit.young(base["young_c"], base["ks_kn"])), float(fit.poisson(base["ks_kn"]))
+        if abs(run0["young"] / tg.young - 1) <= 0.05 and abs(run0["poisson"] - tg.poisson) <= 0.02:
+            break
+        young_c, ks_kn = fit.solve(tg.young * e_fit / run0["young"], tg.poisson - (run0["poisson"] - nu_fit))
+        refinements.append({"from": {"young_c": base["young_c"], "ks_kn": base["ks_kn"], "young": run0["young"],
+                                     "poisson": run0["poisson"], "f": res.f},
+                            "to": {"young_c": young_c, "ks_kn": ks_kn}})
+        base.update(young_c=young_c, ks_kn=ks_kn)
+        evaluator.base.update(young_c=young_c, ks_kn=ks_kn)
+        best_points = evaluator(res.x)
+        sim = [float(r["peak_stress"]) for r in best_points]
+        from .objective import envelope_misfit
+        res.f, res.sigma1_sim = envelope_misfit(np.array(tg.sigma1), np.array(sim)), sim
+        res.converged = res.f < float(scfg.get("tol", 0.05))
+        log.info("deformability refinement: E_c=%.2f GPa K_s/K_n=%.4f -> f=%.4f", young_c / 1e9, ks_kn, res.f)
+    deform.update(young_c=base["young_c"], ks_kn=base["ks_kn"], refinements=refinements)
+    ucs_run = best_points[i_ucs]
+    result = {
+        "material": mat["name"], "input_file": mat["path"], "optimiser": name, "seed": seed,
+        "micro_parameters": {"young_c": deform["young_c"], "ks_kn": deform["ks_kn"], **res.params(),
+                             "density": base["density"], "interaction_range": base["interaction_range"]},
+        "targets": {"young": tg.young, "poisson": tg.poisson, "sigma3": tg.sigma3, "sigma1": tg.sigma1,
+                    "origin": tg.origin, "notes": tg.notes},
+        "simulated": {**simulated, "sigma1": res.sigma1_sim,
+                      "young_error_rel": None if simulated["young"] is None else simulated["young"] / tg.young - 1,
+                      "poisson_error": None if simulated["poisson"] is None else simulated["poisson"] - tg.poisson},
+        "f": res.f, "tol": float(scfg.get("tol", 0.05)), "converged": res.converged,
+        "n_evaluations": res.n_evaluations, "n_simulations_this_session": res.n_simulations,
+        "strength_wall_time_s": res.wall_time_s, "wall_time_s": time.time() - t0,
+        "deformability": {**deform, "sweep": sweep},
+        "reference_micro_parameters": mat.get("reference"),
+        "scene": base_spec(mat), "cache": {"hits": cache.hits, "misses": cache.misses},
+        "code_version": _code_version(), "history": res.history,
+        "failure_strains": [p.get("failure_strain") for p in best_points],
+    }
+    _write_json_atomic(outdir / f"result_{name}.json", result)
+    from .plots import plot_result
+    plot_result(result, best_points, outdir, name)
+    return result

@@ -1,0 +1,76 @@
+"""The YADE lab scenes as black boxes for the calibration: one subprocess per simulation."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+YADE = os.environ.get("ROCKDEM_YADE", "/usr/bin/yade")
+
+#: spec keys -> command-line options of yade_scripts/<scene>.py
+OPTIONS = {"young_c": "--young-c", "ks_kn": "--ks-kn", "cohesion": "--cohesion", "friction_deg": "--friction",
+           "tensile": "--tensile", "density": "--density", "interaction_range": "--interaction-range",
+           "radius": "--radius", "height": "--height", "particles": "--particles", "seed": "--seed",
+           "damping": "--damping", "strain_rate": "--strain-rate", "mode": "--mode", "max_strain": "--max-strain",
+           "confinement": "--confinement", "boundary": "--boundary", "interval": "--interval",
+           "dt_safety": "--dt-safety", "post_peak_drop": "--post-peak-drop"}
+
+
+def _thin(curve: dict, max_rows: int = 400) -> dict:
+    n = len(next(iter(curve.values()))) if curve else 0
+    step = max(1, -(-n // max_rows))
+    return {k: v[::step] + ([v[-1]] if (n - 1) % step else []) for k, v in curve.items()}
+
+
+class YadeScene:
+    """Callable spec -> result dict; spec holds the OPTIONS keys plus 'scene' ('triaxial' or 'ucs')."""
+
+    def __init__(self, timeout_s: float = 3600.0, python: str = sys.executable):
+        self.timeout_s, self.python = float(timeout_s), python
+
+    def command(self, spec: dict, out: str) -> list[str]:
+        scene = spec.get("scene", "triaxial")
+        if scene not in ("triaxial", "ucs"):
+            raise ValueError(f"scene = {scene!r}, allowed: 'triaxial', 'ucs'")
+        cmd = [self.python, YADE, "-n", "-j1", "-x", str(ROOT / "yade_scripts" / f"{scene}.py")]
+        for k, v in sorted(spec.items()):
+            if k in OPTIONS and not (scene == "ucs" and k in ("confinement", "boundary", "interval")):
+                cmd += [OPTIONS[k], str(v)]
+        return cmd + ["--out", out]
+
+    def __call__(self, spec: dict) -> dict:
+        with tempfile.TemporaryDirectory(prefix="calib-") as tmp:
+            out = os.path.join(tmp, "result.json")
+            proc = subprocess.run(self.command(spec, out), capture_output=True, text=True, timeout=self.timeout_s)
+            if proc.returncode != 0 or not os.path.exists(out):
+                tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+                raise RuntimeError(f"yade exited with {proc.returncode}: {' | '.join(tail)}")
+            with open(out) as fh:
+                res = json.load(fh)
+        res["curve"] = _thin(res.get("curve", {}))
+        res.pop("boundary_pressures", None)
+        return res
+
+
+class InProcessScene:
+    """The same scenes run inside this process (YADE's scene is global: one simulation at a time, so use
+    workers=1). Saves the ~2 s start-up of a yade process per simulation: for small packings and tests."""
+
+    def __call__(self, spec: dict) -> dict:
+        from rockdem.lab import Lab
+        from rockdem.params import Micro
+        micro = Micro(young_c=spec["young_c"], ks_kn=spec["ks_kn"], cohesion=spec["cohesion"],
+                      friction_deg=spec["friction_deg"], tensile=spec["tensile"], density=spec["density"],
+                      interaction_range=spec["interaction_range"])
+        lab = Lab(micro, spec["radius"], spec["height"], spec["particles"], seed=spec["seed"],
+                  damping=spec["damping"], dt_safety=spec.get("dt_safety", 0.5))
+        if spec.get("scene", "triaxial") == "triaxial":
+            lab.confine(spec.get("boundary", "membrane"), spec["confinement"], interval=spec.get("interval", 100))
+        res = lab.compress(spec["strain_rate"], mode=spec.get("mode", "velocity"),
+                           max_strain=spec.get("max_strain", 0.03), post_peak_drop=spec.get("post_peak_drop", 0.2))
+        res["curve"] = _thin(res["curve"])
+        return res
