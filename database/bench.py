@@ -1,9 +1,9 @@
 """Sweep throughput benchmark: python -m database.bench SPEC [-j 2] [--executor local|dask] [--repeat 3].
 
 Runs the spec into fresh stores (under out/bench/) `repeat` times and prints one Markdown row: impacts, the
-median elapsed time (and each run's), impacts per hour, the median wall and CPU time of one impact and, with
---project N, the core-hours of N such impacts (mean CPU time per impact x N; CPU, not wall, because this
-machine's cores are shared).
+median elapsed time (and each run's), impacts per hour, the median wall and CPU time of one finished (ok)
+impact and, with --project N, the core-hours of N such impacts (mean CPU time of an ok impact x N; CPU, not
+wall, because this machine's cores are shared).
 """
 from __future__ import annotations
 
@@ -43,8 +43,9 @@ def main(argv: list[str] | None = None) -> None:
         elapsed.append(time.perf_counter() - t0)
         n_ok.append(s.n_ok)
         with h5py.File(d / "db.h5") as f:
-            wall.extend(f["timing/runner_wall_time_s"][()])
-            cpu.extend(f["timing/cpu_time_s"][()])
+            ok = f["outputs/n_fragments"][()] >= 0          # timing of finished impacts only
+            wall.extend(f["timing/runner_wall_time_s"][()][ok])
+            cpu.extend(f["timing/cpu_time_s"][()][ok])
     t = float(np.median(elapsed))
     row = (f"| {spec.name} | {a.executor} -j {a.jobs} | {spec.n_points} ({min(n_ok)} ok) | {t:.1f} s "
            f"({', '.join(f'{e:.1f}' for e in elapsed)}) | {3600 * spec.n_points / t:.1f} | "
