@@ -143,10 +143,3 @@ class GroundEngine:
         on = fn > 0
         for i, fx, fy, fz in zip(idx[on].tolist(), ft[on, 0].tolist(), ft[on, 1].tolist(), fn[on].tolist()):
             addF(i, Vector3(fx, fy, fz))
-
-    def stiffness(self) -> np.ndarray:
-        """k_n + k_s per particle, for the critical time step."""
-        return self.kn + self.ks
-
-    def damping_ratio(self, mass: np.ndarray) -> np.ndarray:
-        return self.cn / (2.0 * np.sqrt(self.kn * mass))

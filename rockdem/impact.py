@@ -8,13 +8,13 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Optional
 
 import numpy as np
 
 from . import code_version
-from .ground import GroundEngine
+from .ground import GroundEngine, richart_constants
 from .packing import PackingSpec, make_packing
 from .params import Ground, Micro, check_range
 from .specimen import FractureDisc, Specimen
@@ -134,7 +134,6 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
     # time step against the critical one of bonds and ground springs together (a 50 GPa ground can be the
     # stiffer one); a ground dashpot of damping ratio ζ lowers the limit by (√(1+ζ²) − ζ)
     k_bond = spec.bond_stiffness_per_particle()
-    from .ground import richart_constants
     kn_g, ks_g, cn_g, _ = richart_constants(ground_par, rad)
     zeta = cn_g / (2.0 * np.sqrt(kn_g * mass))
     dt_crit = float(np.min(math.sqrt(2.0) * np.sqrt(mass / (k_bond + kn_g + ks_g))
@@ -147,7 +146,7 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
     spec.add_hook(ground.step)
     O.trackEnergy = True
 
-    e0 = 0.5 * float(np.sum(mass)) * p.velocity ** 2 * 1.0
+    e0 = 0.5 * float(np.sum(mass)) * p.velocity ** 2          # E_T(0): all kinetic
     series = {k: [] for k in ("time", "kinetic", "strain", "friction", "damping", "cracking", "total")}
     # sample often enough for the contact phase: about samples per expected contact+quiet time
     t_expect = min(time_cap, 4.0 * p.block_radius / max(p.velocity, 1e-9) + quiet)

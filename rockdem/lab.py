@@ -332,7 +332,7 @@ class Lab:
         if tension:
             props = macro_properties(-ea, -el, -s1, 0.0)
             props = {"tensile_strength": props["peak_stress"], "young": props["young"],
-                     "poisson": props["poisson"], "failure_strain": -props["failure_strain"]}
+                     "poisson": props["poisson"], "failure_strain": props["failure_strain"]}   # elongation
         else:
             props = macro_properties(ea, el, s1, p)
         return {**props, "confinement": p, "stop_reason": stop, "steps": int(O.iter), "dt": float(O.dt),

@@ -34,8 +34,6 @@ import numpy as np
 from .fragments import Fragment, find_fragments
 from .params import Micro
 
-BOND_RANGE_MIN, BOND_RANGE_MAX = 1.0, 1.5
-
 
 @dataclass
 class FractureDisc:
@@ -82,7 +80,6 @@ class Specimen:
     _seen_tens: int = 0
     _bond_keys: list = field(default_factory=list)
     _tan_residual: float = 0.0
-    _fracture_keys: set = field(default_factory=set)
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -190,7 +187,6 @@ class Specimen:
                 p.tanFrictionAngle = math.tan(math.radians(phi[k]))
         self.n_bonds_initial = int(n - frac.sum())
         self._bond_keys = [tuple(map(int, pr)) for pr in pairs[~frac]]
-        self._fracture_keys = {tuple(map(int, pr)) for pr in pairs[frac]}
 
     # ---------------------------------------------------------------- run time
     def watch(self) -> None:
