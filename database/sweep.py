@@ -79,7 +79,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, executor: Executor, command: Imp
         last = time.monotonic()
         n_failed = sum(r["status"] != "ok" for i, r in records.items() if i not in redo)
         try:
-            for rec in executor.run(pending, command):
+            for rec in (executor.run(pending, command) if pending else ()):
                 spool.put(rec)
                 records[rec["index"]] = rec
                 unmerged.append(rec["index"])
