@@ -161,7 +161,11 @@ def curve_medians(state: dict) -> list[dict]:
     for row in state["curve"].values():
         groups.setdefault((row["method"], row["design"], row["n_train"]), []).append(row)
     out = []
-    for (method, design, n), rows in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1].split("/")[0], kv[0][2])):
+    def order(item: tuple) -> tuple:
+        (method, design, n), _ = item
+        return method, design.split("/")[0], n
+
+    for (method, design, n), rows in sorted(groups.items(), key=order):
         ok = [r for r in rows if "metrics" in r]
         row = {"method": method, "design": design, "n_train": n, "runs": len(ok),
                "error": next((r["error"] for r in rows if "error" in r), None)}
@@ -206,7 +210,8 @@ def markdown(state: dict) -> str:
               "count R² | m_1/M MAE | V_z MAE m/s |", "|---|---|---|---|---|---|---|---|---|"]
     for r in curve_medians(state):
         if "metrics" not in r:
-            lines.append(f"| {r['method']} | {r['design']} | {r['n_train']} | 0 | — | failed: {r['error'][:60]} | | | |")
+            lines.append(f"| {r['method']} | {r['design']} | {r['n_train']} | 0 | — | "
+                         f"failed: {r['error'][:60]} | | | |")
             continue
         m = r["metrics"]
         lines.append(f"| {r['method']} | {r['design']} | {r['n_train']} | {r['runs']} | {r['train_s']:.1f} | "

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import joblib
@@ -75,7 +75,7 @@ class FragmentPrediction:
     mass: np.ndarray             # (n, 10) kg
     radius: np.ndarray           # (n, 10) m
     velocity: np.ndarray         # (n, 10, 3) m/s, global
-    clamped: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))   # bool (n,)
+    clamped: np.ndarray          # bool (n,): an input was clamped to the training range
 
 
 @dataclass
@@ -158,7 +158,8 @@ class FragmentationModel:
         path.parent.mkdir(parents=True, exist_ok=True)
         joblib.dump({"format": FORMAT, "format_version": FORMAT_VERSION, "metadata": self.metadata,
                      "estimator": self.estimator}, path, compress=3)
-        path.with_suffix(".json").write_text(json.dumps(self.metadata, indent=2, default=str, ensure_ascii=False) + "\n")
+        text = json.dumps(self.metadata, indent=2, default=str, ensure_ascii=False)
+        path.with_suffix(".json").write_text(text + "\n")
         return path
 
 
