@@ -68,6 +68,12 @@ def test_out_of_range_refused_or_clamped_and_flagged(models, method):
     np.testing.assert_array_equal(pred.clamped, [False, False, True, False, True, False])
     ref = model.predict(random_batch(model, 6, seed=5))
     np.testing.assert_array_equal(pred.mass[[0, 1, 3, 5]], ref.mass[[0, 1, 3, 5]])
+    # speed clamped 100 → 60 m/s: the prediction at 60 m/s with its velocities scaled by 100 / 60
+    at_max = random_batch(model, 6, seed=5)
+    at_max.velocity[4] *= 60.0 / np.linalg.norm(at_max.velocity[4])
+    ref = model.predict(at_max)
+    np.testing.assert_allclose(pred.mass[4], ref.mass[4], rtol=1e-12)
+    np.testing.assert_allclose(pred.velocity[4], ref.velocity[4] * 100.0 / 60.0, rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize("method", METHODS)
