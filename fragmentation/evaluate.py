@@ -62,7 +62,7 @@ def parity_plot(pairs: dict[str, dict], path: Path) -> None:
             both = np.concatenate([y, p]) if len(y) else np.array([0.0, 1.0])
             lim = [both.min(), both.max()]
             ax.plot(lim, lim, "k--", lw=0.8)
-            ax.set_xlabel(f"DEM: {labels[key]}")
+            ax.set_xlabel(f"database (test set): {labels[key]}")
             ax.set_ylabel(f"{name}: {labels[key]}")
             ax.set_title(f"{name}, {key} (n = {len(y)})", fontsize=9)
     fig.tight_layout()
