@@ -94,6 +94,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, executor: Executor, command: Imp
                     unmerged, last = [], time.monotonic()
         finally:
             bar.close()
+            unmerged = spool.load_into(records)    # also a result spooled just before an interrupt
             if unmerged:
                 write_store(out, spec, records)
                 spool.remove(unmerged)
