@@ -28,8 +28,10 @@ def test_reference_grid_is_table_5_2():
     assert len({tuple(r) for r in x}) == 10125     # every combination once
 
 
-def test_reduced_and_offgrid_cover_table_5_2_and_stay_apart():
-    red, off = load_spec(SPECS / "reduced_grid.toml"), load_spec(SPECS / "offgrid_lhs40.toml")
+@pytest.mark.parametrize("reduced,offgrid", [("reduced_grid.toml", "offgrid_lhs40.toml"),
+                                             ("reduced_grid_250.toml", "offgrid_lhs40_250.toml")])
+def test_reduced_and_offgrid_cover_table_5_2_and_stay_apart(reduced, offgrid):
+    red, off = load_spec(SPECS / reduced), load_spec(SPECS / offgrid)
     assert {a.name for a in red.axes} == {a.name for a in off.axes} == set(TABLE_5_2)
     assert off.n_points >= 40
     xr, xo = red.varied_matrix(), off.varied_matrix()
