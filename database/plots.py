@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .store import _open, read_frame  # noqa: E402
+from .store import open_store, read_frame  # noqa: E402
 
 
 def plot_store(path: str | Path, out_dir: str | Path) -> list[Path]:
@@ -18,7 +18,7 @@ def plot_store(path: str | Path, out_dir: str | Path) -> list[Path]:
     path, out_dir = Path(path), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     df = read_frame(path)
-    with _open(path) as f:
+    with open_store(path) as f:
         wall = f["timing/runner_wall_time_s"][()]
     ok = df[df.status == "ok"]
     vn = ok.velocity * np.sin(np.radians(ok.incidence_deg))

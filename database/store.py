@@ -34,7 +34,7 @@ import pandas as pd
 from .parameters import PARAMETERS, REQUIRED
 from .runner import ENERGY_TERMS
 from .spec import SweepSpec
-from .spool import _fsync_dir
+from .spool import fsync_dir
 
 FORMAT = "rockfall-impact-database"
 FORMAT_VERSION = 1
@@ -60,7 +60,7 @@ class StoreInfo:
     spec_text: str
 
 
-def _open(path: Path) -> h5py.File:
+def open_store(path: Path) -> h5py.File:
     try:
         return h5py.File(path, "r")
     except OSError as e:
@@ -76,7 +76,7 @@ _EXPECTED_N = ["points/index", "points/seed", "points/status", "points/error", "
 def check_store(path: str | Path, spec: SweepSpec | None = None) -> StoreInfo:
     """Validate a store (and, given spec, that it belongs to it); raise StoreError with the reason."""
     path = Path(path)
-    with _open(path) as f:
+    with open_store(path) as f:
         if f.attrs.get("format") != FORMAT:
             raise StoreError(f"{path}: an HDF5 file but not an impact database (no format={FORMAT!r} "
                              f"attribute); left untouched -- choose another --out")
@@ -195,7 +195,7 @@ def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict]) -> 
     finally:
         os.close(fd)
     os.replace(tmp, path)
-    _fsync_dir(path.parent)
+    fsync_dir(path.parent)
 
 
 def _strs(ds) -> list[str]:
@@ -205,7 +205,7 @@ def _strs(ds) -> list[str]:
 def load_records(path: str | Path) -> dict[int, dict]:
     """Records of a store, equal to the ones it was written from (exact float round trip)."""
     path = Path(path)
-    with _open(path) as f:
+    with open_store(path) as f:
         idx = f["points/index"][()].tolist()
         seed = f["points/seed"][()].tolist()
         status, error, version = (_strs(f[f"points/{k}"]) for k in ("status", "error", "code_version"))
@@ -255,7 +255,7 @@ def read_frame(path: str | Path) -> pd.DataFrame:
     """One row per stored impact (columns of INTERFACES.md §2); failed rows have NaN/<NA> outputs."""
     path = Path(path)
     check_store(path)
-    with _open(path) as f:
+    with open_store(path) as f:
         cols = {c: f[f"inputs/{c}"][()] for c in INPUT_COLUMNS if c != "seed"}
         cols["seed"] = f["points/seed"][()]
         cols["status"] = _strs(f["points/status"])
@@ -276,7 +276,7 @@ def read_frame(path: str | Path) -> pd.DataFrame:
 
 def read_fragments(path: str | Path, point: int) -> pd.DataFrame:
     """Full fragment table (largest first) of one stored point."""
-    with _open(Path(path)) as f:
+    with open_store(Path(path)) as f:
         k = int(np.searchsorted(f["points/index"][()], point))
         if k >= f["points/index"].shape[0] or f["points/index"][k] != point:
             raise KeyError(f"point {point} is not in {path}")
