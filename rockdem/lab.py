@@ -150,13 +150,14 @@ class Lab:
             b.state.angVel = (0, 0, 0)
 
     def confine(self, kind: str, pressure: float, interval: int = 100, ramp_steps: int = 2000,
-                tol: float = 0.01, max_steps: int = 200000) -> None:
+                tol: float = 0.01, max_steps: int = 200000, depth: float = 2.0) -> None:
         """All-round pressure p to equilibrium (§3.3.3): lateral p by the membrane or the rigid sleeve,
         axial p by a stress-controlled top platen, until both end stresses are within tol of p."""
         from yade import O
         if kind not in CONFINEMENTS:
             raise ValueError(f"confinement = {kind!r}, allowed: {CONFINEMENTS}")
         check_range("confinement", pressure, 0, 1e9)
+        self.membrane.depth = float(depth)
         if kind == "membrane":
             self.membrane.set_interval(interval)
             self._membrane_runner.iterPeriod = self.membrane.period
@@ -307,21 +308,19 @@ class Lab:
         return out
 
     def drive(self, times: np.ndarray, v_bottom: np.ndarray, v_top: np.ndarray, record_every: int = 5) -> dict:
-        """SHPB (§3.5.3.2): grips at both ends follow prescribed axial velocity histories (m/s, +z upward;
-        the input end is the bottom, moving +z; the output end the top). Stress by Eq. 3-11:
-        σ_s = (F_in + F_out)/(2 A_s), strain rate (V_in − V_out)/l_s."""
+        """SHPB (§3.5.3.2): the two end platens follow prescribed axial velocity histories (m/s, +z up; the
+        input end is the bottom, moving +z, the output end the top). Stress by Eq. 3-11 (the printed
+        F_output + F_output is read as F_input + F_output): σ_s = (F_in + F_out)/(2 A_s); strain from the
+        platens' distance, i.e. the integral of the strain rate (V_in − V_out)/l_s."""
         from yade import O
         self.record()
         t_end = float(times[-1])
         while O.time < t_end:
-            vb = float(np.interp(O.time, times, v_bottom))
-            vt = float(np.interp(O.time, times, v_top))
-            for i in self.grip_bottom:
-                O.bodies[int(i)].state.vel = (0, 0, vb)
-            for i in self.grip_top:
-                O.bodies[int(i)].state.vel = (0, 0, vt)
+            self.bottom.state.vel = (0, 0, float(np.interp(O.time, times, v_bottom)))
+            self.top.state.vel = (0, 0, float(np.interp(O.time, times, v_top)))
             O.run(record_every, True)
             self.record()
+        self.bottom.state.vel = self.top.state.vel = (0, 0, 0)
         return self._summary("end_of_history", 0.0)
 
     # ------------------------------------------------------------------ results
@@ -356,7 +355,7 @@ class Lab:
 
 # ---------------------------------------------------------------------- command line of the scene scripts
 def synthetic_pulse(strain_rate: float = 53.4, length: float = 13.1e-3, rise: float = 30e-6,
-                    duration: float = 200e-6, transmitted: float = 0.2, n: int = 401) -> np.ndarray:
+                    duration: float = 400e-6, transmitted: float = 0.2, n: int = 801) -> np.ndarray:
     """Default SHPB histories (the measured ones exist only as figures, Figs. 3-35, 3-36): columns
     time (s), input-end velocity, output-end velocity (m/s, along +z). The input end accelerates with a
     smooth ramp of `rise` to a plateau; the output end follows at `transmitted` times that, delayed by
@@ -398,6 +397,8 @@ def _parser(kind: str):
         g.add_argument("--confinement", type=float, default=10e6, help="Pa")
         g.add_argument("--boundary", choices=CONFINEMENTS, default="membrane")
         g.add_argument("--interval", type=int, default=100, help="membrane re-identification, steps")
+        g.add_argument("--membrane-depth", type=float, default=2.0,
+                       help="pipe thickness of the cell grid in largest diameters (2 in the reference)")
     if shpb:
         g.add_argument("--velocities", help="CSV: time, input-end velocity, output-end velocity (SI); "
                                            "default: a synthetic pulse")
@@ -444,11 +445,11 @@ def main(kind: str, argv: Optional[list] = None) -> int:
         check_range("particles", args.particles, 50, 1e6)
         check_range("damping", args.damping, 0, 1, hi_open=True)
         lab = Lab(micro, args.radius, args.height, args.particles, seed=args.seed, damping=args.damping,
-                  dt_safety=args.dt_safety, grip=kind in ("tension", "shpb"))
+                  dt_safety=args.dt_safety, grip=kind == "tension")
         log = lambda m: print(m, file=sys.stderr, flush=True)
         if kind in ("triaxial", "ucs", "dynamic"):
             if kind == "triaxial":
-                lab.confine(args.boundary, args.confinement, interval=args.interval)
+                lab.confine(args.boundary, args.confinement, interval=args.interval, depth=args.membrane_depth)
             res = lab.compress(args.strain_rate, mode=args.mode, increment=args.increment,
                                max_strain=args.max_strain, post_peak_drop=args.post_peak_drop, progress=log)
             if kind == "triaxial":

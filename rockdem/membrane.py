@@ -2,7 +2,7 @@
 
 Membrane: the boundary particles are the outermost particle of each cell of a pipe-like cell grid, cells
 of axial and circumferential size = the smallest sphere diameter (at the specimen radius), inner radius =
-specimen radius − 2 × the largest diameter, no outer limit (the specimen may bulge). They are
+specimen radius − depth × the largest diameter (depth = 2 in the reference), no outer limit (the specimen may bulge). They are
 re-identified every `interval` steps; between identifications each carries the radial inward force
 F_i = π R_i² · A_b / Σ_j π R_j² · p (Eq. 3-4), A_b = 2π R H the initial lateral area, so Σ F_i = p·A_b.
 The forces are YADE permanent forces (O.forces.setPermF), re-aimed at the particles' current radial
@@ -32,10 +32,12 @@ def _states(ids: Sequence[int]):
     return [O.bodies[int(i)].state for i in ids]
 
 
-def boundary_cells(pos: np.ndarray, radius: float, d_min: float, d_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """Cell index of each particle centre in the pipe grid, and the mask of particles inside the pipe."""
+def boundary_cells(pos: np.ndarray, radius: float, d_min: float, d_max: float,
+                   depth: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """Cell index of each particle centre in the pipe grid, and the mask of particles inside the pipe
+    (radial distance >= radius - depth * d_max; the reference: "several times (twice used in the code)")."""
     rho = np.hypot(pos[:, 0], pos[:, 1])
-    inside = rho >= radius - 2.0 * d_max
+    inside = rho >= radius - depth * d_max
     n_theta = max(3, int(math.floor(2.0 * math.pi * radius / d_min)))
     it = np.floor((np.arctan2(pos[:, 1], pos[:, 0]) + math.pi) / (2.0 * math.pi) * n_theta).astype(np.int64)
     it = np.minimum(it, n_theta - 1)
@@ -43,9 +45,10 @@ def boundary_cells(pos: np.ndarray, radius: float, d_min: float, d_max: float) -
     return iz * n_theta + it, inside
 
 
-def outermost_per_cell(pos: np.ndarray, radius: float, d_min: float, d_max: float) -> np.ndarray:
+def outermost_per_cell(pos: np.ndarray, radius: float, d_min: float, d_max: float,
+                       depth: float = 2.0) -> np.ndarray:
     """Indices (into pos) of the boundary particles: in each occupied cell the one of largest radial distance."""
-    cell, inside = boundary_cells(pos, radius, d_min, d_max)
+    cell, inside = boundary_cells(pos, radius, d_min, d_max, depth)
     cand = np.flatnonzero(inside)
     if cand.size == 0:
         return cand
@@ -60,13 +63,16 @@ class Membrane:
     """Membrane boundary of §3.3.1 for the particles `ids` (body ids) of a specimen of radius R, height H."""
 
     def __init__(self, ids: Sequence[int], radii: np.ndarray, radius: float, height: float, pressure: float,
-                 interval: int = 100, update: int = 10):
+                 interval: int = 100, update: int = 10, depth: float = 2.0):
         if pressure < 0:
             raise ValueError(f"pressure = {pressure} must be >= 0 (Pa)")
         if interval < 1:
             raise ValueError(f"interval = {interval} must be >= 1 step")
         if update < 1:
             raise ValueError(f"update = {update} must be >= 1 step")
+        if not 0.0 < depth <= radius / (2.0 * np.max(radii)):
+            raise ValueError(f"depth = {depth} must be in (0, R/d_max] (pipe thickness in largest diameters)")
+        self.depth = float(depth)
         self.ids = np.asarray(ids, dtype=np.int64)
         self.radii = np.asarray(radii, float)
         self.radius, self.height = float(radius), float(height)
@@ -91,7 +97,7 @@ class Membrane:
         return np.array([tuple(s.pos) for s in st]).reshape(-1, 3)
 
     def identify(self) -> np.ndarray:
-        self.boundary = outermost_per_cell(self.positions(), self.radius, self.d_min, self.d_max)
+        self.boundary = outermost_per_cell(self.positions(), self.radius, self.d_min, self.d_max, self.depth)
         self.identifications += 1
         return self.boundary
 

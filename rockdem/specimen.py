@@ -201,12 +201,12 @@ class Specimen:
         self.crack_history.append((O.time, int(law.nbTensCracks), int(law.nbShearCracks)))
 
     def _convert_failed_bonds(self) -> None:
-        from yade import O
+        from yade import JCFpmPhys, O
         keep = []
         for key in self._bond_keys:
             I = O.interactions[key[0], key[1]] if O.interactions.has(*key) else None
-            if I is None or not I.isReal:
-                continue
+            if I is None or not I.isReal or not isinstance(I.phys, JCFpmPhys):
+                continue                   # erased, or already a new frictional contact
             if I.phys.isCohesive:
                 keep.append(key)
             elif self.neverErase:
@@ -222,8 +222,9 @@ class Specimen:
     def intact_bonds(self) -> np.ndarray:
         """(M, 2) body ids of the bonds still intact."""
         from yade import O
+        from yade import JCFpmPhys
         out = [(I.id1, I.id2) for I in O.interactions
-               if I.isReal and type(I.phys).__name__ == "JCFpmPhys" and I.phys.isCohesive]
+               if I.isReal and isinstance(I.phys, JCFpmPhys) and I.phys.isCohesive]
         return np.array(out, int).reshape(-1, 2)
 
     def particle_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

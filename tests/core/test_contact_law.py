@@ -98,3 +98,14 @@ def test_residual_friction_after_tensile_failure():
     c = contact()
     tan_r = math.tan(math.radians(MICRO.friction_deg * MICRO.residual_ratio))
     assert abs(c.phys.shearForce[0]) == pytest.approx(abs(c.phys.normalForce[2]) * tan_r, rel=0.02)
+
+
+def test_watcher_skips_a_bond_that_is_already_a_new_frictional_contact():
+    """Tensile break, re-contact as FrictPhys, then a shear crack elsewhere triggers the watcher's scan."""
+    spec = build(micro=MICRO)
+    du = MICRO.tensile * A_C / K_N
+    drive((0, 0, 2 * du / (200 * 1e-7)), 200)
+    drive((0, 0, -4 * du / (200 * 1e-7)), 200)
+    assert type(contact().phys).__name__ == "FrictPhys"
+    spec._convert_failed_bonds()                 # must not fail on the FrictPhys contact
+    assert spec._bond_keys == []
