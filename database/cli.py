@@ -14,7 +14,7 @@ from .runner import ENV_COMMAND, ImpactCommand
 from .spec import SpecError, SweepSpec, load_spec
 from .spool import SpoolError
 from .store import StoreError, check_store, read_frame
-from .sweep import run_sweep, spool_dir
+from .sweep import run_sweep, spool_dir, sweep_running
 from .batch_table import table_text
 
 
@@ -76,9 +76,13 @@ def store_info(path: Path) -> str:
     lines = [f"{path}: impact database of spec {info.spec_name!r} (hash {info.spec_hash[:12]})",
              f"  {info.n_stored}/{info.n_points_total} points stored: {info.n_ok} ok, {info.n_failed} failed"
              f" -- {'complete' if info.complete else 'incomplete'}"]
+    running = sweep_running(path)
+    if running:
+        lines.append("  a sweep is writing it now")
     sp = spool_dir(path)
     if sp.exists():
-        lines.append(f"  {sum(1 for _ in sp.glob('p*.json'))} results spooled, not yet merged (run again)")
+        lines.append(f"  {sum(1 for _ in sp.glob('p*.json'))} results spooled, not yet merged "
+                     f"({'at the next checkpoint' if running else 'run the sweep again to merge them'})")
     ok = df[df.status == "ok"]
     if len(ok):
         nf = ok.n_fragments.to_numpy(dtype=float)

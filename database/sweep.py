@@ -55,6 +55,19 @@ class _Lock:
         self.fd.close()
 
 
+def sweep_running(out: Path) -> bool:
+    """True while a sweep holds the store's writer lock."""
+    lock = out.with_name(f".{out.name}.lock")
+    if not lock.exists():
+        return False
+    with open(lock) as fd:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        return False
+
+
 def run_sweep(spec: SweepSpec, out: str | Path, executor: Executor, command: ImpactCommand,
               checkpoint_s: float = 60.0, progress: bool = True, retry_failed: bool = False) -> SweepSummary:
     """Run what is missing from `out` (and its failed points if retry_failed); rewrite the store at most every
