@@ -393,6 +393,7 @@ def _parser(kind: str):
         g.add_argument("--increment", type=float, default=2e-5, help="axial strain per increment (incremental)")
         g.add_argument("--max-strain", type=float, default=0.03)
         g.add_argument("--post-peak-drop", type=float, default=0.2)
+        g.add_argument("--post-peak-strain", type=float, default=0.002)
     if kind == "triaxial":
         g.add_argument("--confinement", type=float, default=10e6, help="Pa")
         g.add_argument("--boundary", choices=CONFINEMENTS, default="membrane")
@@ -451,7 +452,8 @@ def main(kind: str, argv: Optional[list] = None) -> int:
             if kind == "triaxial":
                 lab.confine(args.boundary, args.confinement, interval=args.interval, depth=args.membrane_depth)
             res = lab.compress(args.strain_rate, mode=args.mode, increment=args.increment,
-                               max_strain=args.max_strain, post_peak_drop=args.post_peak_drop, progress=log)
+                               max_strain=args.max_strain, post_peak_drop=args.post_peak_drop,
+                               post_peak_strain=args.post_peak_strain, progress=log)
             if kind == "triaxial":
                 res["boundary"] = args.boundary
                 res["boundary_pressures"] = lab.boundary_pressures()

@@ -70,8 +70,8 @@ class Membrane:
             raise ValueError(f"interval = {interval} must be >= 1 step")
         if update < 1:
             raise ValueError(f"update = {update} must be >= 1 step")
-        if not 0.0 < depth <= radius / (2.0 * np.max(radii)):
-            raise ValueError(f"depth = {depth} must be in (0, R/d_max] (pipe thickness in largest diameters)")
+        if depth <= 0.0:
+            raise ValueError(f"depth = {depth} must be > 0 (pipe thickness in largest diameters)")
         self.depth = float(depth)
         self.ids = np.asarray(ids, dtype=np.int64)
         self.radii = np.asarray(radii, float)

@@ -19,9 +19,11 @@ How the reference's contact law is realised on YADE 2023.02a's built-in C++ laws
   frictionAngle), K_n = 2E'R_AR_B/(R_A+R_B) with E' = πE_c/2 (equal to π E_c D_eq/4 for equal radii and
   D_eq = R_A+R_B), K_s = (K_s/K_n)·K_n. YADE tracks its elastic energy and friction dissipation in C++.
 - No post-peak softening branch: YADE's laws have none; the reference (Fig. 2-7) used one. Breakage is brittle.
-- Pre-existing fractures (§4.3.4): bonds crossing a fracture disc are non-cohesive from the start with
-  φ = 20° (default); an aperture shortens their D_eq (initD shifted) and needs neverErase so that the open
-  contact survives until it closes; then broken bonds stay JCFpm contacts and BondWatcher sets φ_r on them.
+- Pre-existing fractures (§4.3.4): bonds crossing a fracture disc are broken from the start: without aperture
+  they are erased and the touching pairs become FrictPhys contacts with the fracture's φ (20° by default;
+  pairs that touch only later get φ_r). An aperture shortens D_eq (initD of a non-cohesive JCFpm contact
+  shifted), which needs neverErase so that the open contact survives until it closes; then every broken bond
+  stays a JCFpm contact, BondWatcher sets φ_r on it, and its sliding friction is not in the energy balance.
 """
 from __future__ import annotations
 
@@ -80,6 +82,7 @@ class Specimen:
     _seen_tens: int = 0
     _bond_keys: list = field(default_factory=list)
     _tan_residual: float = 0.0
+    _fracture_friction: list = field(default_factory=list)   # ((id1, id2), tan φ) to set after the 1st step
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -141,8 +144,17 @@ class Specimen:
         return spec
 
     def _run_hooks(self) -> None:
+        if self._fracture_friction:
+            self._set_fracture_friction()
         for h in self.hooks:
             h()
+
+    def _set_fracture_friction(self) -> None:
+        from yade import O
+        for (a, b), tan_phi in self._fracture_friction:
+            if O.interactions.has(a, b) and O.interactions[a, b].isReal:
+                O.interactions[a, b].phys.tangensOfFrictionAngle = tan_phi
+        self._fracture_friction = []
 
     def add_hook(self, fn) -> None:
         """Run fn every step after the contact laws and before NewtonIntegrator (forces go in there)."""
@@ -187,6 +199,15 @@ class Specimen:
                 p.tanFrictionAngle = math.tan(math.radians(phi[k]))
         self.n_bonds_initial = int(n - frac.sum())
         self._bond_keys = [tuple(map(int, pr)) for pr in pairs[~frac]]
+        if not self.neverErase and frac.any():
+            # closed fractures become ordinary frictional contacts (FrictPhys, energy tracked in C++): erase
+            # the pre-broken bonds; the collider re-creates the touching pairs next step, and a one-shot
+            # hook gives them the fracture's friction angle
+            keys = [tuple(map(int, pr)) for pr in pairs[frac]]
+            tans = np.tan(np.radians(frac_phi[frac])).tolist()
+            for key in keys:
+                O.interactions.erase(*key)
+            self._fracture_friction = list(zip(keys, tans))
 
     # ---------------------------------------------------------------- run time
     def watch(self) -> None:

@@ -111,6 +111,12 @@ def test_fracture_pattern_cuts_the_bonds_across_its_planes(tmp_path):
     discs = [FractureDisc(**d) for d in pattern("+", 1.0, 0.05)]
     spec = Specimen.build(pack_sphere(0.05, 100, seed=3), Micro(), fractures=discs)
     assert len(spec.fragments()) == 4                      # two full planes: four quarters
+    from yade import O
+    O.dt = 1e-9
+    O.step()                                               # touching pairs come back as fracture contacts
+    tans = {round(I.phys.tangensOfFrictionAngle, 12) for I in O.interactions
+            if I.isReal and type(I.phys).__name__ == "FrictPhys"}
+    assert tans == {round(math.tan(math.radians(20.0)), 12)}
     half = [FractureDisc(**d) for d in pattern("+", 0.5, 0.05)]
     spec = Specimen.build(pack_sphere(0.05, 100, seed=3), Micro(), fractures=half)
     assert len(spec.fragments()) == 1                      # 50 % persistence leaves the rim bonded
