@@ -8,6 +8,7 @@ JSON per run) and plotted:
 
 python -m calibration.studies boundaries --out out/boundaries [--particles 500]
 python -m calibration.studies rates --out out/rates [--rates 1 3 10 30 100] [--particles 600]
+python -m calibration.studies interval|damping|resolution --out DIR   (benchmark sweeps)
 """
 from __future__ import annotations
 
@@ -85,11 +86,12 @@ def boundaries(out: Path, particles: int, seed: int, strain_rate: float) -> dict
     return summary
 
 
-def rates(out: Path, particles: int, seed: int, rate_list: list[float]) -> dict:
+def rates(out: Path, particles: int, seed: int, rate_list: list[float], max_strain: float = 0.03) -> dict:
     rows = []
     for rate in rate_list:
         r = _run("dynamic", {**GRANITE, "--particles": particles, "--seed": seed, "--strain-rate": rate,
-                             "--dt-safety": 0.6, "--fragments": True, "--post-peak-drop": 0.5},
+                             "--dt-safety": 0.6, "--fragments": True, "--post-peak-drop": 0.9,
+                             "--post-peak-strain": max_strain, "--max-strain": max_strain},
                  out / f"dynamic_{rate:g}.json")
         frag = r.get("fragments", [])
         sizes = np.array([f["radius"] for f in frag])
@@ -126,21 +128,48 @@ def rates(out: Path, particles: int, seed: int, rate_list: list[float]) -> dict:
     return {"rows": rows}
 
 
+#: the benchmark sweeps: (scene, fixed options, varied option, values)
+SWEEPS = {
+    "interval": ("triaxial", {**GRANITE, "--young-c": 57.5e9, "--ks-kn": 0.13, "--confinement": 10e6,
+                              "--strain-rate": 10.0, "--dt-safety": 0.6, "--particles": 300},
+                 "--interval", [1, 10, 100, 1000]),
+    "damping": ("ucs", {**LAC_DU_BONNET, "--strain-rate": 10.0, "--dt-safety": 0.6, "--particles": 500},
+                "--damping", [0.1, 0.3, 0.5, 0.7, 0.9]),
+    "resolution": ("ucs", {**GRANITE, "--young-c": 57.5e9, "--ks-kn": 0.13, "--strain-rate": 10.0,
+                           "--dt-safety": 0.6}, "--particles", [150, 300, 600, 1200]),
+}
+
+
+def sweep(study: str, out: Path, seed: int) -> dict:
+    scene, fixed, key, values = SWEEPS[study]
+    rows = []
+    for v in values:
+        r = _run(scene, {**fixed, key: v, "--seed": seed}, out / f"{study}_{v:g}.json")
+        rows.append({key.lstrip("-"): v, "peak_stress": r["peak_stress"], "young": r["young"],
+                     "poisson": r["poisson"], "failure_strain": r["failure_strain"], "steps": r["steps"],
+                     "wall_time_s": r["wall_time_s"], "n_particles": r["n_particles"]})
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    return {"scene": scene, "fixed": fixed, "rows": rows}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m calibration.studies")
-    ap.add_argument("study", choices=("boundaries", "rates"))
+    ap.add_argument("study", choices=("boundaries", "rates", *SWEEPS))
     ap.add_argument("--out", required=True)
     ap.add_argument("--particles", type=int)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--strain-rate", type=float, default=10.0, help="boundaries: platen strain rate (1/s)")
     ap.add_argument("--rates", type=float, nargs="+", default=[1.0, 3.0, 10.0, 30.0, 100.0])
+    ap.add_argument("--max-strain", type=float, default=0.03, help="rates: run each test to this axial strain")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.study == "boundaries":
         summary = boundaries(out, a.particles or 500, a.seed, a.strain_rate)
+    elif a.study == "rates":
+        summary = rates(out, a.particles or 600, a.seed, a.rates, a.max_strain)
     else:
-        summary = rates(out, a.particles or 600, a.seed, a.rates)
+        summary = sweep(a.study, out, a.seed)
     with open(out / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=1)
     print(json.dumps(summary, indent=1))
