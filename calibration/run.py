@@ -2,7 +2,6 @@
 and plots. Resumable: every simulation is cached in <out>/cache."""
 from __future__ import annotations
 
-import json
 import logging
 import os
 import time
@@ -13,9 +12,10 @@ import numpy as np
 from .cache import EvaluationCache
 from .deformability import fit_deformability
 from .materials import load_material
+from .objective import envelope_misfit
 from .search import make_search
 from .standin import standin_simulator
-from .strength import PARAMS, EnvelopeEvaluator, _write_json_atomic, calibrate_strength
+from .strength import PARAMS, EnvelopeEvaluator, write_json_atomic, calibrate_strength
 
 log = logging.getLogger("calibration")
 STRONG = 1e11      # Pa: bond strengths of the non-failing deformability sweep (Micro allows <= 1e11)
@@ -110,7 +110,6 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         evaluator.base.update(young_c=young_c, ks_kn=ks_kn)
         best_points = evaluator(res.x)
         sim = [float(r["peak_stress"]) for r in best_points]
-        from .objective import envelope_misfit
         res.f, res.sigma1_sim = envelope_misfit(np.array(tg.sigma1), np.array(sim)), sim
         res.converged = res.f < float(scfg.get("tol", 0.05))
         log.info("deformability refinement: E_c=%.2f GPa K_s/K_n=%.4f -> f=%.4f", young_c / 1e9, ks_kn, res.f)
@@ -134,7 +133,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         "code_version": _code_version(), "history": res.history,
         "failure_strains": [p.get("failure_strain") for p in best_points],
     }
-    _write_json_atomic(outdir / f"result_{name}.json", result)
+    write_json_atomic(outdir / f"result_{name}.json", result)
     from .plots import plot_result
     plot_result(result, best_points, outdir, name)
     return result

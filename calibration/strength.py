@@ -75,7 +75,7 @@ class StrengthResult:
         return dict(zip(PARAMS, map(float, self.x)))
 
 
-def _write_json_atomic(path: Path, obj) -> None:
+def write_json_atomic(path: Path, obj) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     with os.fdopen(fd, "w") as fh:
@@ -122,7 +122,7 @@ def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], sea
             log.info("evaluation %d (%s): c=%.1f MPa phi=%.1f T=%.1f MPa -> f=%s (best %.4f)", len(X),
                      search.name, x[0] / 1e6, x[1], x[2] / 1e6, rec["f"], best[0])
             if history_path is not None:
-                _write_json_atomic(Path(history_path), history)
+                write_json_atomic(Path(history_path), history)
             if best[0] < tol or len(X) >= max_evaluations:
                 break
         if best[0] < tol:

@@ -433,13 +433,38 @@ def _plot(result: dict, outdir: str, title: str) -> None:
     plt.close(fig)
 
 
+def batch_argv(parser, argv: list) -> list:
+    """Under yade-batch (YADE_BATCH = 'table:line') the table's columns become options: a column
+    `young_c` is `--young-c`, a flag column (e.g. `fragments`) is set when its value is 1/true/yes.
+    Options given on the command line come after, so they win."""
+    import os
+    batch = os.environ.get("YADE_BATCH")
+    if not batch:
+        return list(argv)
+    from yade.utils import TableParamReader
+    table, line = batch.rsplit(":", 1)
+    row = TableParamReader(table).paramDict()[int(line)]
+    flags = {a.dest for a in parser._actions if a.nargs == 0}
+    out = []
+    for key, value in row.items():
+        if key == "description":
+            continue
+        value = str(value).strip("'\"")
+        if key in flags:
+            out += [f"--{key.replace('_', '-')}"] if value.lower() in ("1", "true", "yes") else []
+        else:
+            out += [f"--{key.replace('_', '-')}", value]
+    return out + list(argv)
+
+
 def main(kind: str, argv: Optional[list] = None) -> int:
     """Entry point of yade_scripts/<kind>.py: run one scene, write the JSON (and plots)."""
     import json
     import os
     import sys
     from . import code_version
-    args = _parser(kind).parse_args(argv)
+    parser = _parser(kind)
+    args = parser.parse_args(batch_argv(parser, sys.argv[1:] if argv is None else argv))
     try:
         micro = Micro(young_c=args.young_c, ks_kn=args.ks_kn, cohesion=args.cohesion, friction_deg=args.friction,
                       tensile=args.tensile, density=args.density, interaction_range=args.interaction_range)

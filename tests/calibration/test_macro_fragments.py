@@ -49,3 +49,16 @@ def test_synthetic_pulse_strain_rate():
     plateau = h[:, 0] > 60e-6
     rate = (h[plateau, 1] - h[plateau, 2]) / 13.1e-3
     assert rate == pytest.approx(np.full(rate.size, 53.4), rel=1e-6)
+
+
+def test_yade_batch_table_columns_become_options(tmp_path, monkeypatch):
+    pytest.importorskip("yade")
+    from rockdem.lab import _parser, batch_argv
+    table = tmp_path / "runs.table"
+    table.write_text("confinement young_c fragments out\n5e6 30e9 1 a.json\n10e6 40e9 0 b.json\n")
+    monkeypatch.setenv("YADE_BATCH", f"{table}:3")
+    p = _parser("triaxial")
+    a = p.parse_args(batch_argv(p, ["--seed", "3"]))
+    assert (a.confinement, a.young_c, a.fragments, a.out, a.seed) == (10e6, 40e9, False, "b.json", 3)
+    monkeypatch.delenv("YADE_BATCH")
+    assert batch_argv(p, ["--out", "x"]) == ["--out", "x"]
