@@ -25,7 +25,7 @@ CASES = [
     ("4-2", "θ = 30°, ground friction 0.3", 60, 30, 20e9, 0.3, 0),
     ("4-2", "θ = 60°, ground friction 0.6", 60, 60, 20e9, 0.6, 175),
 ]
-# fractured blocks (§4.3.4; normal impact, reference speed 60 m/s on 20 GPa as in Table 4-1's last case):
+# fractured blocks (§4.3.4: normal impact at 30 m/s on 20 GPa, where the homogeneous block stays intact):
 # (label, pattern, persistence, aperture, reference fragment count)
 FRACTURED = [("X 80 %", "X", 0.8, 0.0, 46), ("X 90 %", "X", 0.9, 0.0, 55), ("X 100 %", "X", 1.0, 0.0, 196),
              ("X 80 %, aperture 1 %", "X", 0.8, 0.01, 306), ("+ 90 %", "+", 0.9, 0.0, 224),
@@ -64,13 +64,13 @@ def main() -> None:
         ffile.write_text(json.dumps(pattern(pat, pers, 0.1, ap_)))
         f = out / f"{tag}.json"
         if not f.exists():
-            cmd = YADE + ["--velocity", "60", "--incidence", "90", "--ground-young", "20e9",
+            cmd = YADE + ["--velocity", "30", "--incidence", "90", "--ground-young", "20e9",
                           "--particles", str(a.particles), "--fractures", str(ffile), "--out", str(f)]
             print(" ".join(cmd[4:]), flush=True)
             subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         r = json.loads(f.read_text())
         largest = r["fragments"][0]
-        rows.append(f"| 4.3.4 | {label} (60 m/s, 90°, 20 GPa) | {ref} | {r['n_broken_off']} | "
+        rows.append(f"| 4.3.4 | {label} (30 m/s, 90°, 20 GPa) | {ref} | {r['n_broken_off']} | "
                     f"{largest['n_particles']} | {largest['velocity'][2]:.1f} | "
                     f"{r['max_ground_stress'] / 1e6:.0f} | {100 * r['balance_error']:.2f} | {r['wall_time_s']:.0f} |")
     (out / "validation.md").write_text(head + "\n" + "\n".join(rows) + "\n")
