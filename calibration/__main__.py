@@ -19,12 +19,14 @@ def main(argv: list[str] | None = None) -> int:
                    help="'analytic': dry run on the stand-in envelope (no DEM)")
     r.add_argument("--max-evaluations", type=int)
     r.add_argument("--seed", type=int, help="optimiser seed (default: the packing seed)")
+    r.add_argument("--local-evaluations", type=int,
+                   help="if the global search ends above tol: SNOBFIT evaluations in a box around its best")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", stream=sys.stderr)
     from .run import run_material
     try:
         res = run_material(a.material, a.out, optimiser=a.optimiser, workers=a.workers, simulator=a.simulator,
-                           max_evaluations=a.max_evaluations, seed=a.seed)
+                           max_evaluations=a.max_evaluations, seed=a.seed, local_evaluations=a.local_evaluations)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

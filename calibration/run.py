@@ -57,7 +57,8 @@ def deformability_sweep(mat: dict, simulate, cache: EvaluationCache, workers: in
 
 
 def run_material(path: str, out: str, optimiser: str | None = None, workers: int | None = None,
-                 simulator: str = "yade", max_evaluations: int | None = None, seed: int | None = None) -> dict:
+                 simulator: str = "yade", max_evaluations: int | None = None, seed: int | None = None,
+                 local_evaluations: int | None = None) -> dict:
     t0 = time.time()
     mat = load_material(path)
     tg = mat["resolved_targets"]
@@ -90,6 +91,18 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     res = calibrate_strength(evaluator, tg.sigma1, search, tol=float(scfg.get("tol", 0.05)),
                              max_evaluations=int(max_evaluations or scfg.get("max_evaluations", 100)),
                              history_path=outdir / f"history_{name}.json")
+    n_local = int(scfg.get("local_evaluations", 0) if local_evaluations is None else local_evaluations)
+    if not res.converged and n_local > 0:
+        # second stage: SNOBFIT's local quadratic models in a box of +-`local_box` around the best point,
+        # seeded with the first stage's points that fall inside it
+        box = float(scfg.get("local_box", 0.25))
+        lo = np.maximum(bounds[:, 0], res.x * (1 - box))
+        hi = np.minimum(bounds[:, 1], res.x * (1 + box))
+        local = make_search("snobfit", np.column_stack([lo, hi]), seed=seed, batch=3)
+        log.info("local stage around the best point: %d evaluations", n_local)
+        res = calibrate_strength(evaluator, tg.sigma1, local, tol=float(scfg.get("tol", 0.05)),
+                                 max_evaluations=n_local, history_path=outdir / f"history_{name}.json",
+                                 prior=res.history)
     best_points = evaluator(res.x)                       # cached: the best envelope's runs
     i_ucs = int(np.argmin(tg.sigma3))
     refinements = []
@@ -115,6 +128,8 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         log.info("deformability refinement: E_c=%.2f GPa K_s/K_n=%.4f -> f=%.4f", young_c / 1e9, ks_kn, res.f)
     deform.update(young_c=base["young_c"], ks_kn=base["ks_kn"], refinements=refinements)
     ucs_run = best_points[i_ucs]
+    simulated = {"young": ucs_run.get("young"), "poisson": ucs_run.get("poisson"),
+                 "ucs": ucs_run["peak_stress"], "failure_strain": ucs_run.get("failure_strain")}
     result = {
         "material": mat["name"], "input_file": mat["path"], "optimiser": name, "seed": seed,
         "micro_parameters": {"young_c": deform["young_c"], "ks_kn": deform["ks_kn"], **res.params(),

@@ -85,9 +85,11 @@ def write_json_atomic(path: Path, obj) -> None:
 
 def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], search, tol: float = 0.05,
                        max_evaluations: int = 100, history_path: str | os.PathLike | None = None,
-                       penalty: float = 1.0) -> StrengthResult:
-    """Ask the search for candidates, evaluate each envelope, stop at f < tol or after max_evaluations.
-    A failed simulation scores `penalty` for the search and is recorded with its error."""
+                       penalty: float = 1.0, prior: list[dict] | None = None) -> StrengthResult:
+    """Ask the search for candidates, evaluate each envelope, stop at f < tol or after max_evaluations
+    new evaluations. A failed simulation scores `penalty` for the search and is recorded with its error.
+    `prior`: history records of an earlier stage; those inside the search's bounds are given to it as
+    known points (not re-evaluated), and the returned history continues theirs."""
     if not 0 < tol < 1:
         raise ValueError(f"tol = {tol} must be in (0, 1)")
     if max_evaluations < 1:
@@ -96,15 +98,24 @@ def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], sea
     t0 = time.time()
     X: list[np.ndarray] = []
     F: list[float] = []
-    history: list[dict] = []
+    history: list[dict] = list(prior or [])
     best = (np.inf, None, None)
-    while len(X) < max_evaluations:
+    lo, hi = search.bounds[:, 0], search.bounds[:, 1]
+    for rec in history:
+        x = np.array([rec[k] for k in PARAMS])
+        if rec["status"] == "ok" and np.all(x >= lo) and np.all(x <= hi):
+            X.append(x)
+            F.append(rec["f"])
+        if rec["status"] == "ok" and rec["f"] < best[0]:
+            best = (rec["f"], x, rec["sigma1_sim"])
+    n0 = len(X)
+    while len(X) - n0 < max_evaluations and best[0] >= tol:
         batch = search.ask(np.array(X).reshape(-1, len(PARAMS)), np.array(F))
         if len(batch) == 0:
             log.warning("the search proposed no new point; stopping")
             break
         for x in batch:
-            rec = {"i": len(X), **dict(zip(PARAMS, map(float, x)))}
+            rec = {"i": len(history), "stage": search.name, **dict(zip(PARAMS, map(float, x)))}
             try:
                 results = evaluate(x)
                 sim = [float(r["peak_stress"]) for r in results]
@@ -119,15 +130,15 @@ def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], sea
             history.append(rec)
             if np.isfinite(f) and f < best[0]:
                 best = (f, np.asarray(x, float), sim)
-            log.info("evaluation %d (%s): c=%.1f MPa phi=%.1f T=%.1f MPa -> f=%s (best %.4f)", len(X),
+            log.info("evaluation %d (%s): c=%.1f MPa phi=%.1f T=%.1f MPa -> f=%s (best %.4f)", len(history),
                      search.name, x[0] / 1e6, x[1], x[2] / 1e6, rec["f"], best[0])
             if history_path is not None:
                 write_json_atomic(Path(history_path), history)
-            if best[0] < tol or len(X) >= max_evaluations:
+            if best[0] < tol or len(X) - n0 >= max_evaluations:
                 break
         if best[0] < tol:
             break
     if best[1] is None:
         raise RuntimeError("every envelope evaluation failed; see the history for the errors")
-    return StrengthResult(best[1], float(best[0]), best[2], bool(best[0] < tol), len(X),
+    return StrengthResult(best[1], float(best[0]), best[2], bool(best[0] < tol), len(history),
                           evaluate.n_simulations, time.time() - t0, history)
