@@ -37,7 +37,7 @@ def parse(argv) -> tuple[ImpactParams, str, str]:
     ap.add_argument("--plots", default=None, help="directory for energy and fragment plots")
     a = ap.parse_args(argv)
     values = {k: getattr(a, k) for k in FIELDS if getattr(a, k) is not None}
-    if os.environ.get("PARAM_TABLE"):
+    if os.environ.get("YADE_BATCH"):          # set by yade-batch: "table:line"
         from yade import utils
         defaults = {k: (v.default if v.default is not None else "") for k, v in FIELDS.items()}
         defaults.update(values)

@@ -120,3 +120,13 @@ def test_fracture_pattern_cuts_the_bonds_across_its_planes(tmp_path):
     half = [FractureDisc(**d) for d in pattern("+", 0.5, 0.05)]
     spec = Specimen.build(pack_sphere(0.05, 100, seed=3), Micro(), fractures=half)
     assert len(spec.fragments()) == 1                      # 50 % persistence leaves the rim bonded
+
+
+def test_yade_batch_table_drives_the_scene(tmp_path):
+    out = tmp_path / "r.json"
+    table = tmp_path / "t.table"
+    table.write_text(f"description velocity particles seed out\nv20 20 30 3 '{out}'\n")
+    subprocess.run(["yade-batch", "--job-threads=1", "-j", "1", "--log", str(tmp_path / "job.log"), str(table),
+                    str(ROOT / "yade_scripts/impact.py")], cwd=tmp_path, capture_output=True, timeout=300)
+    r = json.loads(out.read_text())
+    assert (r["parameters"]["velocity"], r["n_particles"], r["seed"]) == (20, 30, 3)
