@@ -8,7 +8,7 @@ APT_PACKAGES := yade python3-venv python3-numpy python3-scipy python3-matplotlib
 	python3-sklearn python3-pandas python3-networkx python3-dask python3-distributed \
 	python3-rasterio python3-tqdm python3-pytest python3-optuna
 
-.PHONY: setup test demo rockfall-demo impact-demo clean-cache
+.PHONY: setup test demo rockfall-demo impact-demo db-reduced db-offgrid fragmentation-models validation clean-cache
 
 setup: $(STAMP)
 
@@ -34,6 +34,22 @@ impact-demo: setup
 	mkdir -p out/impact_demo
 	$(YADE) yade_scripts/impact.py --velocity 60 --incidence 90 --ground-young 20e9 \
 		--particles 600 --out out/impact_demo/impact.json --plots out/impact_demo
+
+# The pipeline behind the bundled data: impact database (committed in database/data/), fragmentation models
+# (committed in fragmentation/models/). Each step resumes where it stopped.
+db-reduced: setup
+	$(PY) -m database run database/specs/reduced_grid_250.toml --out database/data/reduced_grid_250.h5 -j 2
+
+db-offgrid: setup
+	$(PY) -m database run database/specs/offgrid_lhs40_250.toml --out database/data/offgrid_lhs40_250.h5 -j 2
+
+fragmentation-models: setup
+	$(PY) -m fragmentation train --database database/data/reduced_grid_250.h5 \
+		--test-database database/data/offgrid_lhs40_250.h5 --out fragmentation/models
+
+# Impact runs beside the reference's Tables 4-1...4-3 (VALIDATION.md).
+validation: setup
+	$(PY) benchmarks/validate_impacts.py --out out/validation
 
 clean-cache:
 	rm -rf .cache
