@@ -39,14 +39,24 @@ def main() -> None:
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
+    from rockdem.fractures import pattern
+    jobs = []                                     # (table, label, reference, result file, impact options)
     for table, label, v, th, eg, mu, ref in CASES:
+        opts = ["--velocity", str(v), "--incidence", str(th), "--ground-young", str(eg)]
+        if mu is not None:
+            opts += ["--ground-friction", str(mu)]
         f = out / f"t{table}_v{v}_th{th}_e{eg:.0e}{'' if mu is None else f'_mu{mu}'}.json"
+        jobs.append((table, label, ref, f, opts))
+    for label, pat, pers, ap_, ref in FRACTURED:
+        tag = f"frac_{'X' if pat == 'X' else 'plus'}{int(round(100 * pers))}_ap{ap_}"
+        ffile = out / f"{tag}.fractures.json"
+        ffile.write_text(json.dumps(pattern(pat, pers, 0.1, ap_)))
+        jobs.append(("4.3.4", f"{label} (30 m/s, 90°, 20 GPa)", ref, out / f"{tag}.json",
+                     ["--velocity", "30", "--incidence", "90", "--ground-young", "20e9", "--fractures", str(ffile)]))
+    rows = []
+    for table, label, ref, f, opts in jobs:
         if not f.exists():
-            cmd = YADE + ["--velocity", str(v), "--incidence", str(th), "--ground-young", str(eg),
-                          "--particles", str(a.particles), "--out", str(f)]
-            if mu is not None:
-                cmd += ["--ground-friction", str(mu)]
+            cmd = YADE + opts + ["--particles", str(a.particles), "--out", str(f)]
             print(" ".join(cmd[4:]), flush=True)
             subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         r = json.loads(f.read_text())
@@ -57,26 +67,9 @@ def main() -> None:
     head = ("| table | case | reference fragments | ours: pieces broken off (fragments − 1) | largest fragment "
             "(particles) | its V_z (m/s) | peak particle ground stress (MPa) | balance error % | wall s |\n"
             "|---|---|---|---|---|---|---|---|---|")
-    from rockdem.fractures import pattern
-    for label, pat, pers, ap_, ref in FRACTURED:
-        tag = f"frac_{'X' if pat == 'X' else 'plus'}{int(round(100 * pers))}_ap{ap_}"
-        ffile = out / f"{tag}.fractures.json"
-        ffile.write_text(json.dumps(pattern(pat, pers, 0.1, ap_)))
-        f = out / f"{tag}.json"
-        if not f.exists():
-            cmd = YADE + ["--velocity", "30", "--incidence", "90", "--ground-young", "20e9",
-                          "--particles", str(a.particles), "--fractures", str(ffile), "--out", str(f)]
-            print(" ".join(cmd[4:]), flush=True)
-            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-        r = json.loads(f.read_text())
-        largest = r["fragments"][0]
-        rows.append(f"| 4.3.4 | {label} (30 m/s, 90°, 20 GPa) | {ref} | {r['n_broken_off']} | "
-                    f"{largest['n_particles']} | {largest['velocity'][2]:.1f} | "
-                    f"{r['max_ground_stress'] / 1e6:.0f} | {100 * r['balance_error']:.2f} | {r['wall_time_s']:.0f} |")
     (out / "validation.md").write_text(head + "\n" + "\n".join(rows) + "\n")
     print(head)
     print("\n".join(rows))
-
 
 if __name__ == "__main__":
     sys.exit(main())
