@@ -109,7 +109,8 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     fit = deform.pop("fit_object", None)
     # E and nu of the failing lowest-confinement run (tangent at 50 % of peak, some bonds already broken)
     # differ from the non-failing sweep's: shift the targets given to Eqs. 3-7, 3-8 by that difference
-    # and re-evaluate the envelope with the same (c, phi, T); at most `refine` times.
+    # and re-evaluate the envelope with the same (c, phi, T); at most `refine` times, kept only if f stays
+    # below the tolerance.
     for _ in range(int(mat["deformability"].get("refine", 2)) if fit is not None else 0):
         run0 = best_points[i_ucs]
         e_fit, nu_fit = float(fit.young(base["young_c"], base["ks_kn"])), float(fit.poisson(base["ks_kn"]))
@@ -119,13 +120,21 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         refinements.append({"from": {"young_c": base["young_c"], "ks_kn": base["ks_kn"], "young": run0["young"],
                                      "poisson": run0["poisson"], "f": res.f},
                             "to": {"young_c": young_c, "ks_kn": ks_kn}})
+        trial_points = EnvelopeEvaluator(simulate, dict(base, young_c=young_c, ks_kn=ks_kn), tg.sigma3, cache,
+                                         workers=workers)(res.x)
+        sim = [float(r["peak_stress"]) for r in trial_points]
+        f_new = envelope_misfit(np.array(tg.sigma1), np.array(sim))
+        refinements[-1]["to"].update(f=f_new, young=trial_points[i_ucs]["young"],
+                                     poisson=trial_points[i_ucs]["poisson"])
+        log.info("deformability refinement: E_c=%.2f GPa K_s/K_n=%.4f -> f=%.4f", young_c / 1e9, ks_kn, f_new)
+        if f_new >= float(scfg.get("tol", 0.05)):
+            # the strength depends on K_s/K_n too: a refinement that loses the envelope is not taken
+            refinements[-1]["accepted"] = False
+            break
+        refinements[-1]["accepted"] = True
         base.update(young_c=young_c, ks_kn=ks_kn)
         evaluator.base.update(young_c=young_c, ks_kn=ks_kn)
-        best_points = evaluator(res.x)
-        sim = [float(r["peak_stress"]) for r in best_points]
-        res.f, res.sigma1_sim = envelope_misfit(np.array(tg.sigma1), np.array(sim)), sim
-        res.converged = res.f < float(scfg.get("tol", 0.05))
-        log.info("deformability refinement: E_c=%.2f GPa K_s/K_n=%.4f -> f=%.4f", young_c / 1e9, ks_kn, res.f)
+        best_points, res.f, res.sigma1_sim = trial_points, f_new, sim
     deform.update(young_c=base["young_c"], ks_kn=base["ks_kn"], refinements=refinements)
     ucs_run = best_points[i_ucs]
     simulated = {"young": ucs_run.get("young"), "poisson": ucs_run.get("poisson"),
