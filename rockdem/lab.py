@@ -70,21 +70,6 @@ class Curve:
         return {k: self.array(k).tolist() for k in self.keys}
 
 
-def _tolerate_rebonded_pairs(spec: Specimen) -> None:
-    """Workaround (reported to the core's owner): Specimen._convert_failed_bonds reads phys.isCohesive of
-    every bond key, but a bond broken in tension is erased and its pair may touch again as a FrictPhys
-    contact, which has no isCohesive. Such pairs are no longer bonds: drop them from the keys first."""
-    original = spec._convert_failed_bonds
-
-    def convert() -> None:
-        from yade import O
-        spec._bond_keys = [k for k in spec._bond_keys
-                           if not (O.interactions.has(*k) and type(O.interactions[k[0], k[1]].phys).__name__
-                                   not in ("JCFpmPhys", "NoneType"))]
-        original()
-    spec._convert_failed_bonds = convert
-
-
 class Lab:
     """A bonded cylinder in YADE with the engines and recorders of the laboratory scenes."""
 
@@ -100,7 +85,6 @@ class Lab:
                                                 seed=seed))
         sph = self.packing.spheres
         self.spec = Specimen.build(sph, micro, seed=seed, damping=damping)
-        _tolerate_rebonded_pairs(self.spec)
         self.ids = self.spec.ids
         self.radii = sph[:, 3].copy()
         self.area = math.pi * radius ** 2                             # initial cross-section
