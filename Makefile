@@ -8,7 +8,8 @@ APT_PACKAGES := yade python3-venv python3-numpy python3-scipy python3-matplotlib
 	python3-sklearn python3-pandas python3-networkx python3-dask python3-distributed \
 	python3-rasterio python3-tqdm python3-pytest python3-optuna
 
-.PHONY: setup test demo rockfall-demo impact-demo db-reduced db-offgrid fragmentation-models validation clean-cache
+.PHONY: setup test demo rockfall-demo impact-demo db-reduced db-offgrid fragmentation-models validation \
+	calibrate-granite clean-cache
 
 setup: $(STAMP)
 
@@ -46,6 +47,11 @@ db-offgrid: setup
 fragmentation-models: setup
 	$(PY) -m fragmentation train --database database/data/reduced_grid_250.h5 \
 		--test-database database/data/offgrid_lhs40_250.h5 --out fragmentation/models
+
+# Granite of Table 3-2 end to end (resumable; results in calibration/results/ were made this way).
+calibrate-granite: setup
+	$(PY) -m calibration run calibration/materials/granite.toml --out out/calibration/granite --workers 1 \
+		--optimiser optuna-tpe
 
 # Impact runs beside the reference's Tables 4-1...4-3 (VALIDATION.md).
 validation: setup
