@@ -133,11 +133,8 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
 
     # time step against the critical one of bonds and ground springs together (a 50 GPa ground can be the
     # stiffer one); a ground dashpot of damping ratio ζ lowers the limit by (√(1+ζ²) − ζ)
-    k_bond = spec.bond_stiffness_per_particle()
     kn_g, ks_g, cn_g, _ = richart_constants(ground_par, rad)
-    zeta = cn_g / (2.0 * np.sqrt(kn_g * mass))
-    dt_crit = float(np.min(math.sqrt(2.0) * np.sqrt(mass / (k_bond + kn_g + ks_g))
-                           * (np.sqrt(1 + zeta ** 2) - zeta)))
+    dt_crit = spec.critical_time_step(kn_g + ks_g, damping_ratio=cn_g / (2.0 * np.sqrt(kn_g * mass)))
     dt = p.dt_safety * dt_crit
     O.dt = dt
     # no particle moves faster than the whole initial kinetic energy in that particle would allow

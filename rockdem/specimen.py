@@ -242,8 +242,7 @@ class Specimen:
 
     def intact_bonds(self) -> np.ndarray:
         """(M, 2) body ids of the bonds still intact."""
-        from yade import O
-        from yade import JCFpmPhys
+        from yade import JCFpmPhys, O
         out = [(I.id1, I.id2) for I in O.interactions
                if I.isReal and isinstance(I.phys, JCFpmPhys) and I.phys.isCohesive]
         return np.array(out, int).reshape(-1, 2)
@@ -264,11 +263,11 @@ class Specimen:
 
     def bond_strain_energy(self) -> float:
         """E_S of the bonds (Eq. 4-5): Σ ½(|F_n|²/K_n + |F_s|²/K_s) over JCFpm contacts."""
-        from yade import O
+        from yade import JCFpmPhys, O
         e = 0.0
         for I in O.interactions:
             p = I.phys
-            if p is not None and type(p).__name__ == "JCFpmPhys" and I.isReal:
+            if I.isReal and isinstance(p, JCFpmPhys):
                 e += 0.5 * (p.normalForce.squaredNorm() / p.kn + p.shearForce.squaredNorm() / p.ks)
         return e
 
@@ -287,14 +286,22 @@ class Specimen:
                 k[I.id2] += s
         return k[self.ids]
 
-    def critical_time_step(self, extra_stiffness: Optional[np.ndarray] = None) -> float:
-        """Leapfrog limit √2·min √(m_i/K_i) with K_i the spring stiffness on particle i (Gershgorin bound)."""
+    def critical_time_step(self, extra_stiffness: Optional[np.ndarray] = None,
+                           damping_ratio: Optional[np.ndarray] = None) -> float:
+        """Leapfrog limit √2·min √(m_i/K_i) with K_i the spring stiffness on particle i (Gershgorin bound).
+
+        extra_stiffness: springs outside the bonds (e.g. the ground's) per particle; damping_ratio: ζ_i of a
+        dashpot on particle i, which lowers its limit by (√(1+ζ²) − ζ).
+        """
         _, _, mass, _ = self.particle_arrays()
         k = self.bond_stiffness_per_particle()
         if extra_stiffness is not None:
             k = k + extra_stiffness
         k = np.where(k > 0, k, np.inf)
-        return float(math.sqrt(2.0) * np.min(np.sqrt(mass / k)))
+        limit = math.sqrt(2.0) * np.sqrt(mass / k)
+        if damping_ratio is not None:
+            limit = limit * (np.sqrt(1.0 + damping_ratio ** 2) - damping_ratio)
+        return float(np.min(limit))
 
     def add_engine(self, engine) -> None:
         """Insert an engine right before NewtonIntegrator."""
