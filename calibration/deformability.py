@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import curve_fit
+from scipy.optimize import brentq, curve_fit
 
 #: The granite coefficients of Eqs. 3-7 and 3-8 (2,500-sphere packing of the reference) in this form.
 REFERENCE_GRANITE = {"p": (0.937 * 0.794, 0.937 * 2.589, 1.380), "q": (0.544 * 0.634, 0.544 * 0.192, 3.732)}
@@ -72,3 +72,29 @@ def fit_deformability(young_c: np.ndarray, ks_kn: np.ndarray, young: np.ndarray,
     nu_res = _rational(r, *q) - nu
     return DeformabilityFit(tuple(map(float, p)), tuple(map(float, q)), (float(r.min()), float(r.max())),
                             float(np.sqrt(np.mean(e_res ** 2))), float(np.sqrt(np.mean(nu_res ** 2))), int(ec.size))
+
+
+def refine_deformability(fit: DeformabilityFit, observations: list[dict], young: float,
+                         poisson: float) -> tuple[float, float]:
+    """(E_c, K_s/K_n) for the target E (Pa) and nu from failing runs, observations = [{young_c, ks_kn,
+    young, poisson}] (the lowest-confinement run of envelopes that meet the strength targets).
+
+    Those runs' E and nu (tangent and ratio at 50 % of the peak, bonds already breaking) differ from the
+    non-failing sweep's. Model: nu_fail(r) = nu_fit(r) + d(r), d linear in r through the observations
+    (a constant while they span less than 10 % in r), and E_fail = kappa E_fit, kappa their mean ratio;
+    solved for the targets, the root nearest the last observation's r."""
+    if not observations:
+        raise ValueError("refine_deformability needs at least one observation")
+    r_obs = np.array([o["ks_kn"] for o in observations], float)
+    d = np.array([o["poisson"] for o in observations], float) - fit.poisson(r_obs)
+    slope, icpt = (np.polyfit(r_obs, d, 1) if np.ptp(r_obs) > 0.1 * r_obs.mean() else (0.0, float(d.mean())))
+    lo, hi = fit.r_range
+    grid = np.linspace(lo, hi, 4001)
+    g = fit.poisson(grid) + slope * grid + icpt - poisson
+    roots = [brentq(lambda x: float(fit.poisson(x) + slope * x + icpt - poisson), a, b)
+             for a, b, ga, gb in zip(grid[:-1], grid[1:], g[:-1], g[1:]) if ga * gb <= 0]
+    if not roots:
+        raise ValueError(f"no K_s/K_n in [{lo}, {hi}] gives nu = {poisson} with the observed corrections")
+    r = min(roots, key=lambda x: abs(x - r_obs[-1]))
+    kappa = float(np.mean([o["young"] / fit.young(o["young_c"], o["ks_kn"]) for o in observations]))
+    return float(young / (kappa * _rational(r, *fit.p))), float(r)

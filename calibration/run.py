@@ -6,24 +6,32 @@ import logging
 import os
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from .cache import EvaluationCache
-from .deformability import fit_deformability
+from .deformability import fit_deformability, refine_deformability
 from .materials import load_material
 from .objective import envelope_misfit
 from .search import make_search
 from .standin import standin_simulator
-from .strength import PARAMS, EnvelopeEvaluator, write_json_atomic, calibrate_strength
+from .strength import PARAMS, EnvelopeEvaluator, calibrate_strength, strength_scale, write_json_atomic
 
 log = logging.getLogger("calibration")
+ROOT = Path(__file__).resolve().parents[1]
 STRONG = 1e11      # Pa: bond strengths of the non-failing deformability sweep (Micro allows <= 1e11)
 
 
 def _code_version() -> str:
     from rockdem import code_version
     return code_version()
+
+
+def _repo_relative(path: str) -> str:
+    """The input file's path relative to the repository root (no machine's absolute paths in results)."""
+    p = Path(path).resolve()
+    return str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else Path(path).name
 
 
 def base_spec(mat: dict) -> dict:
@@ -56,6 +64,17 @@ def deformability_sweep(mat: dict, simulate, cache: EvaluationCache, workers: in
             "predicted": {"young": float(fit.young(young_c, ks_kn)), "poisson": float(fit.poisson(ks_kn))}}, pts
 
 
+def _start_record(evaluator: EnvelopeEvaluator, x: np.ndarray, stage: str, sigma1: list[float],
+                  meets: Callable[[list[dict]], bool]) -> dict:
+    """One envelope evaluated outside a search, as a history record (given to the next search as known)."""
+    pts = evaluator(x)
+    sim = [float(r["peak_stress"]) for r in pts]
+    i = int(np.argmin(evaluator.sigma3))
+    return {"stage": stage, **dict(zip(PARAMS, map(float, x))), "sigma1_sim": sim, "status": "ok",
+            "f": envelope_misfit(np.array(sigma1), np.array(sim)), "young": pts[i].get("young"),
+            "poisson": pts[i].get("poisson"), "accepted": meets(pts)}
+
+
 def run_material(path: str, out: str, optimiser: str | None = None, workers: int | None = None,
                  simulator: str = "yade", max_evaluations: int | None = None, seed: int | None = None,
                  local_evaluations: int | None = None) -> dict:
@@ -73,6 +92,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     scfg = mat["strength"]
     name = optimiser or scfg.get("optimiser", "snobfit")
     seed = int(mat["specimen"].get("seed", 0) if seed is None else seed)
+    tol = float(scfg.get("tol", 0.05))
 
     if simulator == "analytic":
         deform = {"young_c": tg.young, "ks_kn": 0.1, "fit": None, "predicted": None}
@@ -88,7 +108,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers)
     kw = {"batch": int(scfg.get("batch", 5))} if name == "snobfit" else {}
     search = make_search(name, bounds, seed=seed, **kw)
-    res = calibrate_strength(evaluator, tg.sigma1, search, tol=float(scfg.get("tol", 0.05)),
+    res = calibrate_strength(evaluator, tg.sigma1, search, tol=tol,
                              max_evaluations=int(max_evaluations or scfg.get("max_evaluations", 100)),
                              history_path=outdir / f"history_{name}.json")
     n_local = int(scfg.get("local_evaluations", 0) if local_evaluations is None else local_evaluations)
@@ -100,47 +120,63 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         hi = np.minimum(bounds[:, 1], res.x * (1 + box))
         local = make_search("snobfit", np.column_stack([lo, hi]), seed=seed, batch=3)
         log.info("local stage around the best point: %d evaluations", n_local)
-        res = calibrate_strength(evaluator, tg.sigma1, local, tol=float(scfg.get("tol", 0.05)),
+        res = calibrate_strength(evaluator, tg.sigma1, local, tol=tol,
                                  max_evaluations=n_local, history_path=outdir / f"history_{name}.json",
                                  prior=res.history)
-    best_points = evaluator(res.x)                       # cached: the best envelope's runs
+    dcfg = mat["deformability"]
+    tol_e, tol_nu = float(dcfg.get("young_tol", 0.05)), float(dcfg.get("poisson_tol", 0.02))
     i_ucs = int(np.argmin(tg.sigma3))
-    refinements = []
+
+    def meets(points: list[dict]) -> bool:
+        """E and nu of the lowest confinement's (failing) run within their tolerances of the targets."""
+        r = points[i_ucs]
+        return (r.get("young") is not None and r.get("poisson") is not None
+                and abs(r["young"] / tg.young - 1) <= tol_e and abs(r["poisson"] - tg.poisson) <= tol_nu)
+
     fit = deform.pop("fit_object", None)
-    # E and nu of the failing lowest-confinement run (tangent at 50 % of peak, some bonds already broken)
-    # differ from the non-failing sweep's: shift the targets given to Eqs. 3-7, 3-8 by that difference
-    # and re-evaluate the envelope with the same (c, phi, T); at most `refine` times, kept only if f stays
-    # below the tolerance.
-    for _ in range(int(mat["deformability"].get("refine", 2)) if fit is not None else 0):
+    history = [dict(h, young_c=base["young_c"], ks_kn=base["ks_kn"]) for h in res.history]
+    n_sims, strength_wall = evaluator.n_simulations, res.wall_time_s
+    # Alternation (see docs/benchmarks/calibration.md): the failing run's E and nu differ from the
+    # non-failing sweep's, and the strength depends on K_s/K_n too. So, until E, nu and f hold together:
+    # refine (E_c, K_s/K_n) from the failing runs seen so far (refine_deformability), restart the strength
+    # at the new stiffnesses from the best (c, phi, T) with c and T scaled to the envelope (strength_scale),
+    # then a local SNOBFIT search in a box around it that stops at f < tol with E and nu met.
+    rounds: list[dict] = []
+    n_rounds = int(dcfg.get("refine", 3)) if fit is not None else 0
+    for k in range(n_rounds + 1):
+        best_points = evaluator(res.x)                   # cached: the best envelope's runs
         run0 = best_points[i_ucs]
-        e_fit, nu_fit = float(fit.young(base["young_c"], base["ks_kn"])), float(fit.poisson(base["ks_kn"]))
-        if abs(run0["young"] / tg.young - 1) <= 0.05 and abs(run0["poisson"] - tg.poisson) <= 0.02:
+        rounds.append({"young_c": base["young_c"], "ks_kn": base["ks_kn"], **res.params(), "f": res.f,
+                       "young": run0.get("young"), "poisson": run0.get("poisson"),
+                       "meets": bool(res.f < tol and meets(best_points))})
+        log.info("round %d: E_c=%.2f GPa K_s/K_n=%.4f f=%.4f E=%.2f GPa nu=%.3f", k, base["young_c"] / 1e9,
+                 base["ks_kn"], res.f, (run0.get("young") or np.nan) / 1e9, run0.get("poisson") or np.nan)
+        if rounds[-1]["meets"] or k == n_rounds:
             break
-        young_c, ks_kn = fit.solve(tg.young * e_fit / run0["young"], tg.poisson - (run0["poisson"] - nu_fit))
-        refinements.append({"from": {"young_c": base["young_c"], "ks_kn": base["ks_kn"], "young": run0["young"],
-                                     "poisson": run0["poisson"], "f": res.f},
-                            "to": {"young_c": young_c, "ks_kn": ks_kn}})
-        trial_points = EnvelopeEvaluator(simulate, dict(base, young_c=young_c, ks_kn=ks_kn), tg.sigma3, cache,
-                                         workers=workers)(res.x)
-        sim = [float(r["peak_stress"]) for r in trial_points]
-        f_new = envelope_misfit(np.array(tg.sigma1), np.array(sim))
-        refinements[-1]["to"].update(f=f_new, young=trial_points[i_ucs]["young"],
-                                     poisson=trial_points[i_ucs]["poisson"])
-        log.info("deformability refinement: E_c=%.2f GPa K_s/K_n=%.4f -> f=%.4f", young_c / 1e9, ks_kn, f_new)
-        if f_new >= float(scfg.get("tol", 0.05)):
-            # the strength depends on K_s/K_n too: a refinement that loses the envelope is not taken
-            refinements[-1]["accepted"] = False
-            break
-        refinements[-1]["accepted"] = True
+        young_c, ks_kn = refine_deformability(fit, rounds, tg.young, tg.poisson)
         base.update(young_c=young_c, ks_kn=ks_kn)
-        evaluator.base.update(young_c=young_c, ks_kn=ks_kn)
-        best_points, res.f, res.sigma1_sim = trial_points, f_new, sim
-    deform.update(young_c=base["young_c"], ks_kn=base["ks_kn"], refinements=refinements)
+        evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers)
+        start = [_start_record(evaluator, res.x, "previous best", tg.sigma1, meets)]
+        lam = strength_scale(tg.sigma1, start[0]["sigma1_sim"])
+        start.append(_start_record(evaluator, res.x * np.array([lam, 1.0, lam]), "strengths scaled", tg.sigma1,
+                                   meets))
+        centre = np.array([min(start, key=lambda h: h["f"])[p] for p in PARAMS])
+        box = float(scfg.get("local_box", 0.25))
+        lo, hi = np.maximum(bounds[:, 0], centre * (1 - box)), np.minimum(bounds[:, 1], centre * (1 + box))
+        res = calibrate_strength(evaluator, tg.sigma1, make_search("snobfit", np.column_stack([lo, hi]),
+                                                                   seed=seed + k + 1, batch=3),
+                                 tol=tol, max_evaluations=int(dcfg.get("refine_evaluations", n_local or 10)),
+                                 prior=start, accept=meets)
+        for h in res.history:
+            history.append(dict(h, i=len(history), young_c=young_c, ks_kn=ks_kn, round=k + 1))
+        n_sims, strength_wall = n_sims + evaluator.n_simulations, strength_wall + res.wall_time_s
+        write_json_atomic(outdir / f"history_{name}.json", history)
+    deform.update(young_c=base["young_c"], ks_kn=base["ks_kn"], rounds=rounds)
     ucs_run = best_points[i_ucs]
     simulated = {"young": ucs_run.get("young"), "poisson": ucs_run.get("poisson"),
                  "ucs": ucs_run["peak_stress"], "failure_strain": ucs_run.get("failure_strain")}
     result = {
-        "material": mat["name"], "input_file": mat["path"], "optimiser": name, "seed": seed,
+        "material": mat["name"], "input_file": _repo_relative(mat["path"]), "optimiser": name, "seed": seed,
         "micro_parameters": {"young_c": deform["young_c"], "ks_kn": deform["ks_kn"], **res.params(),
                              "density": base["density"], "interaction_range": base["interaction_range"]},
         "targets": {"young": tg.young, "poisson": tg.poisson, "sigma3": tg.sigma3, "sigma1": tg.sigma1,
@@ -148,13 +184,13 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         "simulated": {**simulated, "sigma1": res.sigma1_sim,
                       "young_error_rel": None if simulated["young"] is None else simulated["young"] / tg.young - 1,
                       "poisson_error": None if simulated["poisson"] is None else simulated["poisson"] - tg.poisson},
-        "f": res.f, "tol": float(scfg.get("tol", 0.05)), "converged": res.converged,
-        "n_evaluations": res.n_evaluations, "n_simulations_this_session": res.n_simulations,
-        "strength_wall_time_s": res.wall_time_s, "wall_time_s": time.time() - t0,
+        "f": res.f, "tol": tol, "converged": res.converged if fit is None else rounds[-1]["meets"],
+        "n_evaluations": len(history), "n_simulations_this_session": n_sims,
+        "strength_wall_time_s": strength_wall, "wall_time_s": time.time() - t0,
         "deformability": {**deform, "sweep": sweep},
         "reference_micro_parameters": mat.get("reference"),
         "scene": base_spec(mat), "cache": {"hits": cache.hits, "misses": cache.misses},
-        "code_version": _code_version(), "history": res.history,
+        "code_version": _code_version(), "history": history,
         "failure_strains": [p.get("failure_strain") for p in best_points],
     }
     write_json_atomic(outdir / f"result_{name}.json", result)

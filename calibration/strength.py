@@ -83,33 +83,56 @@ def write_json_atomic(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
+def strength_scale(sigma1_exp: list[float], sigma1_sim: list[float]) -> float:
+    """The factor lambda minimising Eq. 3-9 for lambda * sigma1_sim. Bond strengths (c, T) multiplied by
+    lambda scale a quasi-static bonded-particle envelope by about lambda (exactly at zero confinement and
+    without inertia: every force threshold, hence the whole curve, scales), so (lambda c, phi, lambda T)
+    is the first guess after a change of the stiffnesses."""
+    q = np.asarray(sigma1_sim, float) / np.asarray(sigma1_exp, float)
+    return float(np.sum(q) / np.sum(q * q))
+
+
 def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], search, tol: float = 0.05,
                        max_evaluations: int = 100, history_path: str | os.PathLike | None = None,
-                       penalty: float = 1.0, prior: list[dict] | None = None) -> StrengthResult:
+                       penalty: float = 1.0, prior: list[dict] | None = None,
+                       accept: Callable[[list[dict]], bool] | None = None) -> StrengthResult:
     """Ask the search for candidates, evaluate each envelope, stop at f < tol or after max_evaluations
     new evaluations. A failed simulation scores `penalty` for the search and is recorded with its error.
     `prior`: history records of an earlier stage; those inside the search's bounds are given to it as
-    known points (not re-evaluated), and the returned history continues theirs."""
+    known points (not re-evaluated), and the returned history continues theirs.
+    `accept(results)`: a further condition on an envelope's simulations (e.g. E and nu of its lowest
+    confinement); then the search stops at the first point with f < tol that also passes it, and the best
+    point is the lowest f among those passing (the lowest f overall if none does). The search itself still
+    sees f only."""
     if not 0 < tol < 1:
         raise ValueError(f"tol = {tol} must be in (0, 1)")
     if max_evaluations < 1:
         raise ValueError(f"max_evaluations = {max_evaluations} must be >= 1")
     exp = np.asarray(sigma1_exp, float)
+    i_low = int(np.argmin(evaluate.sigma3))
     t0 = time.time()
     X: list[np.ndarray] = []
     F: list[float] = []
     history: list[dict] = list(prior or [])
-    best = (np.inf, None, None)
+    best = ((True, np.inf), None, None)            # sort key (not passing, f), x, sigma1_sim
     lo, hi = search.bounds[:, 0], search.bounds[:, 1]
+
+    def key(rec: dict) -> tuple[bool, float]:            # prior records pass only if marked 'accepted'
+        return accept is not None and not (rec["f"] < tol and rec.get("accepted", False)), rec["f"]
+
     for rec in history:
         x = np.array([rec[k] for k in PARAMS])
         if rec["status"] == "ok" and np.all(x >= lo) and np.all(x <= hi):
             X.append(x)
             F.append(rec["f"])
-        if rec["status"] == "ok" and rec["f"] < best[0]:
-            best = (rec["f"], x, rec["sigma1_sim"])
+        if rec["status"] == "ok" and key(rec) < best[0]:
+            best = (key(rec), x, rec["sigma1_sim"])
     n0 = len(X)
-    while len(X) - n0 < max_evaluations and best[0] >= tol:
+
+    def done() -> bool:
+        return best[0][1] < tol and not best[0][0]
+
+    while len(X) - n0 < max_evaluations and not done():
         batch = search.ask(np.array(X).reshape(-1, len(PARAMS)), np.array(F))
         if len(batch) == 0:
             log.warning("the search proposed no new point; stopping")
@@ -121,6 +144,10 @@ def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], sea
                 sim = [float(r["peak_stress"]) for r in results]
                 f = envelope_misfit(exp, np.array(sim))
                 rec.update(sigma1_sim=sim, f=f, status="ok")
+                # E and nu of the lowest confinement, where the scenes report them
+                rec.update({k: results[i_low][k] for k in ("young", "poisson") if k in results[i_low]})
+                if accept is not None:
+                    rec["accepted"] = bool(accept(results))
             except Exception as exc:          # a crashed point must not end a long calibration
                 sim, f = None, np.nan
                 rec.update(sigma1_sim=None, f=None, status="failed", error=f"{type(exc).__name__}: {exc}")
@@ -128,17 +155,17 @@ def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], sea
             F.append(f if np.isfinite(f) else penalty)
             rec["wall_time_s"] = time.time() - t0
             history.append(rec)
-            if np.isfinite(f) and f < best[0]:
-                best = (f, np.asarray(x, float), sim)
-            log.info("evaluation %d (%s): c=%.1f MPa phi=%.1f T=%.1f MPa -> f=%s (best %.4f)", len(history),
-                     search.name, x[0] / 1e6, x[1], x[2] / 1e6, rec["f"], best[0])
+            if np.isfinite(f) and key(rec) < best[0]:
+                best = (key(rec), np.asarray(x, float), sim)
+            log.info("evaluation %d (%s): c=%.1f MPa phi=%.1f T=%.1f MPa -> f=%s%s (best %.4f)", len(history),
+                     search.name, x[0] / 1e6, x[1], x[2] / 1e6, rec["f"],
+                     "" if "poisson" not in rec else f" E={rec['young'] / 1e9:.2f} GPa nu={rec['poisson']:.3f}",
+                     best[0][1])
             if history_path is not None:
                 write_json_atomic(Path(history_path), history)
-            if best[0] < tol or len(X) - n0 >= max_evaluations:
+            if done() or len(X) - n0 >= max_evaluations:
                 break
-        if best[0] < tol:
-            break
     if best[1] is None:
         raise RuntimeError("every envelope evaluation failed; see the history for the errors")
-    return StrengthResult(best[1], float(best[0]), best[2], bool(best[0] < tol), len(history),
+    return StrengthResult(best[1], float(best[0][1]), best[2], done(), len(history),
                           evaluate.n_simulations, time.time() - t0, history)
