@@ -51,7 +51,7 @@ fragmentation-models: setup
 # Granite of Table 3-2 end to end (resumable; results in calibration/results/ were made this way).
 calibrate-granite: setup
 	$(PY) -m calibration run calibration/materials/granite.toml --out out/calibration/granite --workers 1 \
-		--optimiser optuna-tpe
+		--optimiser optuna-tpe --max-evaluations 26 --local-evaluations 10
 
 # Impact runs beside the reference's Tables 4-1...4-3 (VALIDATION.md).
 validation: setup

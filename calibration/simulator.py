@@ -8,6 +8,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .stepping import synchronous_runs
+
 ROOT = Path(__file__).resolve().parents[1]
 YADE = os.environ.get("ROCKDEM_YADE", "/usr/bin/yade")
 
@@ -36,7 +38,8 @@ class YadeScene:
         scene = spec.get("scene", "triaxial")
         if scene not in ("triaxial", "ucs"):
             raise ValueError(f"scene = {scene!r}, allowed: 'triaxial', 'ucs'")
-        cmd = [self.python, YADE, "-n", "-j1", "-x", str(ROOT / "yade_scripts" / f"{scene}.py")]
+        # yade_scripts/<scene>.py's scene through the synchronous-stepping launcher (same results, ~5x faster)
+        cmd = [self.python, YADE, "-n", "-j1", "-x", str(ROOT / "calibration" / "stepping.py"), scene]
         for k, v in sorted(spec.items()):
             if k in OPTIONS and not (scene == "ucs" and k in ("confinement", "boundary", "interval")):
                 cmd += [OPTIONS[k], str(v)]
@@ -61,6 +64,11 @@ class InProcessScene:
     workers=1). Saves the ~2 s start-up of a yade process per simulation: for small packings and tests."""
 
     def __call__(self, spec: dict) -> dict:
+        with synchronous_runs():
+            return self._run(spec)
+
+    @staticmethod
+    def _run(spec: dict) -> dict:
         from rockdem.lab import Lab
         from rockdem.params import Micro
         micro = Micro(young_c=spec["young_c"], ks_kn=spec["ks_kn"], cohesion=spec["cohesion"],
