@@ -64,6 +64,7 @@ class GroundEngine:
         self.first_contact_time = np.inf
         self.max_normal_stress = 0.0          # max over particles of F_n / (π r²)
         self.total_force = 0.0                # Σ F_n now
+        self.impulse = 0.0                    # ∫ Σ F_n dt: the momentum the ground has given the block
         self.peak_total_force = 0.0
 
     def _read_near(self) -> tuple[np.ndarray, np.ndarray]:
@@ -137,6 +138,7 @@ class GroundEngine:
         self.f_dash[idx, :2] = f_dash_t
         self.strain = float(np.sum(0.5 * kn * d * d) + np.sum(0.5 * ks[:, None] * self.u_t[idx] ** 2))
         self.total_force = float(fn.sum())
+        self.impulse += self.total_force * dt
         self.peak_total_force = max(self.peak_total_force, self.total_force)
         self.max_normal_stress = max(self.max_normal_stress, float(np.max(fn / (math.pi * self.r[idx] ** 2))))
         addF = O.forces.addF

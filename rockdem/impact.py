@@ -18,6 +18,7 @@ from .ground import GroundEngine, richart_constants
 from .packing import PackingSpec, make_packing
 from .params import Ground, Micro, check_range
 from .specimen import FractureDisc, Specimen
+from .stopping import Sample, StopRule
 
 
 class BlowUp(RuntimeError):
@@ -45,6 +46,8 @@ class ImpactParams:
     interaction_range: float = 1.2
     residual_ratio: float = 0.5
     weibull_k: Optional[float] = None
+    rolling_a: float = 0.0            # K_r = a·K_s·r² (Eq. 6-6), 0 = no rolling stiffness
+    rolling_limit: Optional[float] = None   # θ_lim of Eq. 6-7 in degrees (None: no limit)
     fractures: Optional[str] = None   # JSON file: list of {centre (from the block centre), normal, radius,
     #                                   aperture, friction_deg}; see rockdem/fractures.py for the patterns
     seed: int = 0
@@ -54,6 +57,8 @@ class ImpactParams:
     #                                     default 0.25 ms × block_radius / 0.1 m (times scale with size)
     samples: int = 60                 # energy samples over the run (minimum)
     crack_tolerance: float = 0.0      # stop once a quiet window adds at most this fraction of the cracks
+    impulse_tolerance: float = 0.0    # ... and the ground gave at most this fraction of its impulse in it
+    #                                   (0: wait until the ground force is below 1e-3 of its peak)
     blowup_tolerance: float = 0.1     # stop when E_T grows by more than this fraction
 
     def validate(self) -> tuple[Micro, Ground]:
@@ -69,11 +74,12 @@ class ImpactParams:
             check_range("quiet_time", self.quiet_time, 0, 1, lo_open=True)
         check_range("samples", self.samples, 2, 1e5)
         check_range("crack_tolerance", self.crack_tolerance, 0, 1)
+        check_range("impulse_tolerance", self.impulse_tolerance, 0, 1)
         check_range("blowup_tolerance", self.blowup_tolerance, -1, 10)
         micro = Micro(young_c=self.young_c, ks_kn=self.ks_kn, cohesion=self.cohesion,
                       friction_deg=self.friction, tensile=self.tensile, density=self.density,
                       interaction_range=self.interaction_range, residual_ratio=self.residual_ratio,
-                      weibull_k=self.weibull_k)
+                      weibull_k=self.weibull_k, rolling_a=self.rolling_a, rolling_limit_deg=self.rolling_limit)
         ground = Ground(young=self.ground_young, poisson=self.ground_poisson, density=self.ground_density,
                         friction=self.ground_friction)
         return micro, ground
@@ -103,15 +109,19 @@ def _energy(spec: Specimen, ground: GroundEngine) -> dict:
     get = lambda k: float(e[k]) if k in e.keys() else 0.0
     kinetic = get("kinetic")
     strain = spec.bond_strain_energy() + get("elastPotential") + ground.strain
-    friction = get("plastDissip") + ground.friction
+    friction = get("plastDissip") + ground.friction + spec.rolling_dissipation()
     damping = ground.damping + get("nonviscDamp")
     cracking = spec.cracking_energy()
     return {"kinetic": kinetic, "strain": strain, "friction": friction, "damping": damping,
             "cracking": cracking, "total": kinetic + strain + friction + damping + cracking}
 
 
-def run_impact(p: ImpactParams, progress=None) -> dict:
-    """Run one impact; returns the result record (see docs/INTERFACES.md §1)."""
+def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
+    """Run one impact; returns the result record (see docs/INTERFACES.md §1).
+
+    progress(t, energies, cracks) is called at every energy sample; monitor(specimen, stopping.Sample) too,
+    and its return values are kept in the record under "monitor" (diagnostics, e.g. fragments over time).
+    """
     from yade import O
     micro, ground_par = p.validate()
     scale = p.block_radius / 0.1
@@ -145,11 +155,12 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
 
     e0 = 0.5 * float(np.sum(mass)) * p.velocity ** 2          # E_T(0): all kinetic
     series = {k: [] for k in ("time", "kinetic", "strain", "friction", "damping", "cracking", "total")}
+    impulse = []                                     # ground impulse at every sample
+    monitored = []
     # sample often enough for the contact phase: about samples per expected contact+quiet time
     t_expect = min(time_cap, 4.0 * p.block_radius / max(p.velocity, 1e-9) + quiet)
     chunk = max(1, int(t_expect / dt / p.samples))
-    crack_log = []                                   # (time, cracks so far) at every sample
-    stop_reason = "time_cap"
+    rule = StopRule(quiet, time_cap, e0, p.crack_tolerance, p.impulse_tolerance)
     while True:
         O.run(chunk, True)
         t = O.time
@@ -163,25 +174,15 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
             raise BlowUp(f"total energy grew by {100 * (en['total'] / e0 - 1):.1f} % at t = {t:.3e} s "
                          f"(step {O.iter}): reduce dt_safety (now {p.dt_safety})")
         cracks = sum(spec.cracks().values())
-        crack_log.append((t, cracks))
+        impulse.append(ground.impulse)
         if progress:
             progress(t, en, cracks)
-        window = max(quiet, t - ground.first_contact_time if ground.ever_touched else 0.0)
-        window = min(window, 4 * quiet)
-        # breakage has died out when the last window added at most crack_tolerance of all cracks so far
-        before = [c for (tc, c) in crack_log if tc <= t - window]
-        settled = bool(before) and cracks - before[-1] <= p.crack_tolerance * cracks
-        if ground.ever_touched and settled and (
-                ground.n_contacts == 0 and t - ground.last_contact_time > window
-                or ground.total_force < 1e-3 * ground.peak_total_force):
-            stop_reason = (f"separated: ground force below 1e-3 of its peak and at most "
-                           f"{p.crack_tolerance:g} of the cracks in the last {window:.3g} s")
-            break
-        if ground.n_contacts and en["kinetic"] < 1e-4 * e0 and settled:
-            stop_reason = "at_rest: kinetic energy below 1e-4 of the initial one"
-            break
-        if t >= time_cap:
-            stop_reason = f"time_cap: {time_cap} s reached"
+        sample = Sample(t, cracks, ground.impulse, en["kinetic"], ground.ever_touched, ground.first_contact_time,
+                        ground.last_contact_time, ground.n_contacts, ground.total_force, ground.peak_total_force)
+        if monitor:
+            monitored.append(monitor(spec, sample))
+        stop_reason = rule.update(sample)
+        if stop_reason:
             break
     fr = spec.fragments()
     totals = np.array(series["total"])
@@ -200,6 +201,9 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
                           "tensile": [c[1] for c in spec.crack_history],
                           "shear": [c[2] for c in spec.crack_history]},
         "max_ground_stress": ground.max_normal_stress,
+        "ground_impulse": {"time": series["time"], "impulse": impulse},
+        "ground_contact": {"first": ground.first_contact_time if ground.ever_touched else None,
+                           "last": ground.last_contact_time if ground.ever_touched else None},
         "energy": {**series, "initial": e0, "final": {k: series[k][-1] for k in series if k != "time"}},
         "balance_error": balance,
         "steps": int(O.iter),
@@ -207,6 +211,7 @@ def run_impact(p: ImpactParams, progress=None) -> dict:
         "dt_critical": dt_crit,
         "wall_time_s": time.time() - t0,
         "stop_reason": stop_reason,
+        **({"monitor": monitored} if monitor else {}),
         "skipped": ["gravity (impact lasts milliseconds, §4.3.5)",
                     "particle rotation at ground contacts (tangential ground force at particle centres)"],
         "parameters": asdict(p),

@@ -362,6 +362,8 @@ def _parser(kind: str):
     g.add_argument("--tensile", type=float, default=110.2e6)
     g.add_argument("--density", type=float, default=2600.0)
     g.add_argument("--interaction-range", type=float, default=1.1)
+    g.add_argument("--rolling-a", type=float, default=0.0, help="K_r = a·K_s·r² (Eq. 6-6); 0 = off")
+    g.add_argument("--rolling-limit", type=float, default=None, help="θ_lim of Eq. 6-7, degrees")
     g = ap.add_argument_group("specimen")
     shpb = kind == "shpb"
     g.add_argument("--radius", type=float, default=10.8e-3 if shpb else 25e-3, help="m")
@@ -451,7 +453,8 @@ def main(kind: str, argv: Optional[list] = None) -> int:
     args = parser.parse_args(batch_argv(parser, sys.argv[1:] if argv is None else argv))
     try:
         micro = Micro(young_c=args.young_c, ks_kn=args.ks_kn, cohesion=args.cohesion, friction_deg=args.friction,
-                      tensile=args.tensile, density=args.density, interaction_range=args.interaction_range)
+                      tensile=args.tensile, density=args.density, interaction_range=args.interaction_range,
+                      rolling_a=args.rolling_a, rolling_limit_deg=args.rolling_limit)
         check_range("particles", args.particles, 50, 1e6)
         check_range("damping", args.damping, 0, 1, hi_open=True)
         lab = Lab(micro, args.radius, args.height, args.particles, seed=args.seed, damping=args.damping,

@@ -26,7 +26,9 @@ class Micro:
     tensile T: bond strengths over A_c = π((R_A+R_B)/2)² (Eqs. 2-14, 2-15); friction_deg: φ;
     residual_ratio: φ_r/φ after failure (0.5 in the reference); interaction_range: bonding coefficient
     (pairs closer than range·(R_A+R_B) at the end of packing are bonded); weibull_k: Weibull shape of the
-    strength disorder on c, φ, T per bond (Eq. 6-8), None for a homogeneous rock.
+    strength disorder on c, φ, T per bond (Eq. 6-8), None for a homogeneous rock; rolling_a: a of the
+    rolling stiffness K_r = a·K_s·r² (Eq. 6-6, see rockdem/rolling.py), 0 = off; rolling_limit_deg: θ_lim of
+    Eq. 6-7 in degrees, above which the rolling moment stays constant (None: no limit).
     """
     young_c: float = 27.2e9
     ks_kn: float = 0.098
@@ -37,6 +39,8 @@ class Micro:
     interaction_range: float = 1.2
     residual_ratio: float = 0.5
     weibull_k: Optional[float] = None
+    rolling_a: float = 0.0
+    rolling_limit_deg: Optional[float] = None
 
     def __post_init__(self) -> None:
         check_range("young_c", self.young_c, 0, 1e13, lo_open=True)
@@ -49,6 +53,9 @@ class Micro:
         check_range("residual_ratio", self.residual_ratio, 0, 1)
         if self.weibull_k is not None:
             check_range("weibull_k", self.weibull_k, 0, 1e3, lo_open=True)
+        check_range("rolling_a", self.rolling_a, 0, 1e3)
+        if self.rolling_limit_deg is not None:
+            check_range("rolling_limit_deg", self.rolling_limit_deg, 0, 180, lo_open=True)
 
     def as_dict(self) -> dict:
         return asdict(self)

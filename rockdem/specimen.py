@@ -18,6 +18,8 @@ How the reference's contact law is realised on YADE 2023.02a's built-in C++ laws
   FrictPhys with Law2_ScGeom_FrictPhys_CundallStrack, friction angle φ_r = residual_ratio·φ (the material's
   frictionAngle), K_n = 2E'R_AR_B/(R_A+R_B) with E' = πE_c/2 (equal to π E_c D_eq/4 for equal radii and
   D_eq = R_A+R_B), K_s = (K_s/K_n)·K_n. YADE tracks its elastic energy and friction dissipation in C++.
+- Rolling stiffness (§6.5.1, Eqs. 6-6, 6-7), when micro.rolling_a > 0: a rotational spring per particle on
+  CohFrict's moment law, see rockdem/rolling.py.
 - No post-peak softening branch: YADE's laws have none; the reference (Fig. 2-7) used one. Breakage is brittle.
 - Pre-existing fractures (§4.3.4): bonds crossing a fracture disc are broken from the start: without aperture
   they are erased and the touching pairs become FrictPhys contacts with the fracture's φ (20° by default;
@@ -35,6 +37,7 @@ import numpy as np
 
 from .fragments import Fragment, find_fragments
 from .params import Micro
+from .rolling import RollingResistance
 
 
 @dataclass
@@ -76,6 +79,7 @@ class Specimen:
     n_bonds_initial: int
     neverErase: bool
     watcher: object = None
+    rolling: Optional[RollingResistance] = None
     hooks: list = field(default_factory=list)
     crack_history: list = field(default_factory=list)   # (time, tensile, shear) at every change
     _seen_shear: int = 0
@@ -115,14 +119,17 @@ class Specimen:
         never_erase = any(f.aperture > 0 for f in fractures)
         law = yade.Law2_ScGeom_JCFpmPhys_JointedCohesiveFrictionalPM(neverErase=never_erase, label="bondLaw")
         newton = yade.NewtonIntegrator(damping=damping, label="newton")
+        rolling = micro.rolling_a > 0
+        # the rolling anchors are facets: their geometry must carry rotations (ScGeom6D)
+        ig_facet = yade.Ig2_Facet_Sphere_ScGeom6D() if rolling else yade.Ig2_Facet_Sphere_ScGeom()
+        laws = [law, yade.Law2_ScGeom_FrictPhys_CundallStrack()] + ([RollingResistance.law()] if rolling else [])
         O.engines = [
             yade.ForceResetter(),
             yade.InsertionSortCollider([bo, yade.Bo1_Facet_Aabb(), yade.Bo1_Box_Aabb(), yade.Bo1_Wall_Aabb()],
                                        label="collider"),
             yade.InteractionLoop(
-                [ig, yade.Ig2_Facet_Sphere_ScGeom(), yade.Ig2_Box_Sphere_ScGeom(), yade.Ig2_Wall_Sphere_ScGeom()],
-                [yade.Ip2_JCFpmMat_JCFpmMat_JCFpmPhys()],
-                [law, yade.Law2_ScGeom_FrictPhys_CundallStrack()], label="interactionLoop"),
+                [ig, ig_facet, yade.Ig2_Box_Sphere_ScGeom(), yade.Ig2_Wall_Sphere_ScGeom()],
+                [yade.Ip2_JCFpmMat_JCFpmMat_JCFpmPhys()], laws, label="interactionLoop"),
             newton,
         ]
         O.dt = 1e-12
@@ -134,7 +141,10 @@ class Specimen:
         O.engines[2].physDispatcher.functors = [yade.Ip2_FrictMat_FrictMat_FrictPhys()]
 
         spec = cls(micro, ids, law, newton, 0, never_erase, _tan_residual=math.tan(phi_r))
-        spec._set_bond_parameters(np.random.default_rng(seed), fractures)
+        ks_mean = spec._set_bond_parameters(np.random.default_rng(seed), fractures)
+        if rolling:
+            rad = np.array([O.bodies[int(i)].shape.radius for i in ids])
+            spec.rolling = RollingResistance(ids, rad, ks_mean, micro.rolling_a, micro.rolling_limit_deg)
         # one PyRunner per step runs every Python hook; its command is a bare call (compiled each step)
         import __main__
         __main__._rockdem_step = spec._run_hooks
@@ -160,7 +170,8 @@ class Specimen:
         """Run fn every step after the contact laws and before NewtonIntegrator (forces go in there)."""
         self.hooks.append(fn)
 
-    def _set_bond_parameters(self, rng: np.random.Generator, fractures: Sequence[FractureDisc]) -> None:
+    def _set_bond_parameters(self, rng: np.random.Generator, fractures: Sequence[FractureDisc]) -> np.ndarray:
+        """Set every bond's stiffness and strengths; returns the mean K_s of each particle's bonds."""
         from yade import O
         m = self.micro
         inters = [i for i in O.interactions if i.isReal]
@@ -208,6 +219,11 @@ class Specimen:
             for key in keys:
                 O.interactions.erase(*key)
             self._fracture_friction = list(zip(keys, tans))
+        n_p = len(self.ids)
+        count = np.bincount(pairs.ravel(), minlength=n_p)[:n_p]
+        ks_sum = np.bincount(pairs.ravel(), weights=np.repeat(m.ks_kn * kn, 2), minlength=n_p)[:n_p]
+        # a particle without bonds: K_s of Eq. 3-6 with D_eq = 2r
+        return np.where(count > 0, ks_sum / np.maximum(count, 1), m.ks_kn * math.pi * m.young_c * 2 * rad[:n_p] / 4)
 
     # ---------------------------------------------------------------- run time
     def watch(self) -> None:
@@ -262,46 +278,56 @@ class Specimen:
         return find_fragments(self.ids, mass, vel, rad, self.intact_bonds())
 
     def bond_strain_energy(self) -> float:
-        """E_S of the bonds (Eq. 4-5): Σ ½(|F_n|²/K_n + |F_s|²/K_s) over JCFpm contacts."""
+        """E_S of the bonds (Eq. 4-5): Σ ½(|F_n|²/K_n + |F_s|²/K_s) over JCFpm contacts, plus the rolling
+        springs' ½|M|²/K_r."""
         from yade import JCFpmPhys, O
-        e = 0.0
+        e = self.rolling.strain_energy() if self.rolling else 0.0
         for I in O.interactions:
             p = I.phys
             if I.isReal and isinstance(p, JCFpmPhys):
                 e += 0.5 * (p.normalForce.squaredNorm() / p.kn + p.shearForce.squaredNorm() / p.ks)
         return e
 
+    def rolling_dissipation(self) -> float:
+        """Work of the rolling moment beyond θ_lim (0 without rolling stiffness)."""
+        return self.rolling.plastic_dissipation() if self.rolling else 0.0
+
     def cracking_energy(self) -> float:
         """E_C: the elastic energy of each bond when it failed (Eq. 4-8 plus its shear spring's part)."""
         return float(self.law.totalTensCracksE + self.law.totalShearCracksE)
 
-    def bond_stiffness_per_particle(self) -> np.ndarray:
-        """Σ (K_n + K_s) over the interactions of every particle (for the critical time step)."""
+    def bond_stiffness_per_particle(self) -> tuple[np.ndarray, np.ndarray]:
+        """Σ (K_n + K_s) and Σ K_s over the particle-particle interactions of every particle."""
         from yade import O
-        k = np.zeros(int(self.ids.max()) + 1)
+        n = int(self.ids.max()) + 1
+        k, ks = np.zeros(n), np.zeros(n)
         for I in O.interactions:
-            if I.isReal and hasattr(I.phys, "kn"):
-                s = I.phys.kn + I.phys.ks
-                k[I.id1] += s
-                k[I.id2] += s
-        return k[self.ids]
+            if I.isReal and I.id1 < n and I.id2 < n and hasattr(I.phys, "kn"):
+                for b in (I.id1, I.id2):
+                    k[b] += I.phys.kn + I.phys.ks
+                    ks[b] += I.phys.ks
+        return k[self.ids], ks[self.ids]
 
     def critical_time_step(self, extra_stiffness: Optional[np.ndarray] = None,
                            damping_ratio: Optional[np.ndarray] = None) -> float:
-        """Leapfrog limit √2·min √(m_i/K_i) with K_i the spring stiffness on particle i (Gershgorin bound).
+        """Leapfrog limit √2·min √(m_i/K_i) with K_i the spring stiffness on particle i (Gershgorin bound),
+        for translation and for rotation (I_i = 2/5 m r², K_rot = Σ K_s r² + K_r).
 
         extra_stiffness: springs outside the bonds (e.g. the ground's) per particle; damping_ratio: ζ_i of a
-        dashpot on particle i, which lowers its limit by (√(1+ζ²) − ζ).
+        dashpot on particle i, which lowers its translational limit by (√(1+ζ²) − ζ).
         """
-        _, _, mass, _ = self.particle_arrays()
-        k = self.bond_stiffness_per_particle()
+        _, _, mass, rad = self.particle_arrays()
+        k, ks = self.bond_stiffness_per_particle()
         if extra_stiffness is not None:
             k = k + extra_stiffness
         k = np.where(k > 0, k, np.inf)
         limit = math.sqrt(2.0) * np.sqrt(mass / k)
         if damping_ratio is not None:
             limit = limit * (np.sqrt(1.0 + damping_ratio ** 2) - damping_ratio)
-        return float(np.min(limit))
+        k_rot = ks * rad ** 2 + (self.rolling.rotational_stiffness() if self.rolling else 0.0)
+        k_rot = np.where(k_rot > 0, k_rot, np.inf)
+        limit_rot = math.sqrt(2.0) * np.sqrt(0.4 * mass * rad ** 2 / k_rot)
+        return float(min(np.min(limit), np.min(limit_rot)))
 
     def add_engine(self, engine) -> None:
         """Insert an engine right before NewtonIntegrator."""

@@ -1,0 +1,86 @@
+"""Speed against error of the stop rule (BENCHMARKS.md): one impact run to the strict default stop with the
+fragments recorded at every energy sample, then the samples replayed under looser tolerances.
+
+    .venv/bin/python benchmarks/stop_criteria.py --particles 2500 --dt-safety 0.3
+The dynamics do not depend on the rule until it stops, so each replayed row is what that rule would have
+returned; the errors are against the strict run's final fragments.
+"""
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from rockdem.stopping import Sample, StopRule  # noqa: E402
+
+CHILD = r'''
+import json, sys
+from dataclasses import asdict
+sys.path.insert(0, {root!r})
+from rockdem.impact import ImpactParams, run_impact
+
+def monitor(spec, sample):
+    fr = spec.fragments()
+    big = fr[0]
+    return {{"sample": asdict(sample), "n_fragments": len(fr), "largest_mass": big.mass,
+            "largest_velocity": list(big.velocity), "step": __import__("yade").O.iter}}
+
+p = ImpactParams(velocity={v}, particles={n}, dt_safety={s}, rolling_a={a})
+r = run_impact(p, monitor=monitor)
+r.pop("energy")
+json.dump(r, open({out!r}, "w"))
+'''
+
+
+def run(n: int, s: float, v: float, a: float) -> dict:
+    with tempfile.TemporaryDirectory() as d:
+        out, script = Path(d) / "r.json", Path(d) / "case.py"
+        script.write_text(CHILD.format(root=str(ROOT), v=v, n=n, s=s, a=a, out=str(out)))
+        subprocess.run([str(ROOT / ".venv/bin/python"), "/usr/bin/yade", "-n", "-j1", "-x", str(script)],
+                       check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return json.loads(out.read_text())
+
+
+def replay(r: dict, crack_tol: float, impulse_tol: float) -> dict:
+    """The monitored sample at which a rule with these tolerances stops."""
+    p = r["parameters"]
+    scale = p["block_radius"] / 0.1
+    rule = StopRule(2.5e-4 * scale, 0.02 * scale, 0.5 * r["block_mass"] * p["velocity"] ** 2, crack_tol, impulse_tol)
+    for m in r["monitor"]:
+        if rule.update(Sample(**m["sample"])):
+            return m
+    return r["monitor"][-1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--particles", type=int, default=2500)
+    ap.add_argument("--dt-safety", type=float, default=0.3)
+    ap.add_argument("--velocity", type=float, default=60.0)
+    ap.add_argument("--rolling-a", type=float, default=0.0)
+    ap.add_argument("--keep", help="write the monitored run to this JSON file")
+    a = ap.parse_args()
+    r = run(a.particles, a.dt_safety, a.velocity, a.rolling_a)
+    if a.keep:
+        Path(a.keep).write_text(json.dumps(r))
+    ref = r["monitor"][-1]
+    steps, wall = r["steps"], r["wall_time_s"]
+    print(f"strict run: {steps} steps, {wall:.1f} s wall, {ref['n_fragments']} fragments, stop: {r['stop_reason']}")
+    print("| crack tolerance | impulse tolerance | stopped at ms | steps | est. wall s | fragments | "
+          "largest mass / strict | largest V_z m/s (strict) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for ct in (0.0, 0.01, 0.03):
+        for it in (0.0, 0.01, 0.03, 0.1):
+            m = replay(r, ct, it)
+            print(f"| {ct:g} | {it:g} | {1e3 * m['sample']['time']:.2f} | {m['step']} | "
+                  f"{wall * m['step'] / steps:.0f} | {m['n_fragments']} | "
+                  f"{m['largest_mass'] / ref['largest_mass']:.3f} | {m['largest_velocity'][2]:.2f} "
+                  f"({ref['largest_velocity'][2]:.2f}) |", flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
