@@ -17,7 +17,7 @@ from . import code_version
 from .ground import GroundEngine, richart_constants
 from .packing import PackingSpec, make_packing
 from .params import Ground, Micro, check_range
-from .specimen import FractureDisc, Specimen
+from .specimen import FractureDisc, Specimen, run_steps
 from .stopping import Sample, StopRule
 
 
@@ -162,7 +162,7 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
     chunk = max(1, int(t_expect / dt / p.samples))
     rule = StopRule(quiet, time_cap, e0, p.crack_tolerance, p.impulse_tolerance)
     while True:
-        O.run(chunk, True)
+        run_steps(chunk)
         t = O.time
         en = _energy(spec, ground)
         series["time"].append(t)

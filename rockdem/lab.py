@@ -18,7 +18,7 @@ import numpy as np
 from .membrane import Membrane, RigidSleeve, install
 from .packing import PackingSpec, make_packing
 from .params import Micro, check_range
-from .specimen import Specimen
+from .specimen import Specimen, run_steps
 
 CONFINEMENTS = ("membrane", "rigid")
 
@@ -163,7 +163,7 @@ class Lab:
             # stress-controlled top platen: move by a fraction of the strain that restores p axially
             v = 0.01 * (s_top - p) / e_guess * self.height() / O.dt
             self.top.state.vel = (0, 0, float(v))
-            O.run(10, True)
+            run_steps(10)
             done += 10
             if frac == 1.0 and abs(s_top - pressure) < tol * pressure and abs(s_bot - pressure) < tol * pressure:
                 break
@@ -238,15 +238,15 @@ class Lab:
         while eps < max_strain:
             if mode == "velocity":
                 self.top.state.vel = (0, 0, -v)
-                O.run(record_every, True)
+                run_steps(record_every)
             else:
                 n_move = max(1, int(round(increment * self.h_ref / v / O.dt)))
                 self.top.state.vel = (0, 0, -increment * self.h_ref / (n_move * O.dt))
-                O.run(n_move, True)
+                run_steps(n_move)
                 self.top.state.vel = (0, 0, 0)
                 held = 0
                 while held < max_hold_steps:
-                    O.run(record_every, True)
+                    run_steps(record_every)
                     held += record_every
                     s_t, s_b = self.end_stresses()
                     if abs(s_t - s_b) <= balance * max(abs(s_t), abs(s_b), 1.0):
@@ -278,7 +278,7 @@ class Lab:
         self.record()
         peak, stop = 0.0, "max_strain"
         while True:
-            O.run(record_every, True)
+            run_steps(record_every)
             self.record()
             row = self.curve.rows[-1]
             t = -row[6]
@@ -302,7 +302,7 @@ class Lab:
         while O.time < t_end:
             self.bottom.state.vel = (0, 0, float(np.interp(O.time, times, v_bottom)))
             self.top.state.vel = (0, 0, float(np.interp(O.time, times, v_top)))
-            O.run(record_every, True)
+            run_steps(record_every)
             self.record()
         self.bottom.state.vel = self.top.state.vel = (0, 0, 0)
         return self._summary("end_of_history", 0.0)

@@ -40,6 +40,15 @@ from .params import Micro
 from .rolling import RollingResistance
 
 
+def run_steps(n: int) -> None:
+    """n time steps in the calling thread: YADE's O.run(n, True) costs 15-60 ms per call waiting for its worker
+    thread (measured here), O.step() runs the same moveToNextTimeStep without it."""
+    from yade import O
+    step = O.step
+    for _ in range(int(n)):
+        step()
+
+
 @dataclass
 class FractureDisc:
     """Planar circular fracture (§4.3.4): centre, unit normal, radius (m), aperture (fraction of D_eq)."""
