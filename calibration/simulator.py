@@ -22,6 +22,11 @@ OPTIONS = {"young_c": "--young-c", "ks_kn": "--ks-kn", "cohesion": "--cohesion",
            "dt_safety": "--dt-safety", "post_peak_drop": "--post-peak-drop"}
 
 
+#: scenes of the calibration -> the spec keys their scripts do not take
+SCENES = {"triaxial": (), "ucs": ("confinement", "boundary", "interval"),
+          "tension": ("confinement", "boundary", "interval", "mode", "max_strain", "post_peak_drop")}
+
+
 def _thin(curve: dict, max_rows: int = 400) -> dict:
     n = len(next(iter(curve.values()))) if curve else 0
     step = max(1, -(-n // max_rows))
@@ -29,19 +34,21 @@ def _thin(curve: dict, max_rows: int = 400) -> dict:
 
 
 class YadeScene:
-    """Callable spec -> result dict; spec holds the OPTIONS keys plus 'scene' ('triaxial' or 'ucs')."""
+    """Callable spec -> result dict; spec holds the OPTIONS keys plus 'scene' (a key of SCENES)."""
 
     def __init__(self, timeout_s: float = 3600.0, python: str = sys.executable):
         self.timeout_s, self.python = float(timeout_s), python
 
     def command(self, spec: dict, out: str) -> list[str]:
         scene = spec.get("scene", "triaxial")
-        if scene not in ("triaxial", "ucs"):
-            raise ValueError(f"scene = {scene!r}, allowed: 'triaxial', 'ucs'")
+        if scene not in SCENES:
+            raise ValueError(f"scene = {scene!r}, allowed: {sorted(SCENES)}")
+        if "ramp_steps" in spec:
+            raise ValueError("ramp_steps: the scene scripts have no such option (in-process scenes only)")
         # yade_scripts/<scene>.py's scene through the synchronous-stepping launcher (same results, ~5x faster)
         cmd = [self.python, YADE, "-n", "-j1", "-x", str(ROOT / "calibration" / "stepping.py"), scene]
         for k, v in sorted(spec.items()):
-            if k in OPTIONS and not (scene == "ucs" and k in ("confinement", "boundary", "interval")):
+            if k in OPTIONS and k not in SCENES[scene]:
                 cmd += [OPTIONS[k], str(v)]
         return cmd + ["--out", out]
 
@@ -61,7 +68,8 @@ class YadeScene:
 
 class InProcessScene:
     """The same scenes run inside this process (YADE's scene is global: one simulation at a time, so use
-    workers=1). Saves the ~2 s start-up of a yade process per simulation: for small packings and tests."""
+    workers=1). Saves the ~2 s start-up of a yade process per simulation: for small packings and tests.
+    Also takes 'ramp_steps' (steps of the confining-pressure ramp, default 2000)."""
 
     def __call__(self, spec: dict) -> dict:
         with synchronous_runs():
@@ -74,10 +82,16 @@ class InProcessScene:
         micro = Micro(young_c=spec["young_c"], ks_kn=spec["ks_kn"], cohesion=spec["cohesion"],
                       friction_deg=spec["friction_deg"], tensile=spec["tensile"], density=spec["density"],
                       interaction_range=spec["interaction_range"])
+        scene = spec.get("scene", "triaxial")
         lab = Lab(micro, spec["radius"], spec["height"], spec["particles"], seed=spec["seed"],
-                  damping=spec["damping"], dt_safety=spec.get("dt_safety", 0.5))
-        if spec.get("scene", "triaxial") == "triaxial":
-            lab.confine(spec.get("boundary", "membrane"), spec["confinement"], interval=spec.get("interval", 100))
+                  damping=spec["damping"], dt_safety=spec.get("dt_safety", 0.5), grip=scene == "tension")
+        if scene == "tension":
+            res = lab.pull(spec["strain_rate"])
+            res["curve"] = _thin(res["curve"])
+            return res
+        if scene == "triaxial":
+            lab.confine(spec.get("boundary", "membrane"), spec["confinement"], interval=spec.get("interval", 100),
+                        ramp_steps=int(spec.get("ramp_steps", 2000)))
         res = lab.compress(spec["strain_rate"], mode=spec.get("mode", "velocity"),
                            max_strain=spec.get("max_strain", 0.03), post_peak_drop=spec.get("post_peak_drop", 0.2))
         res["curve"] = _thin(res["curve"])

@@ -28,14 +28,18 @@ PointSimulator = Callable[[dict], dict]   # spec (micro-parameters, confinement,
 
 
 class EnvelopeEvaluator:
-    """sigma_1 at failure for each confinement of the target envelope, for one (c, phi, T)."""
+    """sigma_1 at failure for each confinement of the target envelope, for one (c, phi, T); optionally a
+    direct-tension point (§3.4.4) after them, whose value is the tensile strength sigma_t (positive)."""
 
     def __init__(self, simulate: PointSimulator, base_spec: dict, sigma3: list[float],
-                 cache: EvaluationCache | None = None, workers: int | None = None):
+                 cache: EvaluationCache | None = None, workers: int | None = None,
+                 tension: dict | None = None):
         if not sigma3:
             raise ValueError("sigma3: at least one confinement is needed")
         self.simulate, self.base, self.sigma3, self.cache = simulate, dict(base_spec), list(sigma3), cache
         self.workers = max(1, int(workers or len(self.sigma3)))
+        # spec overrides of the tension point (e.g. its own strain rate); None: no tension point
+        self.tension = None if tension is None else dict(tension)
         self.n_simulations = 0
 
     def spec(self, x: np.ndarray, sigma3: float) -> dict:
@@ -44,18 +48,24 @@ class EnvelopeEvaluator:
         s["confinement"] = float(sigma3)
         return s
 
-    def _one(self, spec: dict) -> dict:
-        if self.cache is None:
-            self.n_simulations += 1
-            return self.simulate(spec)
+    def specs(self, x: np.ndarray) -> list[dict]:
+        out = [self.spec(x, s3) for s3 in self.sigma3]
+        if self.tension is not None:
+            t = {k: v for k, v in self.spec(x, 0.0).items() if k not in ("confinement", "boundary", "interval")}
+            out.append({**t, **self.tension, "scene": "tension"})
+        return out
 
+    def _one(self, spec: dict) -> dict:
         def run(s: dict) -> dict:
             self.n_simulations += 1
             return self.simulate(s)
-        return self.cache.get_or_run(spec, run)
+        res = run(spec) if self.cache is None else self.cache.get_or_run(spec, run)
+        if spec.get("scene") == "tension":
+            res = dict(res, peak_stress=res["tensile_strength"])
+        return res
 
     def __call__(self, x: np.ndarray) -> list[dict]:
-        specs = [self.spec(x, s3) for s3 in self.sigma3]
+        specs = self.specs(x)
         with ThreadPoolExecutor(max_workers=min(self.workers, len(specs))) as pool:
             return list(pool.map(self._one, specs))
 
@@ -92,6 +102,25 @@ def strength_scale(sigma1_exp: list[float], sigma1_sim: list[float]) -> float:
     return float(np.sum(q) / np.sum(q * q))
 
 
+def evaluate_record(evaluate: EnvelopeEvaluator, x: np.ndarray, sigma1_exp: np.ndarray, stage: str,
+                    accept: Callable[[list[dict]], bool] | None = None) -> dict:
+    """One envelope as a history record: parameters, simulated values, f (Eq. 3-9), E and nu of the lowest
+    confinement where the scenes report them, and `accepted` if an accept condition is given. A crashed
+    simulation gives status 'failed' with its error (a long calibration must not end on one)."""
+    rec = {"stage": stage, **dict(zip(PARAMS, map(float, x)))}
+    try:
+        results = evaluate(x)
+        sim = [float(r["peak_stress"]) for r in results]
+        rec.update(sigma1_sim=sim, f=envelope_misfit(np.asarray(sigma1_exp, float), np.array(sim)), status="ok")
+        low = results[int(np.argmin(evaluate.sigma3))]
+        rec.update({k: low[k] for k in ("young", "poisson") if k in low})
+        if accept is not None:
+            rec["accepted"] = bool(accept(results))
+    except Exception as exc:
+        rec.update(sigma1_sim=None, f=None, status="failed", error=f"{type(exc).__name__}: {exc}")
+    return rec
+
+
 def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], search, tol: float = 0.05,
                        max_evaluations: int = 100, history_path: str | os.PathLike | None = None,
                        penalty: float = 1.0, prior: list[dict] | None = None,
@@ -109,7 +138,6 @@ def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], sea
     if max_evaluations < 1:
         raise ValueError(f"max_evaluations = {max_evaluations} must be >= 1")
     exp = np.asarray(sigma1_exp, float)
-    i_low = int(np.argmin(evaluate.sigma3))
     t0 = time.time()
     X: list[np.ndarray] = []
     F: list[float] = []
@@ -138,19 +166,8 @@ def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], sea
             log.warning("the search proposed no new point; stopping")
             break
         for x in batch:
-            rec = {"i": len(history), "stage": search.name, **dict(zip(PARAMS, map(float, x)))}
-            try:
-                results = evaluate(x)
-                sim = [float(r["peak_stress"]) for r in results]
-                f = envelope_misfit(exp, np.array(sim))
-                rec.update(sigma1_sim=sim, f=f, status="ok")
-                # E and nu of the lowest confinement, where the scenes report them
-                rec.update({k: results[i_low][k] for k in ("young", "poisson") if k in results[i_low]})
-                if accept is not None:
-                    rec["accepted"] = bool(accept(results))
-            except Exception as exc:          # a crashed point must not end a long calibration
-                sim, f = None, np.nan
-                rec.update(sigma1_sim=None, f=None, status="failed", error=f"{type(exc).__name__}: {exc}")
+            rec = dict(evaluate_record(evaluate, x, exp, search.name, accept), i=len(history))
+            sim, f = rec["sigma1_sim"], (np.nan if rec["f"] is None else rec["f"])
             X.append(np.asarray(x, float))
             F.append(f if np.isfinite(f) else penalty)
             rec["wall_time_s"] = time.time() - t0
@@ -168,4 +185,57 @@ def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], sea
     if best[1] is None:
         raise RuntimeError("every envelope evaluation failed; see the history for the errors")
     return StrengthResult(best[1], float(best[0][1]), best[2], done(), len(history),
+                          evaluate.n_simulations, time.time() - t0, history)
+
+
+def refine_least_squares(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], x0: np.ndarray, bounds: np.ndarray,
+                         box: float = 0.15, design: int = 7, iterations: int = 4, shrink: float = 0.5,
+                         seed: int = 0, prior: list[dict] | None = None, tol: float = 0.05) -> StrengthResult:
+    """Local stage for a rough black box: trust-region steps on a *fitted* linear model of the relative
+    residuals r = sigma1_sim / sigma1_exp - 1.
+
+    A small DEM packing's peak jumps by 1-3 % under 1 % changes of a parameter, so the lowest f of a search
+    is partly noise. Here each iteration tops the box (half-widths `box` x centre, within `bounds`) up to
+    `design` evaluated points with a Latin hypercube, fits r ~ a + B u by least squares to all of them
+    (averaging the noise), steps to the minimiser of |a + B u|^2 (= n f^2) in the box and evaluates it. The
+    next box is centred there, shrunk by `shrink` unless the step stopped on the box's edge. Returns the
+    last model minimiser (converged: its f < tol). `prior`: history records (evaluated points are reused,
+    not re-run)."""
+    from scipy.optimize import lsq_linear
+    exp = np.asarray(sigma1_exp, float)
+    bounds = np.asarray(bounds, float)
+    t0 = time.time()
+    history: list[dict] = list(prior or [])
+    centre, half = np.asarray(x0, float), box * np.abs(np.asarray(x0, float))
+    rec = None
+    for it in range(iterations):
+        lo, hi = np.maximum(bounds[:, 0], centre - half), np.minimum(bounds[:, 1], centre + half)
+
+        def inside() -> list[dict]:
+            return [h for h in history if h["status"] == "ok"
+                    and np.all([lo[k] <= h[p] <= hi[k] for k, p in enumerate(PARAMS)])]
+        n_new = design - len(inside())
+        if n_new > 0:
+            rng = np.random.default_rng([seed, it])
+            u = (np.argsort(rng.random((n_new, len(PARAMS))), axis=0) + rng.random((n_new, len(PARAMS)))) / n_new
+            for x in lo + u * (hi - lo):
+                history.append(dict(evaluate_record(evaluate, x, exp, "least-squares design"), i=len(history)))
+        pts = inside()
+        U = np.array([[(h[p] - centre[k]) / half[k] for k, p in enumerate(PARAMS)] for h in pts])
+        R = np.array([np.asarray(h["sigma1_sim"]) / exp - 1.0 for h in pts])
+        coef, *_ = np.linalg.lstsq(np.column_stack([np.ones(len(U)), U]), R, rcond=None)   # rows: a, B^T
+        a, B = coef[0], coef[1:].T
+        ulo, uhi = (lo - centre) / half, (hi - centre) / half
+        sol = lsq_linear(B, -a, bounds=(ulo, uhi)).x
+        x = centre + sol * half
+        rec = dict(evaluate_record(evaluate, x, exp, "least-squares step"), i=len(history))
+        history.append(rec)
+        log.info("least-squares iteration %d: c=%.2f MPa phi=%.2f T=%.2f MPa -> f=%s (model f %.4f, %d points)",
+                 it + 1, x[0] / 1e6, x[1], x[2] / 1e6, rec["f"],
+                 np.sqrt(np.mean((a + B @ sol) ** 2)), len(pts))
+        on_edge = np.any(np.isclose(sol, ulo) | np.isclose(sol, uhi))
+        centre, half = x, half * (1.0 if on_edge else shrink)
+    if rec is None or rec["status"] != "ok":
+        raise RuntimeError("the least-squares stage's last evaluation failed; see the history")
+    return StrengthResult(np.asarray(x, float), float(rec["f"]), rec["sigma1_sim"], rec["f"] < tol, len(history),
                           evaluate.n_simulations, time.time() - t0, history)

@@ -1,37 +1,52 @@
 """Twin experiment (acceptance 1): an envelope simulated with known (c, phi, T) on a small packing is
-calibrated back by the DEM-in-the-loop search, in this process (~100-particle triaxial tests).
+calibrated back by the DEM-in-the-loop search, in this process (100-particle scenes, ~0.1-0.6 s each).
 
-It needs 80-120 simulations: about 5 minutes on an idle core, 25-40 minutes on the shared 2-core machine it
-was written on, so it runs only with ROCKDEM_TWIN=1 (see docs/benchmarks/calibration.md for its results).
+Identifiability: a direct-tension point pins T (the tension strength does not depend on c or phi), the
+unconfined and low-confinement points weigh c, the high ones phi. Roughness: this packing's peaks jump by
+1-3 % under 1 % parameter changes, so a global search (TPE) only finds the region and a least-squares
+stage on a fitted linear model of the residuals (refine_least_squares) locates the twin's parameters.
 """
-import os
+import time
 
 import numpy as np
 import pytest
 
 MPA = 1e6
 TRUTH = np.array([40 * MPA, 35.0, 30 * MPA])
-# 0 MPa is governed by T, higher confinements more and more by c and phi (at 0/20/40 MPa a 15 % change of
-# each moved the three peaks by about +5/-1/-2 % (T), +2/+2/+14 % (c) and +2/+8/+12 % (phi)).
-SIGMA3 = [0.0, 10 * MPA, 25 * MPA, 50 * MPA]
+SIGMA3 = [0.0, 15 * MPA, 50 * MPA, 100 * MPA]
+TENSION = {"strain_rate": 10.0}            # direct tension slower: at 100 /s its peak is not rate-free
 BASE = dict(scene="triaxial", radius=0.01, height=0.02, particles=100, seed=0, density=2600.0,
-            interaction_range=1.2, damping=0.7, strain_rate=20.0, dt_safety=0.6, young_c=30e9, ks_kn=0.2,
-            boundary="membrane", interval=100)
+            interaction_range=1.2, damping=0.7, strain_rate=100.0, dt_safety=0.8, ramp_steps=500,
+            young_c=30e9, ks_kn=0.2, boundary="membrane", interval=100)
+BOX = 0.5                                   # search bounds: truth x [0.5, 1.5]
 
 
-@pytest.mark.skipif(os.environ.get("ROCKDEM_TWIN") != "1", reason="long DEM-in-the-loop test: ROCKDEM_TWIN=1")
 def test_twin_calibration_recovers_parameters(tmp_path):
     pytest.importorskip("yade")
     from calibration.cache import EvaluationCache
     from calibration.search import make_search
     from calibration.simulator import InProcessScene
-    from calibration.strength import EnvelopeEvaluator, calibrate_strength
+    from calibration.strength import EnvelopeEvaluator, calibrate_strength, refine_least_squares
 
-    ev = EnvelopeEvaluator(InProcessScene(), BASE, SIGMA3, EvaluationCache(tmp_path / "cache"), workers=1)
+    t0 = time.time()
+    ev = EnvelopeEvaluator(InProcessScene(), BASE, SIGMA3, EvaluationCache(tmp_path / "cache"), workers=1,
+                           tension=TENSION)
     target = [r["peak_stress"] for r in ev(TRUTH)]
-    bounds = np.column_stack([0.7 * TRUTH, 1.3 * TRUTH])
-    res = calibrate_strength(ev, target, make_search("optuna-tpe", bounds, seed=0), tol=0.01, max_evaluations=30)
-    err = np.abs(res.x / TRUTH - 1)
-    print("twin: found", res.x, "f", res.f, "evaluations", res.n_evaluations, "rel. errors", err)
+    bounds = np.column_stack([(1 - BOX) * TRUTH, (1 + BOX) * TRUTH])
+    glob = calibrate_strength(ev, target, make_search("optuna-tpe", bounds, seed=0), tol=1e-3, max_evaluations=16)
+    res = refine_least_squares(ev, target, glob.x, bounds, seed=0, prior=glob.history)
+    err = res.x / TRUTH - 1
+    print(f"twin: global best {glob.x} f {glob.f:.4f}; least squares {res.x} f {res.f:.4f}, "
+          f"{res.n_evaluations} envelopes, {ev.n_simulations} simulations, {time.time() - t0:.0f} s; "
+          f"rel. errors (c, phi, T) {np.round(err, 4)}")
     assert res.f < 0.02
-    assert np.all(err < 0.10), f"relative parameter errors {err} (c, phi, T)"
+    assert np.all(np.abs(err) < 0.10), f"relative parameter errors {err} (c, phi, T)"
+
+
+def test_synchronous_stepping_gives_the_same_scene():
+    pytest.importorskip("yade")
+    from calibration.simulator import InProcessScene
+    spec = dict(BASE, scene="ucs", cohesion=TRUTH[0], friction_deg=TRUTH[1], tensile=TRUTH[2])
+    fast = InProcessScene()(spec)
+    slow = InProcessScene._run(spec)                  # YADE's own O.run(n, True)
+    assert (fast["peak_stress"], fast["steps"], fast["young"]) == (slow["peak_stress"], slow["steps"], slow["young"])
