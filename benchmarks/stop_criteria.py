@@ -2,20 +2,23 @@
 fragments recorded at every energy sample, then the samples replayed under looser tolerances.
 
     .venv/bin/python benchmarks/stop_criteria.py --particles 2500 --dt-safety 0.3
-The dynamics do not depend on the rule until it stops, so each replayed row is what that rule would have
-returned; the errors are against the strict run's final fragments.
+The dynamics do not depend on the rule until it stops, so each replayed row is what a run with that
+crack tolerance would have returned; the errors are against the strict run's final fragments. The estimated
+wall time is the strict run's, pro rata of the steps.
 """
 import argparse
 import json
 import subprocess
 import sys
 import tempfile
-from dataclasses import asdict
+from dataclasses import fields
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from rockdem.stopping import Sample, StopRule  # noqa: E402
+
+FIELDS = [f.name for f in fields(Sample)]
 
 CHILD = r'''
 import json, sys
@@ -45,13 +48,13 @@ def run(n: int, s: float, v: float, a: float) -> dict:
         return json.loads(out.read_text())
 
 
-def replay(r: dict, crack_tol: float, impulse_tol: float) -> dict:
-    """The monitored sample at which a rule with these tolerances stops."""
+def replay(r: dict, crack_tol: float) -> dict:
+    """The monitored sample at which a rule with this crack tolerance stops."""
     p = r["parameters"]
     scale = p["block_radius"] / 0.1
-    rule = StopRule(2.5e-4 * scale, 0.02 * scale, 0.5 * r["block_mass"] * p["velocity"] ** 2, crack_tol, impulse_tol)
+    rule = StopRule(2.5e-4 * scale, 0.02 * scale, 0.5 * r["block_mass"] * p["velocity"] ** 2, crack_tol)
     for m in r["monitor"]:
-        if rule.update(Sample(**m["sample"])):
+        if rule.update(Sample(**{k: m["sample"][k] for k in FIELDS})):
             return m
     return r["monitor"][-1]
 
@@ -63,23 +66,23 @@ def main() -> None:
     ap.add_argument("--velocity", type=float, default=60.0)
     ap.add_argument("--rolling-a", type=float, default=0.0)
     ap.add_argument("--keep", help="write the monitored run to this JSON file")
+    ap.add_argument("--replay", help="replay a run kept with --keep instead of running one")
     a = ap.parse_args()
-    r = run(a.particles, a.dt_safety, a.velocity, a.rolling_a)
+    r = json.loads(Path(a.replay).read_text()) if a.replay else run(a.particles, a.dt_safety, a.velocity,
+                                                                     a.rolling_a)
     if a.keep:
         Path(a.keep).write_text(json.dumps(r))
     ref = r["monitor"][-1]
     steps, wall = r["steps"], r["wall_time_s"]
     print(f"strict run: {steps} steps, {wall:.1f} s wall, {ref['n_fragments']} fragments, stop: {r['stop_reason']}")
-    print("| crack tolerance | impulse tolerance | stopped at ms | steps | est. wall s | fragments | "
+    print("| particles | dt_safety | crack tolerance | stopped at ms | steps | est. wall s | fragments | "
           "largest mass / strict | largest V_z m/s (strict) |")
-    print("|---|---|---|---|---|---|---|---|")
-    for ct in (0.0, 0.01, 0.03):
-        for it in (0.0, 0.01, 0.03, 0.1):
-            m = replay(r, ct, it)
-            print(f"| {ct:g} | {it:g} | {1e3 * m['sample']['time']:.2f} | {m['step']} | "
-                  f"{wall * m['step'] / steps:.0f} | {m['n_fragments']} | "
-                  f"{m['largest_mass'] / ref['largest_mass']:.3f} | {m['largest_velocity'][2]:.2f} "
-                  f"({ref['largest_velocity'][2]:.2f}) |", flush=True)
+    print("|---|---|---|---|---|---|---|---|---|")
+    for ct in (0.0, 0.003, 0.01, 0.03, 0.1):
+        m = replay(r, ct)
+        print(f"| {a.particles} | {a.dt_safety} | {ct:g} | {1e3 * m['sample']['time']:.2f} | {m['step']} | "
+              f"{wall * m['step'] / steps:.0f} | {m['n_fragments']} | {m['largest_mass'] / ref['largest_mass']:.3f} | "
+              f"{m['largest_velocity'][2]:.2f} ({ref['largest_velocity'][2]:.2f}) |", flush=True)
 
 
 if __name__ == "__main__":

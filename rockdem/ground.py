@@ -7,10 +7,11 @@ c_s = 18.4(1−ν)/(7−8ν) r₀² √(ρG). No pull: the normal force is max(0
 particles. The tangential force acts at the particle's centre (no torque on the particle: a bonded block still
 turns through the lever arms between its particles); with `friction` set it is limited to friction·F_n.
 
-Cost: a C++ bounding box (utils.aabbExtrema) says whether any particle is near the ground; only then are the
-positions of the particles within reach read in bulk (utils.coordsAndDisplacements with a box); velocities
-come from the position difference of consecutive steps (exactly the leapfrog mid-step velocity), and Python
-touches only the particles in contact (forces via O.forces.addF).
+Cost: YADE's collider finds the penetrating particles in C++. A wall at z = 0 with a null-stiffness,
+frictionless material (Law2_ScGeom_FrictPhys_CundallStrack, which erases the contact once the sphere leaves)
+has a real interaction exactly with the spheres crossing z = 0, so each step Python reads the wall's
+interactions and touches only those particles (and the ones that touched the step before): position and
+velocity (the leapfrog mid-step velocity, whose ·Δt is the step's displacement) and one O.forces.addF each.
 """
 from __future__ import annotations
 
@@ -35,26 +36,26 @@ def richart_constants(g: Ground, r0: np.ndarray) -> tuple[np.ndarray, np.ndarray
 class GroundEngine:
     """Holds the per-particle ground springs; `step()` is called by a PyRunner every step."""
 
-    def __init__(self, ground: Ground, ids: np.ndarray, radius: np.ndarray, dt: float, v_max: float) -> None:
-        """v_max: a bound on any particle's speed (the near-ground zone is 3 steps at v_max deep)."""
-        from yade import O, Vector3, utils
-        if not np.array_equal(ids, np.arange(len(ids))):
-            raise ValueError("GroundEngine needs the particles to be bodies 0..N-1 and nothing else")
+    def __init__(self, ground: Ground, ids: np.ndarray, radius: np.ndarray, dt: float) -> None:
+        """ids, radius: the particles (body ids and radii); dt: the time step."""
+        import yade
+        from yade import O, utils
+        n = int(np.max(ids)) + 1
         self.g = ground
-        self.r = radius
-        self.kn, self.ks, self.cn, self.cs = richart_constants(ground, radius)
+        self.r = np.zeros(n)
+        self.r[ids] = radius
+        self.kn, self.ks, self.cn, self.cs = richart_constants(ground, self.r)
+        self.inv_area = np.where(self.r > 0, 1.0 / (math.pi * np.maximum(self.r, 1e-300) ** 2), 0.0)
         self.dt = dt
-        self.reach = float(radius.max() + 3.0 * v_max * dt)
-        self._utils = utils
-        # refPos.x = id lets a filtered bulk read (coordsAndDisplacements) tell which bodies it returned
-        for i in ids.tolist():
-            O.bodies[i].state.refPos = Vector3(i, 0, 0)
-        n = len(ids)
-        self.prev = np.zeros((n, 3))          # positions of the previous step, valid where `near`
-        self.near = np.zeros(n, bool)
-        self.u_t = np.zeros((n, 2))          # tangential spring elongation (incremental)
+        # the contact detector: null stiffness (1e-30 Pa, energies ~1e-40 J), no friction
+        mat = O.materials.append(yade.FrictMat(young=1e-30, poisson=0.3, frictionAngle=0.0, density=1.0,
+                                               label="groundDetector"))
+        self.wall = O.bodies.append(utils.wall(0.0, axis=2, sense=1, material=mat))
+        self._O, self._Vector3 = O, yade.Vector3
+        self.u_t = np.zeros((n, 2))           # tangential spring elongation (incremental)
         self.f_dash = np.zeros((n, 3))        # dashpot forces applied in the previous step (for E_D)
-        self.contact = np.zeros(n, bool)
+        self.active = np.zeros(0, np.intp)    # particles with a ground force in the previous step
+        self._flag = np.zeros(n, bool)        # scratch: membership of `active`
         self.strain = 0.0                     # E_S of the ground springs now
         self.damping = 0.0                    # E_D, Eq. 4-7
         self.friction = 0.0                   # E_F of ground slip (only with a Coulomb limit)
@@ -64,53 +65,56 @@ class GroundEngine:
         self.first_contact_time = np.inf
         self.max_normal_stress = 0.0          # max over particles of F_n / (π r²)
         self.total_force = 0.0                # Σ F_n now
-        self.impulse = 0.0                    # ∫ Σ F_n dt: the momentum the ground has given the block
         self.peak_total_force = 0.0
+        self.impulse = 0.0                    # ∫ Σ F_n dt: the momentum the ground has given the block
 
-    def _read_near(self) -> tuple[np.ndarray, np.ndarray]:
-        """Ids and positions of the particles whose centre is within `reach` of the ground."""
-        u = self._utils
-        if u.aabbExtrema()[0][2] > self.reach:
-            return np.zeros(0, int), np.zeros((0, 3))
-        box = ((-1e30, -1e30, -1e30), (1e30, 1e30, self.reach))
-        xs, dxs = u.coordsAndDisplacements(0, box)
-        ids = np.rint(np.subtract(xs, dxs)).astype(int)
-        x = np.column_stack([xs, u.coordsAndDisplacements(1, box)[0], u.coordsAndDisplacements(2, box)[0]])
-        return ids, x
+    def sunk(self) -> int:
+        """How many particle centres are deeper than the largest radius below the ground (a blow-up)."""
+        from yade import utils
+        box = ((-1e30, -1e30, -1e30), (1e30, 1e30, -float(np.max(self.r))))
+        return len(utils.coordsAndDisplacements(2, box)[0])
 
-    def _release(self, mask: np.ndarray) -> None:
+    def _release(self, ids: np.ndarray) -> None:
         """Particles that lost grip: the tangential spring's energy stays in the ground."""
-        if mask.any():
-            self.damping += float(np.sum(0.5 * self.ks[mask, None] * self.u_t[mask] ** 2))
-            self.u_t[mask] = 0.0
+        if len(ids):
+            self.damping += float(np.sum(0.5 * self.ks[ids, None] * self.u_t[ids] ** 2))
+            self.u_t[ids] = 0.0
 
     def step(self) -> None:
-        from yade import O, Vector3
-        ids, x = self._read_near()
-        # a particle entering the zone cannot touch before its next step: its first read sets prev
-        fresh = ~self.near[ids]
-        self.prev[ids[fresh]] = x[fresh]
-        dx = x - self.prev[ids]
-        self.prev[ids] = x
-        self.near[:] = False
-        self.near[ids] = True
-        # work of last step's dashpot forces over the displacement they acted on (Eq. 4-7)
-        if self.n_contacts:
-            self.damping -= float(np.sum(self.f_dash[ids] * dx))
-            self.f_dash[:] = 0.0
-        pen = self.r[ids] - x[:, 2]
-        hit = pen > 0
-        idx, d, dxc = ids[hit], pen[hit], dx[hit]
+        O = self._O
+        wall = self.wall
+        touching = [I.id1 + I.id2 - wall for I in O.interactions.withBody(wall)]
+        if not touching and not len(self.active):
+            return
+        prev = self.active
+        # the particles crossing z = 0 now, then those that had a ground force in the previous step
+        seen = set(touching)
+        need = touching + [i for i in prev.tolist() if i not in seen]
+        bodies = O.bodies
+        states = [bodies[i].state for i in need]
+        v = np.array([tuple(st.vel) for st in states]).reshape(-1, 3)
+        need = np.array(need, np.intp)
         dt = self.dt
+        # work of last step's dashpot forces over this step's displacement v·Δt (Eq. 4-7)
+        if len(prev):
+            self.damping -= float(np.sum(self.f_dash[need] * v)) * dt
+            self.f_dash[prev] = 0.0
+        k = len(touching)
+        idx = need[:k]
+        d = self.r[idx] - np.array([st.pos[2] for st in states[:k]])
+        vc = v[:k]
         kn, ks, cn, cs = self.kn[idx], self.ks[idx], self.cn[idx], self.cs[idx]
         f_spring_n = kn * d
-        fn = np.maximum(0.0, f_spring_n + cn * (-dxc[:, 2] / dt))     # no pull at separation
-        active = np.zeros_like(self.contact)
-        active[idx[fn > 0]] = True
-        self._release(self.contact & ~active)
-        self.contact = active
-        self.n_contacts = int(active.sum())
-        if not len(idx):
+        fn = np.maximum(0.0, f_spring_n - cn * vc[:, 2])                 # no pull at separation
+        grip = fn > 0
+        active = idx[grip]
+        flag = self._flag
+        flag[active] = True
+        self._release(prev[~flag[prev]])
+        flag[active] = False
+        self.active = active
+        self.n_contacts = len(active)
+        if not k:
             self.strain = 0.0
             self.total_force = 0.0
             return
@@ -118,9 +122,8 @@ class GroundEngine:
             self.ever_touched = True
             self.first_contact_time = min(self.first_contact_time, O.time)
             self.last_contact_time = O.time
-        grip = (fn > 0)[:, None]
-        vt = dxc[:, :2] / dt * grip
-        self.u_t[idx] += dxc[:, :2] * grip
+        vt = vc[:, :2] * grip[:, None]
+        self.u_t[idx] += vt * dt
         f_spring_t = -ks[:, None] * self.u_t[idx]
         if self.g.friction is not None:
             lim = self.g.friction * fn
@@ -140,8 +143,7 @@ class GroundEngine:
         self.total_force = float(fn.sum())
         self.impulse += self.total_force * dt
         self.peak_total_force = max(self.peak_total_force, self.total_force)
-        self.max_normal_stress = max(self.max_normal_stress, float(np.max(fn / (math.pi * self.r[idx] ** 2))))
-        addF = O.forces.addF
-        on = fn > 0
-        for i, fx, fy, fz in zip(idx[on].tolist(), ft[on, 0].tolist(), ft[on, 1].tolist(), fn[on].tolist()):
-            addF(i, Vector3(fx, fy, fz))
+        self.max_normal_stress = max(self.max_normal_stress, float(np.max(fn * self.inv_area[idx])))
+        addF, vec = O.forces.addF, self._Vector3
+        for i, fx, fy, fz in zip(active.tolist(), ft[grip, 0].tolist(), ft[grip, 1].tolist(), fn[grip].tolist()):
+            addF(i, vec(fx, fy, fz))

@@ -57,8 +57,6 @@ class ImpactParams:
     #                                     default 0.25 ms × block_radius / 0.1 m (times scale with size)
     samples: int = 60                 # energy samples over the run (minimum)
     crack_tolerance: float = 0.0      # stop once a quiet window adds at most this fraction of the cracks
-    impulse_tolerance: float = 0.0    # ... and the ground gave at most this fraction of its impulse in it
-    #                                   (0: wait until the ground force is below 1e-3 of its peak)
     blowup_tolerance: float = 0.1     # stop when E_T grows by more than this fraction
 
     def validate(self) -> tuple[Micro, Ground]:
@@ -74,7 +72,6 @@ class ImpactParams:
             check_range("quiet_time", self.quiet_time, 0, 1, lo_open=True)
         check_range("samples", self.samples, 2, 1e5)
         check_range("crack_tolerance", self.crack_tolerance, 0, 1)
-        check_range("impulse_tolerance", self.impulse_tolerance, 0, 1)
         check_range("blowup_tolerance", self.blowup_tolerance, -1, 10)
         micro = Micro(young_c=self.young_c, ks_kn=self.ks_kn, cohesion=self.cohesion,
                       friction_deg=self.friction, tensile=self.tensile, density=self.density,
@@ -147,20 +144,17 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
     dt_crit = spec.critical_time_step(kn_g + ks_g, damping_ratio=cn_g / (2.0 * np.sqrt(kn_g * mass)))
     dt = p.dt_safety * dt_crit
     O.dt = dt
-    # no particle moves faster than the whole initial kinetic energy in that particle would allow
-    v_max = p.velocity * math.sqrt(float(np.sum(mass)) / float(np.min(mass)))
-    ground = GroundEngine(ground_par, spec.ids, rad, dt, v_max=min(v_max, 20 * p.velocity))
+    ground = GroundEngine(ground_par, spec.ids, rad, dt)
     spec.add_hook(ground.step)
     O.trackEnergy = True
 
     e0 = 0.5 * float(np.sum(mass)) * p.velocity ** 2          # E_T(0): all kinetic
     series = {k: [] for k in ("time", "kinetic", "strain", "friction", "damping", "cracking", "total")}
-    impulse = []                                     # ground impulse at every sample
     monitored = []
     # sample often enough for the contact phase: about samples per expected contact+quiet time
     t_expect = min(time_cap, 4.0 * p.block_radius / max(p.velocity, 1e-9) + quiet)
     chunk = max(1, int(t_expect / dt / p.samples))
-    rule = StopRule(quiet, time_cap, e0, p.crack_tolerance, p.impulse_tolerance)
+    rule = StopRule(quiet, time_cap, e0, p.crack_tolerance)
     while True:
         run_steps(chunk)
         t = O.time
@@ -168,16 +162,18 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
         series["time"].append(t)
         for k in en:
             series[k].append(en[k])
-        if not all(math.isfinite(v) for v in en.values()) or not math.isfinite(sum(ground.prev[:, 2])):
+        if not all(math.isfinite(v) for v in en.values()):
             raise BlowUp(f"NaN at t = {t:.3e} s (step {O.iter}): the time step {dt:.3e} s is unstable")
+        if ground.sunk():
+            raise BlowUp(f"{ground.sunk()} particles sank through the ground at t = {t:.3e} s (step {O.iter}): "
+                         f"the ground is too soft for this impact or the time step {dt:.3e} s is unstable")
         if en["total"] > (1.0 + p.blowup_tolerance) * e0:
             raise BlowUp(f"total energy grew by {100 * (en['total'] / e0 - 1):.1f} % at t = {t:.3e} s "
                          f"(step {O.iter}): reduce dt_safety (now {p.dt_safety})")
         cracks = sum(spec.cracks().values())
-        impulse.append(ground.impulse)
         if progress:
             progress(t, en, cracks)
-        sample = Sample(t, cracks, ground.impulse, en["kinetic"], ground.ever_touched, ground.first_contact_time,
+        sample = Sample(t, cracks, en["kinetic"], ground.ever_touched, ground.first_contact_time,
                         ground.last_contact_time, ground.n_contacts, ground.total_force, ground.peak_total_force)
         if monitor:
             monitored.append(monitor(spec, sample))
@@ -201,7 +197,7 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
                           "tensile": [c[1] for c in spec.crack_history],
                           "shear": [c[2] for c in spec.crack_history]},
         "max_ground_stress": ground.max_normal_stress,
-        "ground_impulse": {"time": series["time"], "impulse": impulse},
+        "ground_impulse": ground.impulse,
         "ground_contact": {"first": ground.first_contact_time if ground.ever_touched else None,
                            "last": ground.last_contact_time if ground.ever_touched else None},
         "energy": {**series, "initial": e0, "final": {k: series[k][-1] for k in series if k != "time"}},

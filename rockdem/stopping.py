@@ -14,7 +14,6 @@ class Sample:
     """What the rule sees at one energy sample."""
     time: float
     cracks: int
-    impulse: float              # ∫ Σ F_n dt of the ground so far
     kinetic: float
     touched: bool               # the block has touched the ground
     first_contact: float
@@ -29,14 +28,13 @@ class StopRule:
 
     The window is the contact time so far, at least `quiet` and at most 4·quiet. Breakage has died out when
     the window added at most crack_tolerance of the cracks; the ground has stopped pushing when its force is
-    below 1e-3 of its peak or, with impulse_tolerance > 0, the window added at most that fraction of its
-    impulse (debris rubbing on the ground no longer changes the fragments' momentum).
+    below 1e-3 of its peak (measured: at 600 and 2,500 spheres this holds long before the cracks stop, so the
+    crack tolerance decides the run time, BENCHMARKS.md).
     """
 
-    def __init__(self, quiet: float, time_cap: float, e0: float, crack_tolerance: float = 0.0,
-                 impulse_tolerance: float = 0.0) -> None:
+    def __init__(self, quiet: float, time_cap: float, e0: float, crack_tolerance: float = 0.0) -> None:
         self.quiet, self.time_cap, self.e0 = quiet, time_cap, e0
-        self.crack_tolerance, self.impulse_tolerance = crack_tolerance, impulse_tolerance
+        self.crack_tolerance = crack_tolerance
         self.log: list[Sample] = []
 
     def update(self, s: Sample) -> Optional[str]:
@@ -46,14 +44,10 @@ class StopRule:
         window = min(max(self.quiet, t - s.first_contact if s.touched else 0.0), 4 * self.quiet)
         before = [x for x in self.log if x.time <= t - window]
         settled = bool(before) and s.cracks - before[-1].cracks <= self.crack_tolerance * s.cracks
-        pushed_off = (bool(before) and self.impulse_tolerance > 0
-                      and s.impulse - before[-1].impulse <= self.impulse_tolerance * s.impulse)
         if s.touched and settled and (s.n_contacts == 0 and t - s.last_contact > window
-                                      or s.total_force < 1e-3 * s.peak_force or pushed_off):
-            what = (f"at most {self.impulse_tolerance:g} of the ground impulse" if pushed_off
-                    else "ground force below 1e-3 of its peak")
-            return (f"separated: {what} and at most {self.crack_tolerance:g} of the cracks in the last "
-                    f"{window:.3g} s")
+                                      or s.total_force < 1e-3 * s.peak_force):
+            return (f"separated: ground force below 1e-3 of its peak and at most {self.crack_tolerance:g} of "
+                    f"the cracks in the last {window:.3g} s")
         if s.n_contacts and s.kinetic < 1e-4 * self.e0 and settled:
             return "at_rest: kinetic energy below 1e-4 of the initial one"
         if t >= self.time_cap:

@@ -27,7 +27,7 @@ def drop(vn, vt, dt):
     from yade import O
     spec = Specimen.build(np.array([[0, 0, R + 1e-6, R]]), Micro(density=RHO), velocity=(vt, 0, -vn))
     O.dt = dt
-    g = GroundEngine(GROUND, spec.ids, np.array([R]), dt, v_max=2 * math.hypot(vn, vt))
+    g = GroundEngine(GROUND, spec.ids, np.array([R]), dt)
     spec.add_hook(g.step)
     while not (g.ever_touched and g.n_contacts == 0):
         O.step()
