@@ -21,6 +21,7 @@ class Targets:
     sigma1: list[float]
     origin: str                   # 'points', 'hoek_brown' or 'mohr_coulomb'
     notes: dict
+    tensile: float | None = None  # direct-tension strength sigma_t (Pa), an optional term of Eq. 3-9
 
 
 def _need(d: dict, key: str, where: str):
@@ -67,7 +68,10 @@ def resolve_targets(t: dict) -> Targets:
             "stated_gsi": hb["gsi"], "ucs_at_stated_gsi": stated.ucs,
             "gsi_fitting_the_points": hoek_brown.fit_gsi(np.array(s3), np.array(s1), hb["sigma_ci"], hb["m_i"]),
             "young_rm_eq_6_1": hoek_brown.rock_mass_modulus(hb["e_i"], hb["gsi"], hb.get("d", 0.0))}
-    return Targets(young, poisson, s3, s1, origin, notes)
+    tensile = t.get("tensile_strength")
+    if tensile is not None and not 0 < float(tensile) < 1e10:
+        raise ValueError(f"[targets] tensile_strength = {tensile} must be in (0, 1e10) Pa")
+    return Targets(young, poisson, s3, s1, origin, notes, None if tensile is None else float(tensile))
 
 
 def load_material(path: str | Path) -> dict:

@@ -6,17 +6,16 @@ import logging
 import os
 import time
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from .cache import EvaluationCache
 from .deformability import fit_deformability, refine_deformability
 from .materials import load_material
-from .objective import envelope_misfit
 from .search import make_search
 from .standin import standin_simulator
-from .strength import PARAMS, EnvelopeEvaluator, calibrate_strength, strength_scale, write_json_atomic
+from .strength import (PARAMS, EnvelopeEvaluator, calibrate_strength, evaluate_record, strength_scale,
+                       write_json_atomic)
 
 log = logging.getLogger("calibration")
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,17 +63,6 @@ def deformability_sweep(mat: dict, simulate, cache: EvaluationCache, workers: in
             "predicted": {"young": float(fit.young(young_c, ks_kn)), "poisson": float(fit.poisson(ks_kn))}}, pts
 
 
-def _start_record(evaluator: EnvelopeEvaluator, x: np.ndarray, stage: str, sigma1: list[float],
-                  meets: Callable[[list[dict]], bool]) -> dict:
-    """One envelope evaluated outside a search, as a history record (given to the next search as known)."""
-    pts = evaluator(x)
-    sim = [float(r["peak_stress"]) for r in pts]
-    i = int(np.argmin(evaluator.sigma3))
-    return {"stage": stage, **dict(zip(PARAMS, map(float, x))), "sigma1_sim": sim, "status": "ok",
-            "f": envelope_misfit(np.array(sigma1), np.array(sim)), "young": pts[i].get("young"),
-            "poisson": pts[i].get("poisson"), "accepted": meets(pts)}
-
-
 def run_material(path: str, out: str, optimiser: str | None = None, workers: int | None = None,
                  simulator: str = "yade", max_evaluations: int | None = None, seed: int | None = None,
                  local_evaluations: int | None = None) -> dict:
@@ -105,10 +93,14 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
 
     bounds = np.array([scfg.get(k, d) for k, d in zip(PARAMS, ([10e6, 500e6], [10.0, 80.0], [10e6, 150e6]))], float)
     base = dict(base_spec(mat), young_c=deform["young_c"], ks_kn=deform["ks_kn"])
-    evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers)
+    # optional direct-tension target: one more relative-error term in Eq. 3-9, simulated at its own rate
+    tension = None if tg.tensile is None else {"strain_rate": float(scfg.get("tension_strain_rate",
+                                                                            base["strain_rate"]))}
+    exp = list(tg.sigma1) + ([] if tg.tensile is None else [tg.tensile])
+    evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers, tension=tension)
     kw = {"batch": int(scfg.get("batch", 5))} if name == "snobfit" else {}
     search = make_search(name, bounds, seed=seed, **kw)
-    res = calibrate_strength(evaluator, tg.sigma1, search, tol=tol,
+    res = calibrate_strength(evaluator, exp, search, tol=tol,
                              max_evaluations=int(max_evaluations or scfg.get("max_evaluations", 100)),
                              history_path=outdir / f"history_{name}.json")
     n_local = int(scfg.get("local_evaluations", 0) if local_evaluations is None else local_evaluations)
@@ -120,7 +112,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         hi = np.minimum(bounds[:, 1], res.x * (1 + box))
         local = make_search("snobfit", np.column_stack([lo, hi]), seed=seed, batch=3)
         log.info("local stage around the best point: %d evaluations", n_local)
-        res = calibrate_strength(evaluator, tg.sigma1, local, tol=tol,
+        res = calibrate_strength(evaluator, exp, local, tol=tol,
                                  max_evaluations=n_local, history_path=outdir / f"history_{name}.json",
                                  prior=res.history)
     dcfg = mat["deformability"]
@@ -155,15 +147,14 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
             break
         young_c, ks_kn = refine_deformability(fit, rounds, tg.young, tg.poisson)
         base.update(young_c=young_c, ks_kn=ks_kn)
-        evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers)
-        start = [_start_record(evaluator, res.x, "previous best", tg.sigma1, meets)]
-        lam = strength_scale(tg.sigma1, start[0]["sigma1_sim"])
-        start.append(_start_record(evaluator, res.x * np.array([lam, 1.0, lam]), "strengths scaled", tg.sigma1,
-                                   meets))
+        evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers, tension=tension)
+        start = [evaluate_record(evaluator, res.x, exp, "previous best", meets)]
+        lam = strength_scale(exp, start[0]["sigma1_sim"])
+        start.append(evaluate_record(evaluator, res.x * np.array([lam, 1.0, lam]), exp, "strengths scaled", meets))
         centre = np.array([min(start, key=lambda h: h["f"])[p] for p in PARAMS])
         box = float(scfg.get("local_box", 0.25))
         lo, hi = np.maximum(bounds[:, 0], centre * (1 - box)), np.minimum(bounds[:, 1], centre * (1 + box))
-        res = calibrate_strength(evaluator, tg.sigma1, make_search("snobfit", np.column_stack([lo, hi]),
+        res = calibrate_strength(evaluator, exp, make_search("snobfit", np.column_stack([lo, hi]),
                                                                    seed=seed + k + 1, batch=3),
                                  tol=tol, max_evaluations=int(dcfg.get("refine_evaluations", n_local or 10)),
                                  prior=start, accept=meets)
@@ -180,8 +171,10 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         "micro_parameters": {"young_c": deform["young_c"], "ks_kn": deform["ks_kn"], **res.params(),
                              "density": base["density"], "interaction_range": base["interaction_range"]},
         "targets": {"young": tg.young, "poisson": tg.poisson, "sigma3": tg.sigma3, "sigma1": tg.sigma1,
+                    "tensile_strength": tg.tensile,
                     "origin": tg.origin, "notes": tg.notes},
-        "simulated": {**simulated, "sigma1": res.sigma1_sim,
+        "simulated": {**simulated, "sigma1": res.sigma1_sim[:len(tg.sigma3)],
+                      "tensile_strength": res.sigma1_sim[-1] if tg.tensile is not None else None,
                       "young_error_rel": None if simulated["young"] is None else simulated["young"] / tg.young - 1,
                       "poisson_error": None if simulated["poisson"] is None else simulated["poisson"] - tg.poisson},
         "f": res.f, "tol": tol, "converged": res.converged if fit is None else rounds[-1]["meets"],

@@ -26,6 +26,8 @@ def fake_scene(spec: dict) -> dict:
     lower, and the strength rising with K_s/K_n."""
     r = spec["ks_kn"]
     young = spec["young_c"] * _e_ratio(r)
+    if spec["scene"] == "tension":
+        return {"tensile_strength": spec["tensile"] * (1 + 2.0 * (r - 0.1))}
     if spec["scene"] == "ucs":
         return {"young": young, "poisson": _nu(r), "peak_stress": 1e9}
     peak = standin_peak(spec["cohesion"], spec["friction_deg"], spec["tensile"], spec["confinement"])
@@ -58,6 +60,7 @@ young = 20e9
 poisson = {target_nu}
 sigma3 = {S3}
 sigma1 = {[standin_peak(*TRUTH, s) for s in S3]}
+tensile_strength = {TRUTH[2]}
 [specimen]
 radius = 0.01
 height = 0.02
@@ -79,5 +82,6 @@ max_evaluations = 60
     assert res["f"] < 0.02
     assert abs(res["simulated"]["young"] / 20e9 - 1) <= 0.05 and abs(res["simulated"]["poisson"] - target_nu) <= 0.02
     assert res["input_file"] == "twin.toml"                  # outside the repository: its name only
+    assert len(res["simulated"]["sigma1"]) == len(S3) and res["simulated"]["tensile_strength"] > 0
     assert len(res["history"]) == res["n_evaluations"] == len(json.loads((tmp_path / "out" /
                                                                           "history_optuna-tpe.json").read_text()))
