@@ -202,6 +202,7 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
                            "last": ground.last_contact_time if ground.ever_touched else None},
         "energy": {**series, "initial": e0, "final": {k: series[k][-1] for k in series if k != "time"}},
         "balance_error": balance,
+        "rolling_dissipation": spec.rolling_dissipation(),      # part of E_F (0 without rolling stiffness)
         "steps": int(O.iter),
         "dt": dt,
         "dt_critical": dt_crit,
