@@ -32,17 +32,17 @@ def monitor(spec, sample):
     return {{"sample": asdict(sample), "n_fragments": len(fr), "largest_mass": big.mass,
             "largest_velocity": list(big.velocity), "step": __import__("yade").O.iter}}
 
-p = ImpactParams(velocity={v}, particles={n}, dt_safety={s}, rolling_a={a})
+p = ImpactParams(velocity={v}, particles={n}, dt_safety={s}, rolling_a={a}, time_cap={cap})
 r = run_impact(p, monitor=monitor)
 r.pop("energy")
 json.dump(r, open({out!r}, "w"))
 '''
 
 
-def run(n: int, s: float, v: float, a: float) -> dict:
+def run(n: int, s: float, v: float, a: float, cap: float | None) -> dict:
     with tempfile.TemporaryDirectory() as d:
         out, script = Path(d) / "r.json", Path(d) / "case.py"
-        script.write_text(CHILD.format(root=str(ROOT), v=v, n=n, s=s, a=a, out=str(out)))
+        script.write_text(CHILD.format(root=str(ROOT), v=v, n=n, s=s, a=a, cap=cap, out=str(out)))
         subprocess.run([str(ROOT / ".venv/bin/python"), "/usr/bin/yade", "-n", "-j1", "-x", str(script)],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         return json.loads(out.read_text())
@@ -52,7 +52,8 @@ def replay(r: dict, crack_tol: float) -> dict:
     """The monitored sample at which a rule with this crack tolerance stops."""
     p = r["parameters"]
     scale = p["block_radius"] / 0.1
-    rule = StopRule(2.5e-4 * scale, 0.02 * scale, 0.5 * r["block_mass"] * p["velocity"] ** 2, crack_tol)
+    cap = p["time_cap"] if p["time_cap"] is not None else 0.02 * scale
+    rule = StopRule(2.5e-4 * scale, cap, 0.5 * r["block_mass"] * p["velocity"] ** 2, crack_tol)
     for m in r["monitor"]:
         if rule.update(Sample(**{k: m["sample"][k] for k in FIELDS})):
             return m
@@ -65,11 +66,12 @@ def main() -> None:
     ap.add_argument("--dt-safety", type=float, default=0.3)
     ap.add_argument("--velocity", type=float, default=60.0)
     ap.add_argument("--rolling-a", type=float, default=0.0)
+    ap.add_argument("--time-cap", type=float, default=None, help="s (default: the scene's)")
     ap.add_argument("--keep", help="write the monitored run to this JSON file")
     ap.add_argument("--replay", help="replay a run kept with --keep instead of running one")
     a = ap.parse_args()
     r = json.loads(Path(a.replay).read_text()) if a.replay else run(a.particles, a.dt_safety, a.velocity,
-                                                                     a.rolling_a)
+                                                                     a.rolling_a, a.time_cap)
     if a.keep:
         Path(a.keep).write_text(json.dumps(r))
     ref = r["monitor"][-1]
