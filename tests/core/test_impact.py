@@ -95,6 +95,12 @@ def test_energy_growth_stops_the_run_with_a_clear_message():
         run_impact(ImpactParams(velocity=30, particles=50, blowup_tolerance=-0.5))
 
 
+def test_particles_sinking_through_the_ground_stop_the_run():
+    from rockdem.impact import BlowUp
+    with pytest.raises(BlowUp, match="sank through the ground"):
+        run_impact(ImpactParams(velocity=30, particles=50, ground_young=1e3))
+
+
 def test_weibull_disorder_is_seeded_with_the_given_mean():
     from rockdem.specimen import weibull_factors
     a = weibull_factors(np.random.default_rng(1), 3.0, 200000)
