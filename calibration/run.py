@@ -14,8 +14,8 @@ from .deformability import fit_deformability, refine_deformability
 from .materials import load_material
 from .search import make_search
 from .standin import standin_simulator
-from .strength import (PARAMS, EnvelopeEvaluator, calibrate_strength, evaluate_record, strength_scale,
-                       write_json_atomic)
+from .strength import (PARAMS, EnvelopeEvaluator, calibrate_strength, evaluate_record, refine_least_squares,
+                       strength_scale, write_json_atomic)
 
 log = logging.getLogger("calibration")
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,7 +132,8 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     # non-failing sweep's, and the strength depends on K_s/K_n too. So, until E, nu and f hold together:
     # refine (E_c, K_s/K_n) from the failing runs seen so far (refine_deformability), restart the strength
     # at the new stiffnesses from the best (c, phi, T) with c and T scaled to the envelope (strength_scale),
-    # then a local SNOBFIT search in a box around it that stops at f < tol with E and nu met.
+    # then the least-squares stage around it, which stops at the first envelope with f < tol and E, nu met
+    # (its design points near the model's optimum are so many fresh draws of the packing's roughness).
     rounds: list[dict] = []
     n_rounds = int(dcfg.get("refine", 3)) if fit is not None else 0
     for k in range(n_rounds + 1):
@@ -152,12 +153,10 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         lam = strength_scale(exp, start[0]["sigma1_sim"])
         start.append(evaluate_record(evaluator, res.x * np.array([lam, 1.0, lam]), exp, "strengths scaled", meets))
         centre = np.array([min(start, key=lambda h: h["f"])[p] for p in PARAMS])
-        box = float(scfg.get("local_box", 0.25))
-        lo, hi = np.maximum(bounds[:, 0], centre * (1 - box)), np.minimum(bounds[:, 1], centre * (1 + box))
-        res = calibrate_strength(evaluator, exp, make_search("snobfit", np.column_stack([lo, hi]),
-                                                                   seed=seed + k + 1, batch=3),
-                                 tol=tol, max_evaluations=int(dcfg.get("refine_evaluations", n_local or 10)),
-                                 prior=start, accept=meets)
+        res = refine_least_squares(evaluator, exp, centre, bounds, box=float(dcfg.get("refine_box", 0.15)),
+                                   design=int(dcfg.get("refine_design", 7)),
+                                   iterations=int(dcfg.get("refine_iterations", 3)), seed=seed + k + 1,
+                                   prior=start, stop=tol, accept=meets)
         for h in res.history:
             history.append(dict(h, i=len(history), young_c=young_c, ks_kn=ks_kn, round=k + 1))
         n_sims, strength_wall = n_sims + evaluator.n_simulations, strength_wall + res.wall_time_s

@@ -190,7 +190,8 @@ def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], sea
 
 def refine_least_squares(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], x0: np.ndarray, bounds: np.ndarray,
                          box: float = 0.15, design: int = 7, iterations: int = 4, shrink: float = 0.5,
-                         seed: int = 0, prior: list[dict] | None = None, tol: float = 0.05) -> StrengthResult:
+                         seed: int = 0, prior: list[dict] | None = None, stop: float | None = None,
+                         accept: Callable[[list[dict]], bool] | None = None) -> StrengthResult:
     """Local stage for a rough black box: trust-region steps on a *fitted* linear model of the relative
     residuals r = sigma1_sim / sigma1_exp - 1.
 
@@ -199,15 +200,22 @@ def refine_least_squares(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], x
     `design` evaluated points with a Latin hypercube, fits r ~ a + B u by least squares to all of them
     (averaging the noise), steps to the minimiser of |a + B u|^2 (= n f^2) in the box and evaluates it. The
     next box is centred there, shrunk by `shrink` unless the step stopped on the box's edge. Returns the
-    last model minimiser (converged: its f < tol). `prior`: history records (evaluated points are reused,
-    not re-run)."""
+    last model minimiser; or, with `stop`, the first evaluated point with f < stop that also passes
+    `accept(results)` (converged). `prior`: history records (evaluated points are reused, not re-run)."""
     from scipy.optimize import lsq_linear
     exp = np.asarray(sigma1_exp, float)
     bounds = np.asarray(bounds, float)
     t0 = time.time()
     history: list[dict] = list(prior or [])
     centre, half = np.asarray(x0, float), box * np.abs(np.asarray(x0, float))
-    rec = None
+
+    def add(x: np.ndarray, stage: str) -> bool:
+        """Evaluate x into the history; True if it meets the stop condition."""
+        history.append(dict(evaluate_record(evaluate, x, exp, stage, accept), i=len(history)))
+        h = history[-1]
+        return stop is not None and h["status"] == "ok" and h["f"] < stop and h.get("accepted", True)
+
+    done = False
     for it in range(iterations):
         lo, hi = np.maximum(bounds[:, 0], centre - half), np.minimum(bounds[:, 1], centre + half)
 
@@ -219,7 +227,10 @@ def refine_least_squares(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], x
             rng = np.random.default_rng([seed, it])
             u = (np.argsort(rng.random((n_new, len(PARAMS))), axis=0) + rng.random((n_new, len(PARAMS)))) / n_new
             for x in lo + u * (hi - lo):
-                history.append(dict(evaluate_record(evaluate, x, exp, "least-squares design"), i=len(history)))
+                if done := add(x, "least-squares design"):
+                    break
+        if done:
+            break
         pts = inside()
         U = np.array([[(h[p] - centre[k]) / half[k] for k, p in enumerate(PARAMS)] for h in pts])
         R = np.array([np.asarray(h["sigma1_sim"]) / exp - 1.0 for h in pts])
@@ -228,14 +239,16 @@ def refine_least_squares(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], x
         ulo, uhi = (lo - centre) / half, (hi - centre) / half
         sol = lsq_linear(B, -a, bounds=(ulo, uhi)).x
         x = centre + sol * half
-        rec = dict(evaluate_record(evaluate, x, exp, "least-squares step"), i=len(history))
-        history.append(rec)
+        done = add(x, "least-squares step")
         log.info("least-squares iteration %d: c=%.2f MPa phi=%.2f T=%.2f MPa -> f=%s (model f %.4f, %d points)",
-                 it + 1, x[0] / 1e6, x[1], x[2] / 1e6, rec["f"],
+                 it + 1, x[0] / 1e6, x[1], x[2] / 1e6, history[-1]["f"],
                  np.sqrt(np.mean((a + B @ sol) ** 2)), len(pts))
+        if done:
+            break
         on_edge = np.any(np.isclose(sol, ulo) | np.isclose(sol, uhi))
         centre, half = x, half * (1.0 if on_edge else shrink)
+    rec = history[-1] if history else None
     if rec is None or rec["status"] != "ok":
         raise RuntimeError("the least-squares stage's last evaluation failed; see the history")
-    return StrengthResult(np.asarray(x, float), float(rec["f"]), rec["sigma1_sim"], rec["f"] < tol, len(history),
-                          evaluate.n_simulations, time.time() - t0, history)
+    return StrengthResult(np.array([rec[p] for p in PARAMS]), float(rec["f"]), rec["sigma1_sim"], done,
+                          len(history), evaluate.n_simulations, time.time() - t0, history)

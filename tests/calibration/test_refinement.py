@@ -70,7 +70,7 @@ density = 2600.0
 [deformability]
 ks_kn = [0.05, 0.1, 0.2, 0.4, 0.8]
 refine = 4
-refine_evaluations = 15
+refine_iterations = 4
 [strength]
 tol = 0.02
 max_evaluations = 60
