@@ -48,6 +48,7 @@ class ImpactParams:
     weibull_k: Optional[float] = None
     rolling_a: float = 0.0            # K_r = a·K_s·r² (Eq. 6-6), 0 = no rolling stiffness
     rolling_limit: Optional[float] = None   # θ_lim of Eq. 6-7 in degrees (None: no limit)
+    softening: Optional[float] = None  # (δ_u − δ_p)/δ_p of a tension-softening branch; None: brittle (default)
     fractures: Optional[str] = None   # JSON file: list of {centre (from the block centre), normal, radius,
     #                                   aperture, friction_deg}; see rockdem/fractures.py for the patterns
     seed: int = 0
@@ -71,6 +72,8 @@ class ImpactParams:
         if self.quiet_time is not None:
             check_range("quiet_time", self.quiet_time, 0, 1, lo_open=True)
         check_range("samples", self.samples, 2, 1e5)
+        if self.softening is not None:
+            check_range("softening", self.softening, 0, 1e3, lo_open=True)
         check_range("crack_tolerance", self.crack_tolerance, 0, 1)
         check_range("blowup_tolerance", self.blowup_tolerance, -1, 10)
         micro = Micro(young_c=self.young_c, ks_kn=self.ks_kn, cohesion=self.cohesion,
@@ -136,6 +139,8 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
     th = math.radians(p.incidence)
     v0 = (p.velocity * math.cos(th), 0.0, -p.velocity * math.sin(th))
     spec = Specimen.build(sph, micro, seed=p.seed, damping=0.0, fractures=fractures, velocity=v0)
+    if p.softening:
+        spec.soften(p.softening)
     _, _, mass, rad = spec.particle_arrays()
 
     # time step against the critical one of bonds and ground springs together (a 50 GPa ground can be the
@@ -203,6 +208,7 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
         "energy": {**series, "initial": e0, "final": {k: series[k][-1] for k in series if k != "time"}},
         "balance_error": balance,
         "rolling_dissipation": spec.rolling_dissipation(),      # part of E_F (0 without rolling stiffness)
+        **({"softening": spec.softening.record()} if spec.softening else {}),
         "steps": int(O.iter),
         "dt": dt,
         "dt_critical": dt_crit,

@@ -38,6 +38,7 @@ import numpy as np
 from .fragments import Fragment, find_fragments
 from .params import Micro
 from .rolling import RollingResistance
+from .softening import TensionSoftening
 
 
 def run_steps(n: int) -> None:
@@ -89,6 +90,7 @@ class Specimen:
     neverErase: bool
     watcher: object = None
     rolling: Optional[RollingResistance] = None
+    softening: Optional[TensionSoftening] = None
     hooks: list = field(default_factory=list)
     crack_history: list = field(default_factory=list)   # (time, tensile, shear) at every change
     _seen_shear: int = 0
@@ -302,8 +304,15 @@ class Specimen:
         return self.rolling.plastic_dissipation() if self.rolling else 0.0
 
     def cracking_energy(self) -> float:
-        """E_C: the elastic energy of each bond when it failed (Eq. 4-8 plus its shear spring's part)."""
-        return float(self.law.totalTensCracksE + self.law.totalShearCracksE)
+        """E_C: the elastic energy of each bond when it failed (Eq. 4-8 plus its shear spring's part), plus the
+        damage work of a softening branch if one is on."""
+        e = float(self.law.totalTensCracksE + self.law.totalShearCracksE)
+        return e + (self.softening.dissipated if self.softening else 0.0)
+
+    def soften(self, ratio: float) -> None:
+        """Give the intact bonds a linear tension-softening branch (rockdem/softening.py)."""
+        self.softening = TensionSoftening(ratio)
+        self.add_hook(self.softening.step)
 
     def bond_stiffness_per_particle(self) -> tuple[np.ndarray, np.ndarray]:
         """Σ (K_n + K_s) and Σ K_s over the particle-particle interactions of every particle."""

@@ -109,3 +109,28 @@ def test_watcher_skips_a_bond_that_is_already_a_new_frictional_contact():
     assert type(contact().phys).__name__ == "FrictPhys"
     spec._convert_failed_bonds()                 # must not fail on the FrictPhys contact
     assert spec._bond_keys == []
+
+
+def test_tension_softening_follows_the_linear_branch_and_dissipates_its_area():
+    """Softening ratio 1: the force falls linearly from T·A_c at δ_p to zero at 2δ_p; the damage work is the
+    triangle's area ½ T·A_c·2δ_p and the bond is gone after δ_u."""
+    spec = build()
+    spec.soften(1.0)
+    soft = spec.softening
+    soft.scan_every = 1
+    f_peak, d_p = soft.f_peak[0], soft.d_peak[0]
+    dt, v = 1e-7, 0.2                                   # 20 nm per step, δ_p = 10 µm
+    rows = []
+    while contact() is not None and len(rows) < 4000:
+        drive((0, 0, v), 1, dt)
+        I = contact()
+        if I is not None:
+            rows.append((I.phys.initD - I.geom.penetrationDepth, -I.phys.normalForce.dot(I.geom.normal)))
+    d, f = np.array(rows).T
+    assert soft.broken == 1 and d[-1] == pytest.approx(2 * d_p, rel=0.01)
+    assert np.max(f) == pytest.approx(f_peak, rel=0.01)
+    mid = (d > 1.2 * d_p) & (d < 1.8 * d_p)
+    # one step of lag: the force this step uses the secant stiffness set after the previous one
+    assert np.allclose(f[mid], f_peak * (2 * d_p - d[mid]) / d_p, rtol=0.02, atol=0.01 * f_peak)
+    assert soft.dissipated == pytest.approx(0.5 * f_peak * 2 * d_p, rel=1e-9)
+    assert spec.cracking_energy() == pytest.approx(soft.dissipated, rel=1e-9)   # JCFpm itself broke nothing

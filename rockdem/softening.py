@@ -1,0 +1,99 @@
+"""Tension softening of the bonds (the reference's Fig. 2-7), as a measurement of what the brittle choice changes.
+
+No YADE law has a post-peak branch, so the default model is brittle: a bond loses T·A_c at once. This hook
+gives bonds a linear softening branch instead: past the peak opening δ_p = T·A_c/K_n the tensile force
+follows F = T·A_c (δ_u − δ)/(δ_u − δ_p) down to zero at δ_u = δ_p (1 + ratio), with damage: the bond unloads
+and reloads on the secant to its largest opening (K_n,sec = F(δ_max)/δ_max, in compression too), and breaks
+at δ_u. It is realised by lifting JCFpm's tensile cut-off (FnMax) out of reach and writing each damaged bond's
+secant K_n from Python, so it costs Python work per step: a scan of every bond every `scan_every` steps finds
+those near their envelope, which are then updated every step. An envelope crossed between two scans is
+applied at the next one (a force overshoot of at most scan_every − 1 steps). Off by default; used by
+benchmarks/softening.py.
+Energy: the work spent on damage, ∫F dδ − ½ F δ_max at δ_max (all of ½ T·A_c δ_u once broken), is part of
+E_C; the secant spring's energy stays in E_S (it is what `bond_strain_energy` computes with the current K_n).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+NO_CUTOFF = 1e30        # N: JCFpm's FnMax lifted out of reach
+
+
+class TensionSoftening:
+    """Linear tension softening with secant damage on every intact bond of a specimen."""
+
+    def __init__(self, ratio: float, scan_every: int = 5, watch_fraction: float = 0.5) -> None:
+        """ratio: (δ_u − δ_p)/δ_p of the softening branch (> 0); a bond within watch_fraction of its envelope
+        force at a scan is updated every step until the next scan."""
+        from yade import JCFpmPhys, O
+        if not ratio > 0:
+            raise ValueError(f"softening ratio = {ratio!r} is outside the allowed range (0, inf)")
+        self.ratio, self.scan_every, self.watch_fraction = ratio, int(scan_every), watch_fraction
+        self.bonds = [I for I in O.interactions if I.isReal and isinstance(I.phys, JCFpmPhys) and I.phys.isCohesive]
+        n = len(self.bonds)
+        self.kn0 = np.array([I.phys.kn for I in self.bonds])
+        self.kn = self.kn0.copy()                                 # current (secant) K_n
+        self.f_peak = np.array([I.phys.FnMax for I in self.bonds])
+        self.d_peak = self.f_peak / self.kn0                      # δ_p
+        self.d_ult = self.d_peak * (1.0 + ratio)                  # δ_u
+        self.d_max = np.zeros(n)                                  # largest opening so far
+        self.alive = np.ones(n, bool)
+        self.broken = 0
+        self.dissipated = 0.0                                     # damage work so far (J)
+        self._damage = np.zeros(n)                                # damage work of each bond now
+        self._watch: np.ndarray = np.zeros(0, int)
+        self._k = 0
+        for I in self.bonds:
+            I.phys.FnMax = NO_CUTOFF
+
+    def envelope(self, k: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """Tensile force of the envelope at opening d for bonds k."""
+        dp, du, fp = self.d_peak[k], self.d_ult[k], self.f_peak[k]
+        return np.where(d <= dp, self.kn0[k] * d, fp * np.clip((du - d) / (du - dp), 0.0, 1.0))
+
+    def _opening(self, ks: np.ndarray) -> np.ndarray:
+        bonds = self.bonds
+        return np.array([bonds[k].phys.initD - bonds[k].geom.penetrationDepth for k in ks.tolist()])
+
+    def step(self) -> None:
+        from yade import O
+        if self._k % self.scan_every == 0:
+            live = np.flatnonzero(self.alive)
+            live = live[[self.bonds[k].phys.isCohesive for k in live.tolist()]] if len(live) else live
+            self.alive[:] = False
+            self.alive[live] = True
+            d = self._opening(live)
+            env = self.envelope(live, np.maximum(d, self.d_max[live]))
+            self._watch = live[(d > 0) & (self.kn[live] * d >= self.watch_fraction * env)]
+        self._k += 1
+        k = self._watch[self.alive[self._watch]]
+        if not len(k):
+            return
+        d = self._opening(k)
+        grow = d > self.d_max[k]
+        if not grow.any():
+            return
+        k, d = k[grow], d[grow]
+        self.d_max[k] = d
+        soft = d > self.d_peak[k]
+        k, d = k[soft], d[soft]
+        done = d >= self.d_ult[k]
+        # damage work: area under the envelope to δ_max minus the secant spring's ½ F δ_max
+        dp, fp = self.d_peak[k], self.f_peak[k]
+        du = self.d_ult[k]
+        f = self.envelope(k, d)
+        area = 0.5 * fp * dp + 0.5 * (fp + f) * (np.minimum(d, du) - dp)
+        damage = np.where(done, 0.5 * fp * du, area - 0.5 * f * d)
+        self.dissipated += float(np.sum(damage - self._damage[k]))
+        self._damage[k] = damage
+        for kk, ff, dd, gone in zip(k.tolist(), f.tolist(), d.tolist(), done.tolist()):
+            I = self.bonds[kk]
+            if gone:
+                O.interactions.erase(I.id1, I.id2)
+                self.alive[kk] = False
+                self.broken += 1
+            else:
+                I.phys.kn = self.kn[kk] = ff / dd
+
+    def record(self) -> dict:
+        return {"ratio": self.ratio, "broken": self.broken, "dissipated": self.dissipated}
