@@ -9,8 +9,9 @@ secant K_n from Python, so it costs Python work per step: a scan of every bond e
 those near their envelope, which are then updated every step. An envelope crossed between two scans is
 applied at the next one (a force overshoot of at most scan_every − 1 steps). Off by default; used by
 benchmarks/softening.py.
-Energy: the work spent on damage, ∫F dδ − ½ F δ_max at δ_max (all of ½ T·A_c δ_u once broken), is part of
-E_C; the secant spring's energy stays in E_S (it is what `bond_strain_energy` computes with the current K_n).
+Energy: each stiffness drop at fixed opening δ takes ½ ΔK_n δ² out of the bond's spring, and a break takes
+all of its springs' energy; their sum (the damage work, ½ T·A_c δ_u per broken bond on the exact branch) is
+part of E_C, and the secant spring's energy stays in E_S. This holds whatever the scan lag did to the path.
 """
 from __future__ import annotations
 
@@ -40,7 +41,6 @@ class TensionSoftening:
         self.alive = np.ones(n, bool)
         self.broken = 0
         self.dissipated = 0.0                                     # damage work so far (J)
-        self._damage = np.zeros(n)                                # damage work of each bond now
         self._watch: np.ndarray = np.zeros(0, int)
         self._k = 0
         for I in self.bonds:
@@ -77,23 +77,22 @@ class TensionSoftening:
         self.d_max[k] = d
         soft = d > self.d_peak[k]
         k, d = k[soft], d[soft]
-        done = d >= self.d_ult[k]
-        # damage work: area under the envelope to δ_max minus the secant spring's ½ F δ_max
-        dp, fp = self.d_peak[k], self.f_peak[k]
-        du = self.d_ult[k]
         f = self.envelope(k, d)
-        area = 0.5 * fp * dp + 0.5 * (fp + f) * (np.minimum(d, du) - dp)
-        damage = np.where(done, 0.5 * fp * du, area - 0.5 * f * d)
-        self.dissipated += float(np.sum(damage - self._damage[k]))
-        self._damage[k] = damage
-        for kk, ff, dd, gone in zip(k.tolist(), f.tolist(), d.tolist(), done.tolist()):
+        for kk, ff, dd in zip(k.tolist(), f.tolist(), d.tolist()):
             I = self.bonds[kk]
-            if gone:
+            kn_old = self.kn[kk]
+            if ff <= 0.0:
+                # δ ≥ δ_u: the bond is gone with all its springs' energy (a tensile crack)
+                p = I.phys
+                self.dissipated += 0.5 * kn_old * dd * dd + 0.5 * p.shearForce.squaredNorm() / p.ks
                 O.interactions.erase(I.id1, I.id2)
                 self.alive[kk] = False
                 self.broken += 1
             else:
-                I.phys.kn = self.kn[kk] = ff / dd
+                # secant stiffness at fixed opening: the spring loses ½ ΔK_n δ², the damage work
+                kn_new = ff / dd
+                self.dissipated += 0.5 * (kn_old - kn_new) * dd * dd
+                I.phys.kn = self.kn[kk] = kn_new
 
     def record(self) -> dict:
         return {"ratio": self.ratio, "broken": self.broken, "dissipated": self.dissipated}

@@ -240,13 +240,14 @@ class Specimen:
     def watch(self) -> None:
         """Every step: on a new crack, apply the residual-friction clause to the bonds that failed."""
         law = self.law
-        if law.nbShearCracks == self._seen_shear and law.nbTensCracks == self._seen_tens:
+        tens = law.nbTensCracks + (self.softening.broken if self.softening else 0)
+        if law.nbShearCracks == self._seen_shear and tens == self._seen_tens:
             return
         from yade import O
         if law.nbShearCracks != self._seen_shear or self.neverErase:
             self._convert_failed_bonds()
-        self._seen_shear, self._seen_tens = law.nbShearCracks, law.nbTensCracks
-        self.crack_history.append((O.time, int(law.nbTensCracks), int(law.nbShearCracks)))
+        self._seen_shear, self._seen_tens = law.nbShearCracks, tens
+        self.crack_history.append((O.time, int(tens), int(law.nbShearCracks)))
 
     def _convert_failed_bonds(self) -> None:
         from yade import JCFpmPhys, O
@@ -265,7 +266,8 @@ class Specimen:
         self._bond_keys = keep
 
     def cracks(self) -> dict:
-        return {"tensile": int(self.law.nbTensCracks), "shear": int(self.law.nbShearCracks)}
+        soft = self.softening.broken if self.softening else 0
+        return {"tensile": int(self.law.nbTensCracks) + soft, "shear": int(self.law.nbShearCracks)}
 
     def intact_bonds(self) -> np.ndarray:
         """(M, 2) body ids of the bonds still intact."""

@@ -132,5 +132,6 @@ def test_tension_softening_follows_the_linear_branch_and_dissipates_its_area():
     mid = (d > 1.2 * d_p) & (d < 1.8 * d_p)
     # one step of lag: the force this step uses the secant stiffness set after the previous one
     assert np.allclose(f[mid], f_peak * (2 * d_p - d[mid]) / d_p, rtol=0.02, atol=0.01 * f_peak)
-    assert soft.dissipated == pytest.approx(0.5 * f_peak * 2 * d_p, rel=1e-9)
-    assert spec.cracking_energy() == pytest.approx(soft.dissipated, rel=1e-9)   # JCFpm itself broke nothing
+    assert soft.dissipated == pytest.approx(0.5 * f_peak * 2 * d_p, rel=0.01)
+    assert spec.cracking_energy() == pytest.approx(soft.dissipated, rel=1e-12)   # JCFpm itself broke nothing
+    assert spec.cracks() == {"tensile": 1, "shear": 0}
