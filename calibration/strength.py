@@ -213,6 +213,8 @@ def refine_least_squares(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], x
         """Evaluate x into the history; True if it meets the stop condition."""
         history.append(dict(evaluate_record(evaluate, x, exp, stage, accept), i=len(history)))
         h = history[-1]
+        log.info("evaluation %d (%s): c=%.2f MPa phi=%.2f T=%.2f MPa -> f=%s%s", len(history), stage, x[0] / 1e6,
+                 x[1], x[2] / 1e6, h["f"], "" if h.get("poisson") is None else f" nu={h['poisson']:.3f}")
         return stop is not None and h["status"] == "ok" and h["f"] < stop and h.get("accepted", True)
 
     done = False
