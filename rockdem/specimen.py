@@ -20,7 +20,9 @@ How the reference's contact law is realised on YADE 2023.02a's built-in C++ laws
   D_eq = R_A+R_B), K_s = (K_s/K_n)·K_n. YADE tracks its elastic energy and friction dissipation in C++.
 - Rolling stiffness (§6.5.1, Eqs. 6-6, 6-7), when micro.rolling_a > 0: a rotational spring per particle on
   CohFrict's moment law, see rockdem/rolling.py.
-- No post-peak softening branch: YADE's laws have none; the reference (Fig. 2-7) used one. Breakage is brittle.
+- No post-peak softening branch by default: YADE's laws have none; the reference (Fig. 2-7) used one. Breakage
+  is brittle; Specimen.soften() adds a linear tension-softening branch from Python (rockdem/softening.py) to
+  measure what that choice changes.
 - Pre-existing fractures (§4.3.4): bonds crossing a fracture disc are broken from the start: without aperture
   they are erased and the touching pairs become FrictPhys contacts with the fracture's φ (20° by default;
   pairs that touch only later get φ_r). An aperture shortens D_eq (initD of a non-cohesive JCFpm contact
