@@ -125,6 +125,13 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         return (r.get("young") is not None and r.get("poisson") is not None
                 and abs(r["young"] / tg.young - 1) <= tol_e and abs(r["poisson"] - tg.poisson) <= tol_nu)
 
+    def deformability_residuals(rec: dict) -> list[float]:
+        """E and nu misses of a record, scaled so that each tolerance weighs like tol of Eq. 3-9: the
+        failing run's nu depends on c/T as much as on K_s/K_n (0.23 at c/T 1.2, 0.265 at 2.5 here)."""
+        if rec.get("young") is None or rec.get("poisson") is None:
+            return [0.0, 0.0]
+        return [(rec["young"] / tg.young - 1) * tol / tol_e, (rec["poisson"] - tg.poisson) * tol / tol_nu]
+
     fit = deform.pop("fit_object", None)
     history = [dict(h, young_c=base["young_c"], ks_kn=base["ks_kn"]) for h in res.history]
     n_sims, strength_wall = evaluator.n_simulations, res.wall_time_s
@@ -132,8 +139,9 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     # non-failing sweep's, and the strength depends on K_s/K_n too. So, until E, nu and f hold together:
     # refine (E_c, K_s/K_n) from the failing runs seen so far (refine_deformability), restart the strength
     # at the new stiffnesses from the best (c, phi, T) with c and T scaled to the envelope (strength_scale),
-    # then the least-squares stage around it, which stops at the first envelope with f < tol and E, nu met
-    # (its design points near the model's optimum are so many fresh draws of the packing's roughness).
+    # then the least-squares stage around it on the envelope's and E's, nu's residuals, which stops at the
+    # first envelope with f < tol and E, nu met (its design points near the model's optimum are so many
+    # fresh draws of the packing's roughness).
     rounds: list[dict] = []
     n_rounds = int(dcfg.get("refine", 3)) if fit is not None else 0
     for k in range(n_rounds + 1):
@@ -156,7 +164,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         res = refine_least_squares(evaluator, exp, centre, bounds, box=float(dcfg.get("refine_box", 0.15)),
                                    design=int(dcfg.get("refine_design", 7)),
                                    iterations=int(dcfg.get("refine_iterations", 3)), seed=seed + k + 1,
-                                   prior=start, stop=tol, accept=meets)
+                                   prior=start, stop=tol, accept=meets, extra=deformability_residuals)
         for h in res.history:
             history.append(dict(h, i=len(history), young_c=young_c, ks_kn=ks_kn, round=k + 1))
         n_sims, strength_wall = n_sims + evaluator.n_simulations, strength_wall + res.wall_time_s

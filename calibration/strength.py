@@ -191,7 +191,8 @@ def calibrate_strength(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], sea
 def refine_least_squares(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], x0: np.ndarray, bounds: np.ndarray,
                          box: float = 0.15, design: int = 7, iterations: int = 4, shrink: float = 0.5,
                          seed: int = 0, prior: list[dict] | None = None, stop: float | None = None,
-                         accept: Callable[[list[dict]], bool] | None = None) -> StrengthResult:
+                         accept: Callable[[list[dict]], bool] | None = None,
+                         extra: Callable[[dict], list[float]] | None = None) -> StrengthResult:
     """Local stage for a rough black box: trust-region steps on a *fitted* linear model of the relative
     residuals r = sigma1_sim / sigma1_exp - 1.
 
@@ -201,7 +202,9 @@ def refine_least_squares(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], x
     (averaging the noise), steps to the minimiser of |a + B u|^2 (= n f^2) in the box and evaluates it. The
     next box is centred there, shrunk by `shrink` unless the step stopped on the box's edge. Returns the
     last model minimiser; or, with `stop`, the first evaluated point with f < stop that also passes
-    `accept(results)` (converged). `prior`: history records (evaluated points are reused, not re-run)."""
+    `accept(results)` (converged). `prior`: history records (evaluated points are reused, not re-run).
+    `extra(record)`: further residuals modelled and minimised with the envelope's (e.g. E and nu of the
+    lowest confinement, which depend on the strengths too); f stays Eq. 3-9's."""
     from scipy.optimize import lsq_linear
     exp = np.asarray(sigma1_exp, float)
     bounds = np.asarray(bounds, float)
@@ -235,7 +238,7 @@ def refine_least_squares(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], x
             break
         pts = inside()
         U = np.array([[(h[p] - centre[k]) / half[k] for k, p in enumerate(PARAMS)] for h in pts])
-        R = np.array([np.asarray(h["sigma1_sim"]) / exp - 1.0 for h in pts])
+        R = np.array([np.r_[np.asarray(h["sigma1_sim"]) / exp - 1.0, extra(h) if extra else []] for h in pts])
         coef, *_ = np.linalg.lstsq(np.column_stack([np.ones(len(U)), U]), R, rcond=None)   # rows: a, B^T
         a, B = coef[0], coef[1:].T
         ulo, uhi = (lo - centre) / half, (hi - centre) / half
