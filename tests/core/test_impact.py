@@ -136,3 +136,10 @@ def test_yade_batch_table_drives_the_scene(tmp_path):
                     str(ROOT / "yade_scripts/impact.py")], cwd=tmp_path, capture_output=True, timeout=300)
     r = json.loads(out.read_text())
     assert (r["parameters"]["velocity"], r["n_particles"], r["seed"]) == (20, 30, 3)
+
+
+def test_impact_with_tension_softening_balances_energy():
+    r = run_impact(ImpactParams(velocity=60, particles=100, softening=1.0))
+    assert r["softening"]["broken"] > 0
+    assert r["cracks"]["tensile"] >= r["softening"]["broken"]
+    assert r["balance_error"] <= 0.02
