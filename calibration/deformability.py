@@ -81,19 +81,25 @@ def refine_deformability(fit: DeformabilityFit, observations: list[dict], young:
 
     Those runs' E and nu (tangent and ratio at 50 % of the peak, bonds already breaking) differ from the
     non-failing sweep's. Model: nu_fail(r) = nu_fit(r) + d(r), d linear in r through the observations
-    (a constant while they span less than 10 % in r), and E_fail = kappa E_fit, kappa their mean ratio;
-    solved for the targets, the root nearest the last observation's r."""
+    (the latest one's offset while they span less than 10 % in r, or when the linear model has no root:
+    nu depends on the strengths too, so observations can disagree), and E_fail = kappa E_fit, kappa their
+    mean ratio; solved for the targets, the root nearest the last observation's r."""
     if not observations:
         raise ValueError("refine_deformability needs at least one observation")
     r_obs = np.array([o["ks_kn"] for o in observations], float)
     d = np.array([o["poisson"] for o in observations], float) - fit.poisson(r_obs)
-    slope, icpt = (np.polyfit(r_obs, d, 1) if np.ptp(r_obs) > 0.1 * r_obs.mean() else (0.0, float(d.mean())))
+    models = [(0.0, float(d[-1]))]                     # fallback: the latest observation's offset
+    if np.ptp(r_obs) > 0.1 * r_obs.mean():
+        models.insert(0, tuple(np.polyfit(r_obs, d, 1)))
     lo, hi = fit.r_range
     grid = np.linspace(lo, hi, 4001)
-    g = fit.poisson(grid) + slope * grid + icpt - poisson
-    roots = [brentq(lambda x: float(fit.poisson(x) + slope * x + icpt - poisson), a, b)
-             for a, b, ga, gb in zip(grid[:-1], grid[1:], g[:-1], g[1:]) if ga * gb <= 0]
-    if not roots:
+    for slope, icpt in models:
+        g = fit.poisson(grid) + slope * grid + icpt - poisson
+        roots = [brentq(lambda x: float(fit.poisson(x) + slope * x + icpt - poisson), a, b)
+                 for a, b, ga, gb in zip(grid[:-1], grid[1:], g[:-1], g[1:]) if ga * gb <= 0]
+        if roots:
+            break
+    else:
         raise ValueError(f"no K_s/K_n in [{lo}, {hi}] gives nu = {poisson} with the observed corrections")
     r = min(roots, key=lambda x: abs(x - r_obs[-1]))
     kappa = float(np.mean([o["young"] / fit.young(o["young_c"], o["ks_kn"]) for o in observations]))

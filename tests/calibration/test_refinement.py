@@ -46,6 +46,10 @@ def test_refine_deformability_recovers_a_linear_offset():
     assert 0.98 * young_c * _e_ratio(ks) == pytest.approx(20e9, rel=1e-3)
     with pytest.raises(ValueError, match="no K_s/K_n"):
         refine_deformability(fit, obs, 20e9, 0.45)
+    # disagreeing observations (nu flat in K_s/K_n, as when the strengths moved): the latest offset is used
+    flat = [dict(obs[0], poisson=0.27), dict(obs[1], poisson=0.27)]
+    _, ks = refine_deformability(fit, flat, 20e9, 0.24)
+    assert _nu(ks) + 0.27 - _nu(0.2) == pytest.approx(0.24, abs=1e-3)
 
 
 def test_alternation_meets_e_nu_and_f_together(tmp_path, monkeypatch):
