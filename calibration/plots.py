@@ -22,9 +22,21 @@ def plot_result(result: dict, best_points: list[dict], outdir: Path, name: str) 
     h = result["history"]
     f = np.array([x["f"] if x["f"] is not None else np.nan for x in h])
     ax[1].semilogy(np.arange(1, len(f) + 1), f, ".", label="evaluation")
-    ax[1].semilogy(np.arange(1, len(f) + 1), np.fmin.accumulate(np.nan_to_num(f, nan=np.inf)), "-", label="best")
+    ax[1].semilogy(np.arange(1, len(f) + 1), np.fmin.accumulate(np.nan_to_num(f, nan=np.inf)), "-", label="lowest f so far")
     ax[1].axhline(result["tol"], color="k", ls=":", label="tolerance")
-    ax[1].set_xlabel("envelope evaluations"); ax[1].set_ylabel("f (Eq. 3-9)"); ax[1].legend()
+    # deformability rounds (calibration/run.py): each starts at new (E_c, K_s/K_n)
+    rnd = [x.get("round", 0) for x in h]
+    for k in sorted(set(rnd)):
+        i = rnd.index(k)
+        if k:
+            ax[1].axvline(i + 0.5, color="0.6", ls="--", lw=0.8)
+        if "ks_kn" in h[i]:
+            ax[1].text(i + 1, ax[1].get_ylim()[1], f" K_s/K_n\n {h[i]['ks_kn']:.3f}", va="top", fontsize=7)
+    keys = ("cohesion", "friction_deg", "tensile", "ks_kn")
+    final = [i for i, x in enumerate(h) if [x.get(k) for k in keys] == [mp[k] for k in keys]]
+    if final:
+        ax[1].semilogy(final[-1] + 1, h[final[-1]]["f"], "r*", ms=12, label="result")
+    ax[1].set_xlabel("envelope evaluations"); ax[1].set_ylabel("f (Eq. 3-9)"); ax[1].legend(loc="lower left", fontsize=8)
     ax[1].set_title(f"convergence ({name})")
     for p in best_points:
         c = p.get("curve") or {}
@@ -32,7 +44,7 @@ def plot_result(result: dict, best_points: list[dict], outdir: Path, name: str) 
             ax[2].plot(np.array(c["eps_axial"]) * 100, np.array(c["sigma_axial"]) / 1e6,
                        label=f"σ3 = {p['confinement'] / 1e6:g} MPa")
     ax[2].set_xlabel("axial strain (%)"); ax[2].set_ylabel("σ1 (MPa)"); ax[2].legend(fontsize=8)
-    ax[2].set_title("stress–strain of the best envelope")
+    ax[2].set_title("stress–strain of the result's envelope")
     fig.tight_layout()
     fig.savefig(Path(outdir) / f"calibration_{name}.png", dpi=120)
     plt.close(fig)
