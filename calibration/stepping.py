@@ -2,10 +2,10 @@
 
 YADE's `O.run(n, wait=True)` starts the simulation thread and then polls for its end: measured here it
 costs ~40 ms per call whatever n is, and the lab scenes (rockdem/lab.py) call it every 10-20 steps, so a
-100-sphere triaxial test spent 21 s of its 22 s waiting (1.6 s stepped synchronously). `O.step()` runs
-the same `moveToNextTimeStep` in the calling thread, so the results are bit-for-bit the same
-(tests/calibration/test_twin.py checks it). Used by the in-process scene and by the launcher that
-YadeScene runs (`python -m calibration.stepping KIND ARGS`, under `yade -x`).
+100-sphere triaxial test took 21.2 s, against 1.6 s stepped synchronously. `O.step()` runs the same
+`moveToNextTimeStep` in the calling thread, so the results are bit-for-bit the same
+(tests/calibration/test_twin.py checks it). Used by the in-process scene and, as the launcher
+`yade -x calibration/stepping.py KIND ARGS`, by YadeScene.
 """
 from __future__ import annotations
 
