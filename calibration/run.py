@@ -100,6 +100,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers, tension=tension)
     kw = {"batch": int(scfg.get("batch", 5))} if name == "snobfit" else {}
     search = make_search(name, bounds, seed=seed, **kw)
+    t_strength = time.time()
     res = calibrate_strength(evaluator, exp, search, tol=tol,
                              max_evaluations=int(max_evaluations or scfg.get("max_evaluations", 100)),
                              history_path=outdir / f"history_{name}.json")
@@ -134,7 +135,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
 
     fit = deform.pop("fit_object", None)
     history = [dict(h, young_c=base["young_c"], ks_kn=base["ks_kn"]) for h in res.history]
-    n_sims, strength_wall = evaluator.n_simulations, res.wall_time_s
+    n_sims = evaluator.n_simulations
     # Alternation (see docs/benchmarks/calibration.md): the failing run's E and nu differ from the
     # non-failing sweep's, and the strength depends on K_s/K_n too. So, until E, nu and f hold together:
     # refine (E_c, K_s/K_n) from the failing runs seen so far (refine_deformability), restart the strength
@@ -167,7 +168,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
                                    prior=start, stop=tol, accept=meets, extra=deformability_residuals)
         for h in res.history:
             history.append(dict(h, i=len(history), young_c=young_c, ks_kn=ks_kn, round=k + 1))
-        n_sims, strength_wall = n_sims + evaluator.n_simulations, strength_wall + res.wall_time_s
+        n_sims += evaluator.n_simulations
         write_json_atomic(outdir / f"history_{name}.json", history)
     deform.update(young_c=base["young_c"], ks_kn=base["ks_kn"], rounds=rounds)
     ucs_run = best_points[i_ucs]
@@ -186,7 +187,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
                       "poisson_error": None if simulated["poisson"] is None else simulated["poisson"] - tg.poisson},
         "f": res.f, "tol": tol, "converged": res.converged if fit is None else rounds[-1]["meets"],
         "n_evaluations": len(history), "n_simulations_this_session": n_sims,
-        "strength_wall_time_s": strength_wall, "wall_time_s": time.time() - t0,
+        "strength_wall_time_s": time.time() - t_strength, "wall_time_s": time.time() - t0,
         "deformability": {**deform, "sweep": sweep},
         "reference_micro_parameters": mat.get("reference"),
         "scene": base_spec(mat), "cache": {"hits": cache.hits, "misses": cache.misses},
