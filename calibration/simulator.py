@@ -8,7 +8,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .stepping import synchronous_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 YADE = os.environ.get("ROCKDEM_YADE", "/usr/bin/yade")
@@ -45,8 +44,7 @@ class YadeScene:
             raise ValueError(f"scene = {scene!r}, allowed: {sorted(SCENES)}")
         if "ramp_steps" in spec:
             raise ValueError("ramp_steps: the scene scripts have no such option (in-process scenes only)")
-        # yade_scripts/<scene>.py's scene through the synchronous-stepping launcher (same results, ~5x faster)
-        cmd = [self.python, YADE, "-n", "-j1", "-x", str(ROOT / "calibration" / "stepping.py"), scene]
+        cmd = [self.python, YADE, "-n", "-j1", "-x", str(ROOT / "yade_scripts" / f"{scene}.py")]
         for k, v in sorted(spec.items()):
             if k in OPTIONS and k not in SCENES[scene]:
                 cmd += [OPTIONS[k], str(v)]
@@ -72,11 +70,6 @@ class InProcessScene:
     Also takes 'ramp_steps' (steps of the confining-pressure ramp, default 2000)."""
 
     def __call__(self, spec: dict) -> dict:
-        with synchronous_runs():
-            return self._run(spec)
-
-    @staticmethod
-    def _run(spec: dict) -> dict:
         from rockdem.lab import Lab
         from rockdem.params import Micro
         micro = Micro(young_c=spec["young_c"], ks_kn=spec["ks_kn"], cohesion=spec["cohesion"],

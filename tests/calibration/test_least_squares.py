@@ -54,7 +54,7 @@ def test_scene_commands():
     ys = YadeScene()
     tension = ys.command({"scene": "tension", "tensile": 3e7, "strain_rate": 10.0, "max_strain": 0.03,
                           "confinement": 0.0}, "r.json")
-    assert tension[tension.index("-x") + 1].endswith("calibration/stepping.py") and "tension" in tension
+    assert tension[tension.index("-x") + 1].endswith("yade_scripts/tension.py")
     assert "--tensile" in tension and "--confinement" not in tension and "--max-strain" not in tension
     with pytest.raises(ValueError, match="ramp_steps"):
         ys.command({"scene": "triaxial", "ramp_steps": 500}, "r.json")

@@ -41,12 +41,3 @@ def test_twin_calibration_recovers_parameters(tmp_path):
           f"rel. errors (c, phi, T) {np.round(err, 4)}")
     assert res.f < 0.02
     assert np.all(np.abs(err) < 0.10), f"relative parameter errors {err} (c, phi, T)"
-
-
-def test_synchronous_stepping_gives_the_same_scene():
-    pytest.importorskip("yade")
-    from calibration.simulator import InProcessScene
-    spec = dict(BASE, scene="ucs", cohesion=TRUTH[0], friction_deg=TRUTH[1], tensile=TRUTH[2])
-    fast = InProcessScene()(spec)
-    slow = InProcessScene._run(spec)                  # YADE's own O.run(n, True)
-    assert (fast["peak_stress"], fast["steps"], fast["young"]) == (slow["peak_stress"], slow["steps"], slow["young"])

@@ -143,3 +143,19 @@ def test_impact_with_tension_softening_balances_energy():
     assert r["softening"]["broken"] > 0
     assert r["cracks"]["tensile"] >= r["softening"]["broken"]
     assert r["balance_error"] <= 0.02
+
+
+def test_run_steps_is_bit_identical_to_yade_run():
+    """run_steps (O.step in this thread) against YADE's O.run(n, True): the same trajectory to the last bit."""
+    from yade import O
+    from rockdem.specimen import run_steps
+
+    def final(stepper):
+        spec = Specimen.build(pack_sphere(0.05, 100, seed=3), Micro(), velocity=(0, 0, -5))
+        O.dt = 0.3 * spec.critical_time_step()
+        stepper(200)
+        return spec.particle_arrays()[:2]
+
+    a = final(run_steps)
+    b = final(lambda n: O.run(n, True))
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
