@@ -364,6 +364,7 @@ def _parser(kind: str):
     g.add_argument("--interaction-range", type=float, default=1.1)
     g.add_argument("--rolling-a", type=float, default=0.0, help="K_r = a·K_s·r² (Eq. 6-6); 0 = off")
     g.add_argument("--rolling-limit", type=float, default=None, help="θ_lim of Eq. 6-7, degrees")
+    g.add_argument("--weibull-k", type=float, default=None, help="Weibull shape of the strength disorder (Eq. 6-8)")
     g = ap.add_argument_group("specimen")
     shpb = kind == "shpb"
     g.add_argument("--radius", type=float, default=10.8e-3 if shpb else 25e-3, help="m")
@@ -454,7 +455,7 @@ def main(kind: str, argv: Optional[list] = None) -> int:
     try:
         micro = Micro(young_c=args.young_c, ks_kn=args.ks_kn, cohesion=args.cohesion, friction_deg=args.friction,
                       tensile=args.tensile, density=args.density, interaction_range=args.interaction_range,
-                      rolling_a=args.rolling_a, rolling_limit_deg=args.rolling_limit)
+                      rolling_a=args.rolling_a, rolling_limit_deg=args.rolling_limit, weibull_k=args.weibull_k)
         check_range("particles", args.particles, 50, 1e6)
         check_range("damping", args.damping, 0, 1, hi_open=True)
         lab = Lab(micro, args.radius, args.height, args.particles, seed=args.seed, damping=args.damping,
