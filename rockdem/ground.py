@@ -45,7 +45,8 @@ class GroundEngine:
         self.r = np.zeros(n)
         self.r[ids] = radius
         self.kn, self.ks, self.cn, self.cs = richart_constants(ground, self.r)
-        self.inv_area = np.where(self.r > 0, 1.0 / (math.pi * np.maximum(self.r, 1e-300) ** 2), 0.0)
+        self.inv_area = np.zeros(n)                                   # 1/(π r²), for the contact stress
+        self.inv_area[ids] = 1.0 / (math.pi * np.asarray(radius) ** 2)
         self.dt = dt
         # the contact detector: null stiffness (1e-30 Pa, energies ~1e-40 J), no friction
         mat = O.materials.append(yade.FrictMat(young=1e-30, poisson=0.3, frictionAngle=0.0, density=1.0,
