@@ -169,8 +169,9 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
             series[k].append(en[k])
         if not all(math.isfinite(v) for v in en.values()):
             raise BlowUp(f"NaN at t = {t:.3e} s (step {O.iter}): the time step {dt:.3e} s is unstable")
-        if ground.sunk():
-            raise BlowUp(f"{ground.sunk()} particles sank through the ground at t = {t:.3e} s (step {O.iter}): "
+        sunk = ground.sunk()
+        if sunk:
+            raise BlowUp(f"{sunk} particles sank through the ground at t = {t:.3e} s (step {O.iter}): "
                          f"the ground is too soft for this impact or the time step {dt:.3e} s is unstable")
         if en["total"] > (1.0 + p.blowup_tolerance) * e0:
             raise BlowUp(f"total energy grew by {100 * (en['total'] / e0 - 1):.1f} % at t = {t:.3e} s "

@@ -36,7 +36,7 @@ class RollingResistance:
         import yade
         from yade import O, utils
         self.ids = np.asarray(ids, int)
-        self.kr = a * ks_mean * radius ** 2
+        self.kr = a * ks_mean * radius ** 2          # K_r per particle (also used for the critical time step)
         self.limit = None if limit_deg is None else math.radians(limit_deg)
         mat = O.materials.append(yade.CohFrictMat(young=1.0, density=1.0, label="rollingAnchor"))
         tri = [(0.0, 0.0, 0.0), (1e-3, 0.0, 0.0), (0.0, 1e-3, 0.0)]
@@ -83,7 +83,3 @@ class RollingResistance:
         from yade import O
         keys = O.energy.keys()
         return float(sum(O.energy[k] for k in ("bendingDissip", "twistDissip") if k in keys))
-
-    def rotational_stiffness(self) -> np.ndarray:
-        """K_r per particle, for the critical time step."""
-        return self.kr

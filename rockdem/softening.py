@@ -7,8 +7,8 @@ and reloads on the secant to its largest opening (K_n,sec = F(δ_max)/δ_max, in
 at δ_u. It is realised by lifting JCFpm's tensile cut-off (FnMax) out of reach and writing each damaged bond's
 secant K_n from Python, so it costs Python work per step: a scan of every bond every `scan_every` steps finds
 those near their envelope, which are then updated every step. An envelope crossed between two scans is
-applied at the next one (a force overshoot of at most scan_every − 1 steps). Off by default; used by
-benchmarks/softening.py.
+applied at the next one (a force overshoot of at most scan_every − 1 steps). Off by default; switched on
+by Specimen.soften() (ImpactParams.softening, `--softening`).
 Energy: each stiffness drop at fixed opening δ takes ½ ΔK_n δ² out of the bond's spring, and a break takes
 all of its springs' energy; their sum (the damage work, ½ T·A_c δ_u per broken bond on the exact branch) is
 part of E_C, and the secant spring's energy stays in E_S. This holds whatever the scan lag did to the path.

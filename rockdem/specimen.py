@@ -346,7 +346,7 @@ class Specimen:
         limit = math.sqrt(2.0) * np.sqrt(mass / k)
         if damping_ratio is not None:
             limit = limit * (np.sqrt(1.0 + damping_ratio ** 2) - damping_ratio)
-        k_rot = ks * rad ** 2 + (self.rolling.rotational_stiffness() if self.rolling else 0.0)
+        k_rot = ks * rad ** 2 + (self.rolling.kr if self.rolling else 0.0)
         k_rot = np.where(k_rot > 0, k_rot, np.inf)
         limit_rot = math.sqrt(2.0) * np.sqrt(0.4 * mass * rad ** 2 / k_rot)
         return float(min(np.min(limit), np.min(limit_rot)))
