@@ -1,0 +1,65 @@
+"""Package and code versions recorded with every result (one implementation for all packages).
+
+`code_version()` describes the whole checkout; `source_version(paths)` identifies only the sources that can
+change a result (the DEM core for impacts), so a store can hold results of one simulator across commits that
+touched other parts, and still refuse a second simulator or an uncommitted one.
+"""
+from __future__ import annotations
+
+import hashlib
+import subprocess
+from importlib import metadata
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DIST_NAME = "rockfrag"
+_FALLBACK_VERSION = "0.3.0"     # keep equal to pyproject.toml's version
+SIMULATOR_PATHS = ("rockdem", "yade_scripts")   # every source a DEM impact result depends on
+
+
+def _package_version() -> str:
+    try:
+        return metadata.version(DIST_NAME)
+    except metadata.PackageNotFoundError:
+        return _FALLBACK_VERSION
+
+
+__version__ = _package_version()
+
+
+def _git(*args: str, root: Path = ROOT) -> str | None:
+    try:
+        out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def code_version(root: Path = ROOT) -> str:
+    """`git describe --always --dirty` of the checkout, or 'unknown' outside one."""
+    return _git("describe", "--always", "--dirty", root=root) or "unknown"
+
+
+def source_version(paths: tuple[str, ...] = SIMULATOR_PATHS, root: Path = ROOT) -> str:
+    """Short hash of the committed trees of `paths` at HEAD, '-dirty' appended when any of them has
+    uncommitted or untracked changes; 'unknown' outside a checkout.
+
+    The hash changes only when a commit changes one of those files, whatever else changes.
+    """
+    listing = _git("ls-tree", "HEAD", "--", *paths, root=root)
+    if listing is None or not listing:
+        return "unknown"
+    digest = hashlib.sha1(listing.encode()).hexdigest()[:12]
+    status = _git("status", "--porcelain", "--untracked-files=normal", "--", *paths, root=root)
+    return digest + ("-dirty" if status else "")
+
+
+def is_dirty(version: str) -> bool:
+    """Whether a recorded version was made from uncommitted sources (or cannot be told)."""
+    return version == "unknown" or version.endswith("-dirty")
+
+
+def version_text(prog: str) -> str:
+    """What every entry point's --version prints."""
+    return (f"{prog} (rockfrag {__version__}) code {code_version()} "
+            f"simulator {source_version()}")
