@@ -342,14 +342,17 @@ class Specimen:
         k, ks = self.bond_stiffness_per_particle()
         if extra_stiffness is not None:
             k = k + extra_stiffness
-        k = np.where(k > 0, k, np.inf)
-        limit = math.sqrt(2.0) * np.sqrt(mass / k)
+        # A particle without any spring (no bond, no ground yet) sets no limit: inf, not sqrt(m/inf) = 0.
+        limit = np.where(k > 0, math.sqrt(2.0) * np.sqrt(mass / np.where(k > 0, k, 1.0)), np.inf)
         if damping_ratio is not None:
             limit = limit * (np.sqrt(1.0 + damping_ratio ** 2) - damping_ratio)
         k_rot = ks * rad ** 2 + (self.rolling.kr if self.rolling else 0.0)
-        k_rot = np.where(k_rot > 0, k_rot, np.inf)
-        limit_rot = math.sqrt(2.0) * np.sqrt(0.4 * mass * rad ** 2 / k_rot)
-        return float(min(np.min(limit), np.min(limit_rot)))
+        i_rot = 0.4 * mass * rad ** 2
+        limit_rot = np.where(k_rot > 0, math.sqrt(2.0) * np.sqrt(i_rot / np.where(k_rot > 0, k_rot, 1.0)), np.inf)
+        dt = float(min(np.min(limit), np.min(limit_rot)))
+        if not math.isfinite(dt):
+            raise ValueError("critical time step: no particle has a spring (the block has no bond)")
+        return dt
 
     def add_engine(self, engine) -> None:
         """Insert an engine right before NewtonIntegrator."""
