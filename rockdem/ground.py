@@ -7,11 +7,16 @@ c_s = 18.4(1−ν)/(7−8ν) r₀² √(ρG). No pull: the normal force is max(0
 particles. The tangential force acts at the particle's centre (no torque on the particle: a bonded block still
 turns through the lever arms between its particles); with `friction` set it is limited to friction·F_n.
 
-Cost: YADE's collider finds the penetrating particles in C++. A wall at z = 0 with a null-stiffness,
+The ground acts on every particle that penetrates the half-space, however deep: a soft ground under a fast
+block deforms by several particle radii (about 5 cm for a 0.1 m block at 60 m/s on 0.1 GPa), so a sphere can
+lie wholly below z = 0.
+
+Cost: YADE's collider finds the particles entering the ground in C++. A wall at z = 0 with a null-stiffness,
 frictionless material (Law2_ScGeom_FrictPhys_CundallStrack, which erases the contact once the sphere leaves)
-has a real interaction exactly with the spheres crossing z = 0, so each step Python reads the wall's
-interactions and touches only those particles (and the ones that touched the step before): position and
-velocity (the leapfrog mid-step velocity, whose ·Δt is the step's displacement) and one O.forces.addF each.
+has a real interaction exactly with the spheres crossing z = 0; a sphere can reach z < −r only by crossing
+it (a step moves a particle by far less than its radius), so the engine keeps the particles that penetrated
+in the previous step and each step touches only those and the crossing ones: position and velocity (the
+leapfrog mid-step velocity, whose ·Δt is the step's displacement) and one O.forces.addF each.
 """
 from __future__ import annotations
 
@@ -56,6 +61,8 @@ class GroundEngine:
         self.u_t = np.zeros((n, 2))           # tangential spring elongation (incremental)
         self.f_dash = np.zeros((n, 3))        # dashpot forces applied in the previous step (for E_D)
         self.active = np.zeros(0, np.intp)    # particles with a ground force in the previous step
+        self.inside = np.zeros(0, np.intp)    # particles penetrating the ground in the previous step
+        self.max_penetration = 0.0            # deepest δ = r − z of any particle so far, m
         self._flag = np.zeros(n, bool)        # scratch: membership of `active`
         self.strain = 0.0                     # E_S of the ground springs now
         self.damping = 0.0                    # E_D, Eq. 4-7
@@ -69,11 +76,6 @@ class GroundEngine:
         self.peak_total_force = 0.0
         self.impulse = 0.0                    # ∫ Σ F_n dt: the momentum the ground has given the block
 
-    def sunk(self) -> int:
-        """How many particle centres are deeper than the largest radius below the ground (a blow-up)."""
-        from yade import utils
-        box = ((-1e30, -1e30, -1e30), (1e30, 1e30, -float(np.max(self.r))))
-        return len(utils.coordsAndDisplacements(2, box)[0])
 
     def _release(self, ids: np.ndarray) -> None:
         """Particles that lost grip: the tangential spring's energy stays in the ground."""
@@ -85,12 +87,13 @@ class GroundEngine:
         O = self._O
         wall = self.wall
         touching = [I.id1 + I.id2 - wall for I in O.interactions.withBody(wall)]
-        if not touching and not len(self.active):
+        if not touching and not len(self.inside) and not len(self.active):
             return
         prev = self.active
-        # the particles crossing z = 0 now, then those that had a ground force in the previous step
+        # candidates: the particles crossing z = 0 now, those inside the ground or with a ground force in the
+        # previous step (a particle below z = −r has no wall interaction but is still in the ground)
         seen = set(touching)
-        need = touching + [i for i in prev.tolist() if i not in seen]
+        need = touching + [i for i in self.inside.tolist() + prev.tolist() if not (i in seen or seen.add(i))]
         bodies = O.bodies
         states = [bodies[i].state for i in need]
         v = np.array([tuple(st.vel) for st in states]).reshape(-1, 3)
@@ -100,10 +103,15 @@ class GroundEngine:
         if len(prev):
             self.damping -= float(np.sum(self.f_dash[need] * v)) * dt
             self.f_dash[prev] = 0.0
-        k = len(touching)
-        idx = need[:k]
-        d = self.r[idx] - np.array([st.pos[2] for st in states[:k]])
-        vc = v[:k]
+        depth = self.r[need] - np.array([st.pos[2] for st in states])
+        inside = depth > 0
+        idx = need[inside]
+        self.inside = idx
+        k = len(idx)
+        d = depth[inside]
+        vc = v[inside]
+        if k:
+            self.max_penetration = max(self.max_penetration, float(d.max()))
         kn, ks, cn, cs = self.kn[idx], self.ks[idx], self.cn[idx], self.cs[idx]
         f_spring_n = kn * d
         fn = np.maximum(0.0, f_spring_n - cn * vc[:, 2])                 # no pull at separation

@@ -18,7 +18,10 @@ from .ground import GroundEngine, richart_constants
 from .packing import PackingSpec, make_packing
 from .params import Ground, Micro, check_range
 from .specimen import FractureDisc, Specimen, run_steps
-from .stopping import Sample, StopRule
+from .stopping import OutputRule, Sample, StopRule
+
+STOP_RULES = ("outputs", "strict")
+MAX_PARTICLES = 200_000
 
 
 class BlowUp(RuntimeError):
@@ -57,13 +60,30 @@ class ImpactParams:
     quiet_time: Optional[float] = None  # s without ground force and new cracks before stopping;
     #                                     default 0.25 ms × block_radius / 0.1 m (times scale with size)
     samples: int = 60                 # energy samples over the run (minimum)
-    crack_tolerance: float = 0.0      # stop once a quiet window adds at most this fraction of the cracks
+    stop_rule: str = "outputs"        # "outputs": stop once the stored outputs are stable (OutputRule);
+    #                                   "strict": once no crack for a window (StopRule, for checks)
+    stop_window: Optional[float] = None  # s, outputs rule; default 0.1 ms × block_radius / 0.1 m
+    stop_count_tol: float = 0.02      # outputs rule: relative change of the fragment count over the window
+    stop_mass_tol: float = 0.01       # outputs rule: change of each compared mass, fraction of the block's
+    stop_velocity_tol: float = 0.02   # outputs rule: change of each compared velocity, fraction of |V|
+    stop_compared: int = 3            # outputs rule: the largest fragments whose mass and velocity must settle
+    crack_tolerance: float = 0.0      # strict rule: stop once a quiet window adds at most this fraction of cracks
     blowup_tolerance: float = 0.1     # stop when E_T grows by more than this fraction
 
     def validate(self) -> tuple[Micro, Ground]:
         check_range("velocity", self.velocity, 0, 1000, lo_open=True)
         check_range("incidence", self.incidence, 0, 90, lo_open=True)
-        check_range("particles", self.particles, 1, 200000)
+        check_range("particles", self.particles, 2, MAX_PARTICLES)
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ValueError(f"seed = {self.seed!r} is outside the allowed range: an integer >= 0")
+        if self.stop_rule not in STOP_RULES:
+            raise ValueError(f"stop_rule = {self.stop_rule!r} is not one of {', '.join(STOP_RULES)}")
+        if self.stop_window is not None:
+            check_range("stop_window", self.stop_window, 0, 1, lo_open=True)
+        check_range("stop_count_tol", self.stop_count_tol, 0, 1)
+        check_range("stop_mass_tol", self.stop_mass_tol, 0, 1)
+        check_range("stop_velocity_tol", self.stop_velocity_tol, 0, 10)
+        check_range("stop_compared", self.stop_compared, 1, 10)
         check_range("block_radius", self.block_radius, 0, 100, lo_open=True)
         check_range("porosity", self.porosity, 0.2, 1, hi_open=True)
         check_range("dt_safety", self.dt_safety, 0, 1, lo_open=True)
@@ -127,8 +147,9 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
     scale = p.block_radius / 0.1
     time_cap = p.time_cap if p.time_cap is not None else 0.02 * scale
     quiet = p.quiet_time if p.quiet_time is not None else 2.5e-4 * scale
+    window = p.stop_window if p.stop_window is not None else 1e-4 * scale
     fractures = load_fractures(p.fractures)
-    t0 = time.time()
+    t0, c0 = time.time(), time.process_time()
     packing = make_packing(PackingSpec("sphere", p.block_radius, 0.0, p.particles, porosity=p.porosity,
                                        radius_ratio=p.radius_ratio, seed=p.seed))
     sph = packing.spheres.copy()
@@ -159,7 +180,16 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
     # sample often enough for the contact phase: about samples per expected contact+quiet time
     t_expect = min(time_cap, 4.0 * p.block_radius / max(p.velocity, 1e-9) + quiet)
     chunk = max(1, int(t_expect / dt / p.samples))
-    rule = StopRule(quiet, time_cap, e0, p.crack_tolerance)
+    block_mass = float(np.sum(mass))
+    if p.stop_rule == "outputs":
+        # four looks per window at least: the rule compares outputs one window apart
+        chunk = max(1, min(chunk, int(window / 4 / dt)))
+        rule = OutputRule(window, time_cap, block_mass, p.velocity, count_tol=p.stop_count_tol,
+                          mass_tol=p.stop_mass_tol, velocity_tol=p.stop_velocity_tol,
+                          n_compared=p.stop_compared, e0=e0)
+    else:
+        rule = StopRule(quiet, time_cap, e0, p.crack_tolerance)
+    too_deep = 2.0 * p.block_radius
     while True:
         run_steps(chunk)
         t = O.time
@@ -169,10 +199,11 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
             series[k].append(en[k])
         if not all(math.isfinite(v) for v in en.values()):
             raise BlowUp(f"NaN at t = {t:.3e} s (step {O.iter}): the time step {dt:.3e} s is unstable")
-        sunk = ground.sunk()
-        if sunk:
-            raise BlowUp(f"{sunk} particles sank through the ground at t = {t:.3e} s (step {O.iter}): "
-                         f"the ground is too soft for this impact or the time step {dt:.3e} s is unstable")
+        if ground.max_penetration > too_deep:
+            raise BlowUp(f"the ground is too soft for this impact: a particle is {ground.max_penetration:.3g} m "
+                         f"deep in it at t = {t:.3e} s (step {O.iter}), more than the block's diameter "
+                         f"{too_deep:.3g} m (ground_young = {ground_par.young:.3g} Pa, velocity = "
+                         f"{p.velocity:g} m/s); a linear spring-dashpot ground does not hold so far")
         if en["total"] > (1.0 + p.blowup_tolerance) * e0:
             raise BlowUp(f"total energy grew by {100 * (en['total'] / e0 - 1):.1f} % at t = {t:.3e} s "
                          f"(step {O.iter}): reduce dt_safety (now {p.dt_safety})")
@@ -181,6 +212,8 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
             progress(t, en, cracks)
         sample = Sample(t, cracks, en["kinetic"], ground.ever_touched, ground.first_contact_time,
                         ground.last_contact_time, ground.n_contacts, ground.total_force, ground.peak_total_force)
+        if p.stop_rule == "outputs" or monitor:
+            sample.n_fragments, sample.mass, sample.velocity = spec.fragment_outputs()
         if monitor:
             monitored.append(monitor(spec, sample))
         stop_reason = rule.update(sample)
@@ -203,6 +236,7 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
                           "tensile": [c[1] for c in spec.crack_history],
                           "shear": [c[2] for c in spec.crack_history]},
         "max_ground_stress": ground.max_normal_stress,
+        "max_penetration": ground.max_penetration,
         "ground_impulse": ground.impulse,
         "ground_contact": {"first": ground.first_contact_time if ground.ever_touched else None,
                            "last": ground.last_contact_time if ground.ever_touched else None},
@@ -215,8 +249,12 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
         "dt_critical": dt_crit,
         "wall_time_s": time.time() - t0,
         "stop_reason": stop_reason,
+        "stop_rule": p.stop_rule,
+        "cpu_time_s": time.process_time() - c0,
         **({"monitor": monitored} if monitor else {}),
         "skipped": ["gravity (impact lasts milliseconds, §4.3.5)",
+                    *(["integration once the stored outputs were stable (late cracks inside flying fragments "
+                       "are not followed; stop_rule 'strict' follows them)"] if p.stop_rule == "outputs" else []),
                     "particle rotation at ground contacts (tangential ground force at particle centres)"],
         "parameters": asdict(p),
         "seed": p.seed,

@@ -37,7 +37,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .fragments import Fragment, find_fragments
+from .fragments import Fragment, find_fragments, fragment_labels, largest_fragments
 from .params import Micro
 from .rolling import RollingResistance
 from .softening import TensionSoftening
@@ -100,6 +100,7 @@ class Specimen:
     _bond_keys: list = field(default_factory=list)
     _tan_residual: float = 0.0
     _fracture_friction: list = field(default_factory=list)   # ((id1, id2), tan φ) to set after the 1st step
+    _clusters: Optional[tuple] = None     # (crack count, fragment label per particle, masses) of the last look
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -291,6 +292,23 @@ class Specimen:
     def fragments(self) -> list[Fragment]:
         _, vel, mass, rad = self.particle_arrays()
         return find_fragments(self.ids, mass, vel, rad, self.intact_bonds())
+
+    def fragment_outputs(self, n: int = 10) -> tuple[int, np.ndarray, np.ndarray]:
+        """What the database stores, now: the fragment count and the n largest fragments' masses (n,) and
+        centre-of-mass velocities (n, 3), largest first, zeros beyond the count.
+
+        The clusters change only when a bond breaks, so they are recomputed only after a new crack; the
+        velocities are read every call (one pass over the particles).
+        """
+        from yade import O
+        cracks = sum(self.cracks().values())
+        if self._clusters is None or self._clusters[0] != cracks:
+            mass = np.array([O.bodies[int(i)].state.mass for i in self.ids])
+            label = fragment_labels(self.ids, self.intact_bonds())
+            self._clusters = (cracks, label, mass)
+        _, label, mass = self._clusters
+        vel = np.array([tuple(O.bodies[int(i)].state.vel) for i in self.ids])
+        return largest_fragments(label, mass, vel, n)
 
     def bond_strain_energy(self) -> float:
         """E_S of the bonds (Eq. 4-5): Σ ½(|F_n|²/K_n + |F_s|²/K_s) over JCFpm contacts, plus the rolling

@@ -23,11 +23,11 @@ def oscillator(m, k, c, v0):
     return x, v, wd
 
 
-def drop(vn, vt, dt):
+def drop(vn, vt, dt, ground=GROUND):
     from yade import O
     spec = Specimen.build(np.array([[0, 0, R + 1e-6, R]]), Micro(density=RHO), velocity=(vt, 0, -vn))
     O.dt = dt
-    g = GroundEngine(GROUND, spec.ids, np.array([R]), dt)
+    g = GroundEngine(ground, spec.ids, np.array([R]), dt)
     spec.add_hook(g.step)
     while not (g.ever_touched and g.n_contacts == 0):
         O.step()
@@ -55,3 +55,26 @@ def test_sphere_rebound_matches_damped_oscillator(vt):
     # normal spring still holds while the sphere flies off faster than the ground relaxes
     lost = 0.5 * m * (vn ** 2 + vt ** 2) - 0.5 * m * (vel[0] ** 2 + vel[2] ** 2)
     assert g.damping + g.strain == pytest.approx(lost, rel=0.01)
+
+
+@pytest.mark.parametrize("vt", [0.0, 3.0])
+def test_sphere_three_radii_deep_in_a_soft_ground_matches_the_oscillator(vt):
+    """A soft ground under a fast particle: the sphere goes wholly below z = 0 (δ = 3r) and must still feel
+    the ground all the way (the wall that detects contacts sees only spheres crossing z = 0)."""
+    soft = Ground(young=1e6, poisson=0.3, density=2650.0)
+    kn, ks, cn, cs = (float(a[0]) for a in richart_constants(soft, np.array([R])))
+    m = RHO * 4 / 3 * math.pi * R ** 3
+    x1, _, wd = oscillator(m, kn, cn, 1.0)
+    t_peak = brentq(lambda t: oscillator(m, kn, cn, 1.0)[1](t), 1e-9, math.pi / wd)
+    vn = 3 * R / x1(t_peak)                       # the speed that drives the sphere three radii deep
+    xn, vnf, _ = oscillator(m, kn, cn, vn)
+    t_end = brentq(lambda t: kn * xn(t) + cn * vnf(t), 0.5 / wd, math.pi / wd)
+    dt = 1e-3 * t_end
+    g, vel, _ = drop(vn, vt, dt, soft)
+    assert g.max_penetration == pytest.approx(3 * R, rel=0.01)
+    duration = g.last_contact_time - g.first_contact_time + dt
+    assert duration == pytest.approx(t_end, rel=0.01)
+    assert vel[2] == pytest.approx(-vnf(t_end), rel=0.01)
+    if vt:
+        _, vtf, _ = oscillator(m, ks, cs, vt)
+        assert vel[0] == pytest.approx(vtf(t_end), rel=0.01, abs=0.01 * vt)

@@ -18,7 +18,8 @@ def test_600_sphere_block_at_60_m_s_balances_energy():
     r = run_impact(ImpactParams(velocity=60, incidence=90, ground_young=20e9, particles=600))
     assert r["balance_error"] <= 0.02
     assert r["n_fragments"] > 10                       # it breaks (Table 4-1)
-    assert r["stop_reason"].startswith("separated")
+    assert r["stop_reason"].startswith("outputs_stable")
+    assert r["stop_rule"] == "outputs" and r["seed"] == 0
     fin = r["energy"]["final"]
     assert all(fin[k] >= 0 for k in ("kinetic", "strain", "friction", "damping", "cracking"))
     assert sum(f["mass"] for f in r["fragments"]) == pytest.approx(r["block_mass"], rel=1e-12)
@@ -95,10 +96,47 @@ def test_energy_growth_stops_the_run_with_a_clear_message():
         run_impact(ImpactParams(velocity=30, particles=50, blowup_tolerance=-0.5))
 
 
-def test_particles_sinking_through_the_ground_stop_the_run():
+def test_a_ground_too_soft_to_stop_the_block_ends_the_run_naming_the_cause():
     from rockdem.impact import BlowUp
-    with pytest.raises(BlowUp, match="sank through the ground"):
+    with pytest.raises(BlowUp, match=r"ground is too soft .* deep .* more than the block's diameter"):
         run_impact(ImpactParams(velocity=30, particles=50, ground_young=1e3))
+
+
+def hertz_penetration(mass: float, speed: float, radius: float, young: float, poisson: float) -> float:
+    """Maximum penetration of a rigid sphere into an elastic half-space (Hertz): (15 m v² / (16 E* √R))^(2/5)."""
+    e_star = young / (1.0 - poisson ** 2)
+    return (15.0 * mass * speed ** 2 / (16.0 * e_star * math.sqrt(radius))) ** 0.4
+
+
+def test_60_m_s_block_on_the_softest_ground_of_table_5_2_penetrates_as_a_half_space_would():
+    """E_grd = 0.1 GPa: the block sinks several particle radii, wholly below z = 0 for its lowest particles."""
+    r = run_impact(ImpactParams(velocity=60, particles=250, ground_young=0.1e9, seed=1))
+    assert r["balance_error"] <= 0.02
+    mean_r = r["packing"]["mean_radius"]
+    assert r["max_penetration"] > 2 * mean_r
+    hertz = hertz_penetration(r["block_mass"], 60.0, 0.1, 0.1e9, 0.3)
+    # independent Richart springs under the particles are a Winkler bed, stiffer than the continuum
+    # half-space (measured 0.024 m at 600 spheres beside Hertz's 0.051 m): same order, not deeper
+    assert 0.3 * hertz < r["max_penetration"] < 1.0 * hertz
+
+
+def test_an_unbonded_particle_sets_no_time_step_limit():
+    """A packing can leave a particle without bonds: it must not give a zero critical time step."""
+    pair = np.array([[0, 0, 0, 0.01], [0.0195, 0, 0, 0.01], [1.0, 1.0, 1.0, 0.01]])
+    dt_three = Specimen.build(pair, Micro()).critical_time_step()
+    dt_two = Specimen.build(pair[:2], Micro()).critical_time_step()
+    assert 0 < dt_three == dt_two
+
+
+@pytest.mark.parametrize("kw, text", [
+    (dict(seed=-1), r"^seed = -1 is outside the allowed range"),
+    (dict(particles=1), r"^particles = 1 is outside the allowed range \[2, 200000\]"),
+    (dict(particles=1e9), r"^particles = 1e\+?0?9|^particles = 1000000000.0 is outside the allowed range \[2, 200000\]"),
+    (dict(stop_rule="fast"), r"^stop_rule = 'fast' is not one of outputs, strict"),
+])
+def test_messages_name_the_option_and_one_range(kw, text):
+    with pytest.raises(ValueError, match=text):
+        ImpactParams(**kw).validate()
 
 
 def test_weibull_disorder_is_seeded_with_the_given_mean():
