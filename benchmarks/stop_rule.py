@@ -63,9 +63,14 @@ def run(args) -> None:
 
 
 def outputs(m: dict, block_mass: float) -> np.ndarray:
-    """count, 3 largest mass fractions, their velocities (9): the compared outputs of one sample."""
+    """The compared outputs of one sample (NAMES): count, the 3 largest mass fractions, their speeds and their
+    rebound components V_z (for a normal impact the horizontal components have a random sign)."""
+    v = np.array(m["velocity"][:3])
     return np.concatenate([[m["n_fragments"]], np.array(m["mass"][:3]) / block_mass,
-                           np.array(m["velocity"][:3]).ravel()])
+                           np.linalg.norm(v, axis=1), v[:, 2]])
+
+
+NAMES = ["count", "m1", "m2", "m3", "|v1|", "|v2|", "|v3|", "v1z", "v2z", "v3z"]
 
 
 def replay_one(r: dict, **rule) -> tuple[dict, float, float]:
@@ -91,7 +96,7 @@ def replay(args) -> None:
                                "velocity": [f["velocity"] for f in r["fragments"][:3]]}, r["block_mass"])
                       for r in runs])
     sd = final.std(axis=0, ddof=1)
-    names = ["count"] + [f"m{i}" for i in (1, 2, 3)] + [f"v{i}{c}" for i in (1, 2, 3) for c in "xyz"]
+    names = NAMES
     strict_cpu = [r["cpu_time_s"] for r in runs]
     print(f"strict: {len(runs)} seeds, CPU median {np.median(strict_cpu):.1f} s "
           f"({min(strict_cpu):.1f}-{max(strict_cpu):.1f}), count {final[:, 0].tolist()}, "

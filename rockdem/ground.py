@@ -4,8 +4,10 @@ The ground is the plane z = 0 of the local impact frame (normal +z). A particle 
 δ_i = r_i − z_i > 0, gets a normal and a tangential spring-dashpot of a rigid disk of its radius r₀ on an
 elastic half-space (Eqs. 4-1, 4-2): k_n = 4 G r₀/(1−ν), k_s = 32(1−ν)/(7−8ν) G r₀, c_n = 3.4 r₀² √(ρG)/(1−ν),
 c_s = 18.4(1−ν)/(7−8ν) r₀² √(ρG). No pull: the normal force is max(0, k_n δ + c_n δ̇). No coupling between
-particles. The tangential force acts at the particle's centre (no torque on the particle: a bonded block still
-turns through the lever arms between its particles); with `friction` set it is limited to friction·F_n.
+particles. By default the tangential force acts at the particle's centre, as in the reference's equations of
+motion (no torque on the particle: a bonded block still turns through the lever arms between its particles);
+`tangential_at = "contact"` applies it at the contact point with its moment. With `friction` set it is
+limited to friction·F_n (Coulomb slip, its work in E_F).
 
 The ground acts on every particle that penetrates the half-space, however deep: a soft ground under a fast
 block deforms by several particle radii (about 5 cm for a 0.1 m block at 60 m/s on 0.1 GPa), so a sphere can
@@ -89,7 +91,7 @@ class GroundEngine:
         touching = [I.id1 + I.id2 - wall for I in O.interactions.withBody(wall)]
         if not touching and not len(self.inside) and not len(self.active):
             return
-        prev = self.active
+        prev, prev_inside = self.active, self.inside
         # candidates: the particles crossing z = 0 now, those inside the ground or with a ground force in the
         # previous step (a particle below z = −r has no wall interaction but is still in the ground)
         seen = set(touching)
@@ -98,12 +100,21 @@ class GroundEngine:
         states = [bodies[i].state for i in need]
         v = np.array([tuple(st.vel) for st in states]).reshape(-1, 3)
         need = np.array(need, np.intp)
+        z = np.array([st.pos[2] for st in states])
+        at_contact = self.g.tangential_at == "contact"
+        if at_contact:
+            # the contact point lies at the ground surface below the centre, arm (0, 0, −z): it moves with
+            # v + ω × arm = (v_x − z ω_y, v_y + z ω_x, v_z)
+            w = np.array([tuple(st.angVel) for st in states]).reshape(-1, 3)
+            v = v.copy()
+            v[:, 0] -= z * w[:, 1]
+            v[:, 1] += z * w[:, 0]
         dt = self.dt
         # work of last step's dashpot forces over this step's displacement v·Δt (Eq. 4-7)
         if len(prev):
             self.damping -= float(np.sum(self.f_dash[need] * v)) * dt
             self.f_dash[prev] = 0.0
-        depth = self.r[need] - np.array([st.pos[2] for st in states])
+        depth = self.r[need] - z
         inside = depth > 0
         idx = need[inside]
         self.inside = idx
@@ -117,10 +128,12 @@ class GroundEngine:
         fn = np.maximum(0.0, f_spring_n - cn * vc[:, 2])                 # no pull at separation
         grip = fn > 0
         active = idx[grip]
+        # the tangential spring is forgotten when grip is lost, or (history "contact") only on leaving
+        keep, held = (active, prev) if self.g.tangential_history == "grip" else (idx, prev_inside)
         flag = self._flag
-        flag[active] = True
-        self._release(prev[~flag[prev]])
-        flag[active] = False
+        flag[keep] = True
+        self._release(held[~flag[held]])
+        flag[keep] = False
         self.active = active
         self.n_contacts = len(active)
         if not k:
@@ -156,3 +169,9 @@ class GroundEngine:
         addF, vec = O.forces.addF, self._Vector3
         for i, fx, fy, fz in zip(active.tolist(), ft[grip, 0].tolist(), ft[grip, 1].tolist(), fn[grip].tolist()):
             addF(i, vec(fx, fy, fz))
+        if at_contact:
+            # moment of the tangential force about the centre: (0, 0, −z) × (F_x, F_y, 0) = (z F_y, −z F_x, 0)
+            zc = (self.r[idx] - d)[grip]
+            addT = O.forces.addT
+            for i, mx, my in zip(active.tolist(), (zc * ft[grip, 1]).tolist(), (-zc * ft[grip, 0]).tolist()):
+                addT(i, vec(mx, my, 0.0))

@@ -67,11 +67,18 @@ class Ground:
 
     friction: Coulomb limit |F_s| ≤ friction·F_n on the ground's tangential force; None = no limit
     (the reference states none; SPEC §8 asks to treat it as a parameter and report its effect).
+    tangential_at: where the tangential force acts: "centre" (a force on the particle's translation only,
+    the reference's equations of §4.2) or "contact" (at the contact point below the centre, with its moment;
+    the spring then follows the contact point's velocity v + ω × arm).
+    tangential_history: when the tangential spring's elongation is forgotten: "grip" (as soon as the normal
+    force is zero, the no-pull clause) or "contact" (only when the particle leaves the ground).
     """
     young: float = 20e9
     poisson: float = 0.3
     density: float = 2650.0
     friction: Optional[float] = None
+    tangential_at: str = "centre"
+    tangential_history: str = "grip"
 
     def __post_init__(self) -> None:
         check_range("ground_young", self.young, 0, 1e13, lo_open=True)
@@ -79,6 +86,10 @@ class Ground:
         check_range("ground_density", self.density, 0, 1e5, lo_open=True)
         if self.friction is not None:
             check_range("ground_friction", self.friction, 0, 10)
+        if self.tangential_at not in ("centre", "contact"):
+            raise ValueError(f"ground_tangential_at = {self.tangential_at!r} is not one of centre, contact")
+        if self.tangential_history not in ("grip", "contact"):
+            raise ValueError(f"ground_tangential_history = {self.tangential_history!r} is not one of grip, contact")
 
     @property
     def shear_modulus(self) -> float:

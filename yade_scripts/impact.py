@@ -30,7 +30,7 @@ def parse(argv) -> tuple[ImpactParams, str, str]:
     ap = argparse.ArgumentParser(prog="impact.py", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     for name, f in FIELDS.items():
-        kind = str if name in ("fractures", "stop_rule") else _number
+        kind = str if name in ("fractures", "stop_rule", "ground_tangential_at", "ground_tangential_history") else _number
         ap.add_argument("--" + name.replace("_", "-"), type=kind, default=None,
                         help=f"default {f.default!r}")
     ap.add_argument("--out", default=None, help="result JSON file")

@@ -23,9 +23,10 @@ def oscillator(m, k, c, v0):
     return x, v, wd
 
 
-def drop(vn, vt, dt, ground=GROUND):
+def drop(vn, vt, dt, ground=GROUND, spin=(0, 0, 0)):
     from yade import O
     spec = Specimen.build(np.array([[0, 0, R + 1e-6, R]]), Micro(density=RHO), velocity=(vt, 0, -vn))
+    O.bodies[0].state.angVel = spin
     O.dt = dt
     g = GroundEngine(ground, spec.ids, np.array([R]), dt)
     spec.add_hook(g.step)
@@ -78,3 +79,15 @@ def test_sphere_three_radii_deep_in_a_soft_ground_matches_the_oscillator(vt):
     if vt:
         _, vtf, _ = oscillator(m, ks, cs, vt)
         assert vel[0] == pytest.approx(vtf(t_end), rel=0.01, abs=0.01 * vt)
+
+
+def test_a_rolling_sphere_feels_no_tangential_force_when_it_acts_at_the_contact_point():
+    """tangential_at = "contact": the spring follows the contact point, v_x − z ω_y, which is ~0 for a sphere
+    rolling at ω_y = v_x / R (z = R − δ, δ ≤ 1e-4 R here); at the centre the same sphere is braked."""
+    vn, vt = 5.0, 3.0
+    rolling = Ground(young=20e9, poisson=0.3, density=2650.0, tangential_at="contact")
+    dt = 1e-9
+    _, vel_c, _ = drop(vn, vt, dt, rolling, spin=(0, vt / R, 0))
+    _, vel_0, _ = drop(vn, vt, dt, GROUND, spin=(0, vt / R, 0))
+    assert vel_c[0] == pytest.approx(vt, rel=2e-3)
+    assert vel_0[0] < 0.99 * vt
