@@ -41,7 +41,7 @@ json.dump(r, open({out!r}, "w"))
 '''
 
 BASE = dict(block_radius=0.1, young_c=27.2e9, ks_kn=0.098, cohesion=385e6, friction=60.0, tensile=110.2e6,
-            density=2600.0, velocity=60.0, incidence=90.0, ground_young=20e9, stop_rule="strict")
+            density=2600.0, velocity=60.0, incidence=90.0, ground_young=20e9, stop_rule="strict", dt_safety=0.3)
 
 
 def run(args) -> None:

@@ -1,10 +1,12 @@
-"""Reference runs of Tables 4-1, 4-2, 4-3 (600-sphere block, R = 0.1 m, granite Table 3-3).
+"""Reference runs of Tables 4-1, 4-2, 4-3 (600-sphere block, R = 0.1 m, granite Table 3-3) over packing seeds.
 
-    .venv/bin/python benchmarks/validate_impacts.py --out out/validation   # writes validation.md + JSONs
-Each case is its own yade process; finished cases are kept and skipped on a rerun.
+    .venv/bin/python benchmarks/validate_impacts.py --out out/validation --seeds 1 2 3 4 5
+Writes validation.md (median and range over the seeds of each output beside the reference's single value) and
+one JSON per case and seed. Each run is its own yade process; finished runs are kept and skipped on a rerun.
 """
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -32,44 +34,58 @@ FRACTURED = [("X 80 %", "X", 0.8, 0.0, 46), ("X 90 %", "X", 0.9, 0.0, 55), ("X 1
              ("+ 100 %", "+", 1.0, 0.0, 317)]
 
 
+def spread(values, fmt: str = "{:.0f}") -> str:
+    """median (min–max) of one output over the seeds."""
+    return f"{fmt.format(statistics.median(values))} ({fmt.format(min(values))}–{fmt.format(max(values))})"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default="out/validation")
     ap.add_argument("--particles", type=int, default=600)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    ap.add_argument("--density", type=float, default=2600.0)
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     from rockdem.fractures import pattern
-    jobs = []                                     # (table, label, reference, result file, impact options)
+    jobs = []                                     # (table, label, reference, result stem, impact options)
     for table, label, v, th, eg, mu, ref in CASES:
         opts = ["--velocity", str(v), "--incidence", str(th), "--ground-young", str(eg)]
         if mu is not None:
             opts += ["--ground-friction", str(mu)]
-        f = out / f"t{table}_v{v}_th{th}_e{eg:.0e}{'' if mu is None else f'_mu{mu}'}.json"
-        jobs.append((table, label, ref, f, opts))
+        jobs.append((table, label, ref, f"t{table}_v{v}_th{th}_e{eg:.0e}{'' if mu is None else f'_mu{mu}'}", opts))
     for label, pat, pers, ap_, ref in FRACTURED:
         tag = f"frac_{'X' if pat == 'X' else 'plus'}{int(round(100 * pers))}_ap{ap_}"
         ffile = out / f"{tag}.fractures.json"
         ffile.write_text(json.dumps(pattern(pat, pers, 0.1, ap_)))
-        jobs.append(("4.3.4", f"{label} (30 m/s, 90°, 20 GPa)", ref, out / f"{tag}.json",
+        jobs.append(("4.3.4", f"{label} (30 m/s, 90°, 20 GPa)", ref, tag,
                      ["--velocity", "30", "--incidence", "90", "--ground-young", "20e9", "--fractures", str(ffile)]))
     rows = []
-    for table, label, ref, f, opts in jobs:
-        if not f.exists():
-            cmd = YADE + opts + ["--particles", str(a.particles), "--out", str(f)]
-            print(" ".join(cmd[4:]), flush=True)
-            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-        r = json.loads(f.read_text())
-        largest = r["fragments"][0]
-        rows.append(f"| {table} | {label} | {ref} | {r['n_broken_off']} | {largest['n_particles']} | "
-                    f"{largest['velocity'][2]:.1f} | {r['max_ground_stress'] / 1e6:.0f} | "
-                    f"{100 * r['balance_error']:.2f} | {r['wall_time_s']:.0f} |")
-    head = ("| table | case | reference fragments | ours: pieces broken off (fragments − 1) | largest fragment "
-            "(particles) | its V_z (m/s) | peak particle ground stress (MPa) | balance error % | wall s |\n"
-            "|---|---|---|---|---|---|---|---|---|")
+    for table, label, ref, stem, opts in jobs:
+        runs = []
+        for seed in a.seeds:
+            f = out / f"{stem}_s{seed}.json"
+            if not f.exists():
+                cmd = YADE + opts + ["--particles", str(a.particles), "--seed", str(seed),
+                                     "--density", str(a.density), "--out", str(f)]
+                print(" ".join(cmd[4:]), flush=True)
+                subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+            runs.append(json.loads(f.read_text()))
+        pieces = [r["n_broken_off"] for r in runs]
+        frac = [r["fragments"][0]["mass"] / r["block_mass"] for r in runs]
+        vz = [r["fragments"][0]["velocity"][2] for r in runs]
+        rows.append(f"| {table} | {label} | {ref} | {spread(pieces)} | {spread(frac, '{:.2f}')} | "
+                    f"{spread(vz, '{:.1f}')} | {spread([r['max_ground_stress'] / 1e6 for r in runs])} | "
+                    f"{100 * max(r['balance_error'] for r in runs):.2f} | "
+                    f"{statistics.median(r['cpu_time_s'] for r in runs):.1f} |")
+    head = (f"| table | case | reference fragments | ours: pieces broken off (fragments − 1), median (range) over "
+            f"{len(a.seeds)} seeds | largest fragment's mass fraction | its V_z (m/s) | peak particle ground stress "
+            f"(MPa) | balance error % (max) | CPU s (median) |\n|---|---|---|---|---|---|---|---|---|")
     (out / "validation.md").write_text(head + "\n" + "\n".join(rows) + "\n")
     print(head)
     print("\n".join(rows))
+
 
 if __name__ == "__main__":
     sys.exit(main())

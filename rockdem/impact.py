@@ -57,7 +57,7 @@ class ImpactParams:
     fractures: Optional[str] = None   # JSON file: list of {centre (from the block centre), normal, radius,
     #                                   aperture, friction_deg}; see rockdem/fractures.py for the patterns
     seed: int = 0
-    dt_safety: float = 0.3            # Δt = dt_safety × critical time step
+    dt_safety: float = 0.25           # Δt = dt_safety × critical time step (0.25: balance ≤ 2 % at 60 m/s, BENCHMARKS.md)
     time_cap: Optional[float] = None  # s; default 0.02 s × block_radius / 0.1 m
     quiet_time: Optional[float] = None  # s without ground force and new cracks before stopping;
     #                                     default 0.25 ms × block_radius / 0.1 m (times scale with size)
