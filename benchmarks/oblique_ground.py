@@ -23,13 +23,15 @@ ROOT = Path(__file__).resolve().parents[1]
 BLOCK = ["--block-radius", "0.1", "--young-c", "27.2e9", "--ks-kn", "0.098", "--cohesion", "385e6",
          "--friction", "60", "--tensile", "110.2e6", "--density", "2600", "--velocity", "60",
          "--ground-young", "20e9", "--particles", "600", "--dt-safety", "0.3"]
-VARIANTS = {
-    "centre": [],
-    "contact point + moment": ["--ground-tangential-at", "contact"],
-    "history until leaving": ["--ground-tangential-history", "contact"],
-    "Coulomb 0.6": ["--ground-friction", "0.6"],
-    "contact + history + Coulomb 0.6": ["--ground-tangential-at", "contact", "--ground-tangential-history",
-                                        "contact", "--ground-friction", "0.6"],
+CENTRE, CONTACT = ["--ground-tangential-at", "centre"], ["--ground-tangential-at", "contact"]
+GRIP, LEAVE = ["--ground-tangential-history", "grip"], ["--ground-tangential-history", "contact"]
+NO_LIMIT = ["--ground-friction", "none"]
+VARIANTS = {                # every option explicit: the study does not depend on the defaults of the day
+    "centre": CENTRE + GRIP + NO_LIMIT,
+    "contact point + moment": CONTACT + GRIP + NO_LIMIT,
+    "history until leaving": CENTRE + LEAVE + NO_LIMIT,
+    "Coulomb 0.6": CENTRE + GRIP + ["--ground-friction", "0.6"],
+    "contact + history + Coulomb 0.6": CONTACT + LEAVE + ["--ground-friction", "0.6"],
 }
 ANGLES = (5, 15, 30, 45, 60)
 

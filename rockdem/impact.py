@@ -35,9 +35,12 @@ class ImpactParams:
     ground_young: float = 20e9
     ground_poisson: float = 0.3
     ground_density: float = 2650.0
-    ground_friction: Optional[float] = None
-    ground_tangential_at: str = "centre"      # "centre" or "contact" (with its moment), see rockdem.params.Ground
-    ground_tangential_history: str = "grip"   # "grip" or "contact"
+    # the ground's tangential contact (VALIDATION.md, oblique impacts): Coulomb slip at μ = 0.6 (tan 31°, the basic
+    # friction angle of sawn granite), the force at the contact point with its moment, the spring kept while the
+    # particle is in the ground; None / "centre" / "grip" give the reference's bare equations of §4.2
+    ground_friction: Optional[float] = 0.6
+    ground_tangential_at: str = "contact"     # "centre" or "contact" (with its moment), see rockdem.params.Ground
+    ground_tangential_history: str = "contact"   # "grip" or "contact"
     particles: int = 600
     block_radius: float = 0.1
     porosity: float = 0.4

@@ -65,8 +65,9 @@ class Micro:
 class Ground:
     """Elastic half-space ground (§4.2): Richart's spring-dashpots under every penetrating particle.
 
-    friction: Coulomb limit |F_s| ≤ friction·F_n on the ground's tangential force; None = no limit
-    (the reference states none; SPEC §8 asks to treat it as a parameter and report its effect).
+    friction: Coulomb limit |F_s| ≤ friction·F_n on the ground's tangential force; None = no limit (the
+    reference states none; an elastic half-space cannot grip a block sliding at tens of m/s, so the default is
+    0.6 = tan 31°, the basic friction angle of sawn granite; VALIDATION.md measures the choice).
     tangential_at: where the tangential force acts: "centre" (a force on the particle's translation only,
     the reference's equations of §4.2) or "contact" (at the contact point below the centre, with its moment;
     the spring then follows the contact point's velocity v + ω × arm).
@@ -76,9 +77,9 @@ class Ground:
     young: float = 20e9
     poisson: float = 0.3
     density: float = 2650.0
-    friction: Optional[float] = None
-    tangential_at: str = "centre"
-    tangential_history: str = "grip"
+    friction: Optional[float] = 0.6
+    tangential_at: str = "contact"
+    tangential_history: str = "contact"
 
     def __post_init__(self) -> None:
         check_range("ground_young", self.young, 0, 1e13, lo_open=True)

@@ -18,7 +18,13 @@ from rockdem.impact import BlowUp, ImpactParams, run_impact  # noqa: E402
 FIELDS = {f.name: f for f in dataclasses.fields(ImpactParams)}
 
 
+_NONE = object()      # "--ground-friction none": an optional setting switched off
+TEXT_FIELDS = ("fractures", "stop_rule", "ground_tangential_at", "ground_tangential_history")
+
+
 def _number(text: str):
+    if text.lower() == "none":
+        return _NONE
     try:
         v = float(text)
     except ValueError:
@@ -30,13 +36,14 @@ def parse(argv) -> tuple[ImpactParams, str, str]:
     ap = argparse.ArgumentParser(prog="impact.py", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     for name, f in FIELDS.items():
-        kind = str if name in ("fractures", "stop_rule", "ground_tangential_at", "ground_tangential_history") else _number
+        kind = str if name in TEXT_FIELDS else _number
         ap.add_argument("--" + name.replace("_", "-"), type=kind, default=None,
-                        help=f"default {f.default!r}")
+                        help=f"default {f.default!r}" + (" ('none' switches it off)" if f.default is None
+                                                         or name == "ground_friction" else ""))
     ap.add_argument("--out", default=None, help="result JSON file")
     ap.add_argument("--plots", default=None, help="directory for energy and fragment plots")
     a = ap.parse_args(argv)
-    values = {k: getattr(a, k) for k in FIELDS if getattr(a, k) is not None}
+    values = {k: (None if getattr(a, k) is _NONE else getattr(a, k)) for k in FIELDS if getattr(a, k) is not None}
     if os.environ.get("YADE_BATCH"):          # set by yade-batch: "table:line"
         from yade import utils
         defaults = {k: (v.default if v.default is not None else "") for k, v in FIELDS.items()}

@@ -10,7 +10,9 @@ from rockdem.params import Ground, Micro
 from rockdem.specimen import Specimen
 
 R, RHO = 0.01, 2590.0
-GROUND = Ground(young=20e9, poisson=0.3, density=2650.0)
+# the bare spring-dashpots of Eqs. 4-1, 4-2 (no slip, force at the centre): the closed-form oscillator
+GROUND = Ground(young=20e9, poisson=0.3, density=2650.0, friction=None, tangential_at="centre",
+                tangential_history="grip")
 
 
 def oscillator(m, k, c, v0):
@@ -62,7 +64,8 @@ def test_sphere_rebound_matches_damped_oscillator(vt):
 def test_sphere_three_radii_deep_in_a_soft_ground_matches_the_oscillator(vt):
     """A soft ground under a fast particle: the sphere goes wholly below z = 0 (δ = 3r) and must still feel
     the ground all the way (the wall that detects contacts sees only spheres crossing z = 0)."""
-    soft = Ground(young=1e6, poisson=0.3, density=2650.0)
+    soft = Ground(young=1e6, poisson=0.3, density=2650.0, friction=None, tangential_at="centre",
+                  tangential_history="grip")
     kn, ks, cn, cs = (float(a[0]) for a in richart_constants(soft, np.array([R])))
     m = RHO * 4 / 3 * math.pi * R ** 3
     x1, _, wd = oscillator(m, kn, cn, 1.0)
@@ -85,7 +88,8 @@ def test_a_rolling_sphere_feels_no_tangential_force_when_it_acts_at_the_contact_
     """tangential_at = "contact": the spring follows the contact point, v_x − z ω_y, which is ~0 for a sphere
     rolling at ω_y = v_x / R (z = R − δ, δ ≤ 1e-4 R here); at the centre the same sphere is braked."""
     vn, vt = 5.0, 3.0
-    rolling = Ground(young=20e9, poisson=0.3, density=2650.0, tangential_at="contact")
+    rolling = Ground(young=20e9, poisson=0.3, density=2650.0, friction=None, tangential_at="contact",
+                     tangential_history="grip")
     dt = 1e-9
     _, vel_c, _ = drop(vn, vt, dt, rolling, spin=(0, vt / R, 0))
     _, vel_0, _ = drop(vn, vt, dt, GROUND, spin=(0, vt / R, 0))
