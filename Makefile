@@ -13,11 +13,15 @@ APT_PACKAGES := yade python3-venv python3-numpy python3-scipy python3-matplotlib
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt constraints.txt
-	@if ! dpkg -s $(APT_PACKAGES) >/dev/null 2>&1; then \
-		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PACKAGES); fi
+# The packages are installed editable (pyproject.toml) without dependencies and without build isolation:
+# Debian's setuptools builds it offline and pip never touches Debian's scientific stack.
+$(STAMP): requirements.txt constraints.txt pyproject.toml
+	@if ! dpkg -s $(APT_PACKAGES) python3-setuptools python3-wheel >/dev/null 2>&1; then \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PACKAGES) \
+		python3-setuptools python3-wheel; fi
 	@test -x $(PY) || /usr/bin/python3 -m venv --system-site-packages $(VENV)
 	$(PY) -m pip install -q -r requirements.txt -c constraints.txt
+	$(PY) -m pip install -q --no-deps --no-build-isolation -c constraints.txt -e .
 	@touch $(STAMP)
 
 test: setup

@@ -6,14 +6,17 @@ Dask sends the same call to workers of a LocalCluster or of any scheduler (e.g. 
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from pathlib import Path
 from typing import Iterable, Iterator, Protocol
+
+from rockfrag.validation import InputError, check_integer
 
 from . import runner
 from .batch_table import result_name
 from .runner import ImpactCommand
 from .spec import Point
+from .versions import collected_version_problem
 
 
 class Executor(Protocol):
@@ -27,9 +30,7 @@ class LocalExecutor:
     name = "local"
 
     def __init__(self, jobs: int = 1):
-        if jobs < 1:
-            raise ValueError(f"-j/--jobs: {jobs} must be >= 1")
-        self.jobs = jobs
+        self.jobs = check_integer("-j/--jobs", jobs, 1)
 
     def run(self, points: Iterable[Point], command: ImpactCommand) -> Iterator[dict]:
         pool = ThreadPoolExecutor(self.jobs, thread_name_prefix="impact")
@@ -59,9 +60,7 @@ class DaskExecutor:
     name = "dask"
 
     def __init__(self, jobs: int = 1, scheduler: str | None = None, client=None):
-        if jobs < 1:
-            raise ValueError(f"-j/--jobs: {jobs} must be >= 1")
-        self.jobs, self.scheduler, self.client = jobs, scheduler, client
+        self.jobs, self.scheduler, self.client = check_integer("-j/--jobs", jobs, 1), scheduler, client
 
     def run(self, points: Iterable[Point], command: ImpactCommand) -> Iterator[dict]:
         from distributed import Client, LocalCluster, as_completed
@@ -92,15 +91,34 @@ class DaskExecutor:
 class CollectExecutor:
     """Results of a yade-batch run (database/batch_table.py): the JSON files of the points that have one.
 
-    Points without a file are left missing, so a later `run` does them (and records their failures).
+    Points without a file are left missing, so a later `run` does them (and records their failures). A file
+    that cannot be read or parsed (truncated), whose recorded inputs are not its point's, or that was made by
+    another or an uncommitted simulator (database/versions.py) is rejected: not stored, the point stays to do.
     """
     name = "collect"
 
-    def __init__(self, results_dir: str | Path):
+    def __init__(self, results_dir: str | Path, allow_dirty: bool = False, allow_mixed: bool = False):
         self.dir = Path(results_dir)
+        if not self.dir.is_dir():
+            raise InputError(f"--results = {str(results_dir)!r}: no such directory")
+        self.allow_dirty, self.allow_mixed = allow_dirty, allow_mixed
 
     def run(self, points: Iterable[Point], command: ImpactCommand) -> Iterator[dict]:
         for p in points:
             f = self.dir / f"{result_name(p.index)}.json"
-            if f.exists():
-                yield runner.record_from_json(p, f.read_text(), runner.NO_TIMING, command.code_version)
+            if not f.exists():
+                continue
+            try:
+                text = f.read_text()
+            except (OSError, UnicodeDecodeError) as e:
+                yield runner.rejected_record(p, f"{f.name}: unreadable ({e})", runner.NO_TIMING,
+                                             command.code_version)
+                continue
+            rec = runner.record_from_json(p, text, runner.NO_TIMING, command.code_version)
+            if rec["status"] == "ok":
+                problem = collected_version_problem(rec["code_version"], self.allow_dirty, self.allow_mixed)
+                if problem:
+                    rec = runner.rejected_record(p, problem, runner.NO_TIMING, rec["code_version"])
+            if rec["status"] == runner.REJECTED:
+                rec["error"] = f"{f.name}: {rec['error']}"
+            yield rec

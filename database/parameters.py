@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from rockfrag.validation import check_integer, check_number
+
 
 @dataclass(frozen=True)
 class Parameter:
@@ -26,16 +28,11 @@ class Parameter:
         return f"{lo}, {hi} {self.unit}".rstrip()
 
     def check(self, value: object, field: str) -> float | int:
-        """Return value as float (int for integer parameters); raise ValueError naming field and range."""
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{field}: expected a number, got {value!r}")
-        if self.integer and not (isinstance(value, int) or float(value).is_integer()):
-            raise ValueError(f"{field}: expected an integer, got {value!r}")
-        v = int(value) if self.integer else float(value)
-        ok_lo = v > self.low if self.low_open else v >= self.low
-        ok_hi = v < self.high if self.high_open else v <= self.high
-        if not (math.isfinite(v) and ok_lo and ok_hi):
-            raise ValueError(f"{field}: {value!r} is outside the allowed range {self.range_text()}")
+        """Return value as float (int for integer parameters); raise InputError naming field and range."""
+        if self.integer:
+            return check_integer(field, value, self.low, self.high, unit=self.unit)
+        v = check_number(field, value, self.low, self.high, lo_open=self.low_open,
+                         hi_open=self.high_open or math.isinf(self.high), unit=self.unit)
         return v
 
 

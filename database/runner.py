@@ -21,6 +21,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from rockfrag.validation import InputError, check_number
+from rockfrag.version import code_version
+
 from .parameters import PARAMETERS
 from .spec import Point
 
@@ -48,15 +51,6 @@ def default_command_text() -> str:
     return f"{{python}} {yade} -n -j1 -x {{repo}}/yade_scripts/impact.py"
 
 
-def code_version(repo: Path = REPO) -> str:
-    try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=repo, capture_output=True,
-                             text=True, timeout=30)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 @dataclass(frozen=True)
 class ImpactCommand:
     """The command prefix that runs one impact; options and --out FILE are appended."""
@@ -72,9 +66,9 @@ class ImpactCommand:
         text = text or os.environ.get(ENV_COMMAND) or default_command_text()
         argv = tuple(a.format(repo=repo, python=default_python()) for a in shlex.split(text))
         if not argv:
-            raise ValueError("impact command: empty")
-        if timeout_s is not None and not timeout_s > 0:
-            raise ValueError(f"timeout: {timeout_s} s must be > 0")
+            raise InputError("--impact-cmd: empty")
+        if timeout_s is not None:
+            timeout_s = check_number("--timeout", timeout_s, 0, math.inf, lo_open=True, unit="s")
         return cls(argv, str(repo), timeout_s, code_version(repo))
 
 
@@ -154,14 +148,48 @@ def failed_record(point: Point, error: str, timing: dict, version: str) -> dict:
             "error": error[:ERROR_CHARS], "code_version": version, **timing, "result": None}
 
 
+REJECTED = "rejected"     # a result that is not stored: unreadable, or not the point's (the point stays to do)
+
+
+def rejected_record(point: Point, error: str, timing: dict, version: str) -> dict:
+    return failed_record(point, error, timing, version) | {"status": REJECTED}
+
+
 def record_from_json(point: Point, text: str, timing: dict, version: str) -> dict:
-    """Record of a finished impact; an output that breaks INTERFACES.md §1 makes the point failed."""
+    """Record of a finished impact. Text that is not JSON (truncated, unreadable) and a result whose own
+    recorded inputs or seed are not the point's (a file copied over another point's name) are rejected: not
+    stored, so the point is run or collected again. Valid JSON that breaks INTERFACES.md §1 makes the point
+    failed."""
     try:
-        result, impact_version = parse_result(json.loads(text))
+        js = json.loads(text)
+    except ValueError as e:
+        return rejected_record(point, f"unreadable result (not complete JSON: {e})", timing, version)
+    mismatch = input_mismatch(point, js)
+    if mismatch:
+        return rejected_record(point, f"result is not this point's: {mismatch}", timing, version)
+    try:
+        result, impact_version = parse_result(js)
     except (ValueError, KeyError, TypeError, IndexError) as e:
         return failed_record(point, f"invalid impact output: {e}", timing, version)
     rec = failed_record(point, "", timing, impact_version)
     return rec | {"status": "ok", "result": result}
+
+
+def input_mismatch(point: Point, js: object) -> str:
+    """'' if the impact JSON records the point's inputs and seed (its `parameters`, §1), else what differs."""
+    if not isinstance(js, dict) or not isinstance(js.get("parameters"), dict):
+        return "no recorded parameters"
+    recorded = js["parameters"]
+    diffs = []
+    for name, value in point.values.items():
+        key = PARAMETERS[name].option.lstrip("-").replace("-", "_")
+        got = recorded.get(key)
+        if isinstance(got, bool) or not isinstance(got, (int, float)) or float(got) != float(value):
+            diffs.append(f"{name} = {got!r}, point has {value!r}")
+    seed = js.get("seed", recorded.get("seed"))
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed != point.seed:
+        diffs.append(f"seed = {seed!r}, point has {point.seed}")
+    return "; ".join(diffs)
 
 
 def _float(d: dict, key: str, where: str = "") -> float:

@@ -16,14 +16,17 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import qmc
 
+from rockfrag.validation import InputError, check_integer
+
 from .parameters import PARAMETERS, REQUIRED
 
 DESIGNS = ("grid", "lhs", "sobol")
 SEED_POLICIES = ("fixed", "per_point")
 _TOP_KEYS = {"name", "description", "design", "seed", "fixed", "varied"}
+MAX_POINTS = 10_000_000      # a sweep larger than this is a typo, not a plan
 
 
-class SpecError(ValueError):
+class SpecError(InputError):
     """Invalid sweep specification; the message starts with the offending field."""
 
 
@@ -128,18 +131,17 @@ class SweepSpec:
         return h.hexdigest()
 
 
-def _number(value: object, field: str, integer: bool = False) -> float | int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpecError(f"{field}: expected a number, got {value!r}")
-    if integer and not float(value).is_integer():
-        raise SpecError(f"{field}: expected an integer, got {value!r}")
-    return int(value) if integer else float(value)
+def _integer(value: object, field: str, lo: float = -np.inf, hi: float = np.inf) -> int:
+    try:
+        return check_integer(field, value, lo, hi)
+    except InputError as e:
+        raise SpecError(str(e)) from None
 
 
 def _check_value(name: str, value: object, field: str) -> float | int:
     try:
         return PARAMETERS[name].check(value, field)
-    except ValueError as e:
+    except InputError as e:
         raise SpecError(str(e)) from None
 
 
@@ -191,9 +193,7 @@ def _axis(name: str, d: object, design: str) -> Axis:
     if design == "grid":
         if "n" not in d:
             raise SpecError(f"{f}.n: required for a grid range (number of levels)")
-        n = _number(d["n"], f"{f}.n", integer=True)
-        if n < 2:
-            raise SpecError(f"{f}.n: {n} levels; need at least 2 (put a single value in [fixed])")
+        n = _integer(d["n"], f"{f}.n", 2, MAX_POINTS)     # one level: put the value in [fixed]
     elif "n" in d:
         raise SpecError(f"{f}.n: only for design.kind = 'grid' (use design.n_samples)")
     return Axis(name, low=low, high=high, n=n, scale=scale)
@@ -226,14 +226,10 @@ def parse_spec(data: dict, source_text: str = "", source_format: str = "toml") -
         for k in ("n_samples", "seed"):
             if k not in des:
                 raise SpecError(f"design.{k}: required for design.kind = '{kind}'")
-        n_samples = _number(des["n_samples"], "design.n_samples", integer=True)
-        design_seed = _number(des["seed"], "design.seed", integer=True)
-        if n_samples < 1:
-            raise SpecError(f"design.n_samples: {n_samples} must be at least 1")
+        n_samples = _integer(des["n_samples"], "design.n_samples", 1, MAX_POINTS)
+        design_seed = _integer(des["seed"], "design.seed", 0)
         if kind == "sobol" and n_samples & (n_samples - 1):
             raise SpecError(f"design.n_samples: Sobol needs a power of 2 for its balance (got {n_samples})")
-        if design_seed < 0:
-            raise SpecError(f"design.seed: {design_seed} must be >= 0")
 
     sd = data.get("seed")
     if not isinstance(sd, dict):
@@ -244,9 +240,7 @@ def parse_spec(data: dict, source_text: str = "", source_format: str = "toml") -
         raise SpecError(f"seed.policy: {policy!r} is not one of {', '.join(SEED_POLICIES)}")
     if "value" not in sd:
         raise SpecError("seed.value: required (packing seed, or base seed for per_point)")
-    seed = _number(sd["value"], "seed.value", integer=True)
-    if seed < 0:
-        raise SpecError(f"seed.value: {seed} must be >= 0")
+    seed = _integer(sd["value"], "seed.value", 0, 2 ** 31 - 1)
 
     fixed_in = data.get("fixed", {})
     varied_in = data.get("varied")
@@ -272,7 +266,13 @@ def parse_spec(data: dict, source_text: str = "", source_format: str = "toml") -
 def load_spec(path: str | Path) -> SweepSpec:
     """Read a .toml or .json sweep spec."""
     path = Path(path)
-    text = path.read_text()
+    if path.suffix not in (".toml", ".json"):
+        raise SpecError(f"{path.name}: spec files end in .toml or .json")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise SpecError(f"spec {str(path)!r}: cannot be read ({e.strerror if isinstance(e, OSError) else e})") \
+            from None
     if path.suffix == ".toml":
         try:
             data = tomllib.loads(text)

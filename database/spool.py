@@ -9,9 +9,11 @@ import json
 import os
 from pathlib import Path
 
+from rockfrag.validation import InputError
 
-class SpoolError(RuntimeError):
-    pass
+
+class SpoolError(InputError, RuntimeError):
+    """A spool that is not this sweep's (another spec) or cannot be read."""
 
 
 def fsync_dir(path: Path) -> None:
@@ -54,7 +56,12 @@ class Spool:
             if f.name.startswith("."):
                 f.unlink()
                 continue
-            doc = json.loads(f.read_text())
+            try:
+                doc = json.loads(f.read_text())
+                doc["record"]["index"]
+            except (OSError, ValueError, KeyError, TypeError):    # written atomically: damaged afterwards
+                raise SpoolError(f"{f}: not a readable spool record (damaged); move it away and run again "
+                                 f"(its point is then run again)") from None
             if doc.get("spec_hash") != self.spec_hash:
                 raise SpoolError(f"{f}: spooled by a different sweep spec (hash {doc.get('spec_hash')!s:.12}); "
                                  f"move {self.dir} away to start over")

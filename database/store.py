@@ -2,7 +2,8 @@
 
 Layout (N stored points, sorted by point index; M fragments in all):
   attrs         format, format_version, spec_name, spec_text, spec_format, spec_hash, points_hash,
-                n_points_total, n_stored, n_ok, n_failed, complete
+                n_points_total, n_stored, n_ok, n_failed, complete, simulator_version (the one simulator of
+                the results, database/versions.py), simulator_versions (JSON list), allow_dirty, allow_mixed
   points/       index, seed (N,) int64; status, error, code_version, parameters (impact JSON's option values) str
   inputs/       one (N,) dataset per parameter (INTERFACES.md §2 names)
   outputs/      n_fragments (N,) int64 (-1 if failed), block_mass, block_radius, balance_error, dt (N,) float64,
@@ -18,7 +19,11 @@ Layout (N stored points, sorted by point index; M fragments in all):
 Failed points have NaN (floats) / -1 (integers) outputs and no fragments.
 
 The file is written to a temporary name, fsynced and renamed, so it is never left half-written by this code;
-a file that is truncated or not one of ours is reported and left alone.
+a file that is truncated or not one of ours is reported and left alone. Format 2 (this code) stores every
+dataset with an HDF5 Fletcher-32 checksum (strings as fixed-length UTF-8, so they are checksummed too) and
+checksummed metadata (libver v110), so a damaged byte makes reading fail -- reported as StoreError naming the
+dataset, and found by `verify_store` (python -m database verify). Format 1 stores (no checksums, no simulator
+version: database/data/ of before) are still read.
 """
 from __future__ import annotations
 
@@ -31,19 +36,22 @@ import h5py
 import numpy as np
 import pandas as pd
 
+from rockfrag.validation import InputError
+
 from .parameters import PARAMETERS, REQUIRED
 from .runner import ENERGY_TERMS
 from .spec import SweepSpec
 from .spool import fsync_dir
+from .versions import Provenance
 
 FORMAT = "rockfall-impact-database"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 TOP = 10
-_STR = h5py.string_dtype("utf-8")
 
 
-class StoreError(RuntimeError):
-    """The file is not a usable impact database (truncated, foreign, or from another spec)."""
+class StoreError(InputError, RuntimeError):
+    """The file is not a usable impact database (truncated, damaged, foreign, or from another spec)."""
 
 
 @dataclass(frozen=True)
@@ -58,14 +66,43 @@ class StoreInfo:
     n_failed: int
     complete: bool
     spec_text: str
+    format_version: int
+    provenance: Provenance | None      # None: format 1 (per-row code versions only)
 
 
 def open_store(path: Path) -> h5py.File:
     try:
         return h5py.File(path, "r")
-    except OSError as e:
-        raise StoreError(f"{path}: not a readable HDF5 file (truncated or not HDF5: {e}); "
+    except (OSError, ValueError, KeyError) as e:
+        raise StoreError(f"{path}: not a readable HDF5 file (truncated, damaged or not HDF5: {e}); "
                          f"left untouched -- move it away or choose another --out") from None
+
+
+def _read(f: h5py.File, name: str, path: Path, rows=()):
+    """f[name][rows] as numpy, or StoreError naming the dataset (missing, checksum mismatch, damaged)."""
+    try:
+        return f[name][rows]
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:
+        raise StoreError(f"{path}: dataset {name} unreadable -- damaged file ({e}); "
+                         f"`python -m database verify {path}` checks every dataset") from None
+
+
+def _attr(f: h5py.File, name: str, path: Path):
+    try:
+        return f.attrs[name]
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:
+        raise StoreError(f"{path}: attribute {name} missing or unreadable -- damaged file or not an impact "
+                         f"database ({e})") from None
+
+
+def _provenance(f: h5py.File, path: Path) -> Provenance | None:
+    if "simulator_versions" not in f.attrs:
+        return None
+    try:
+        versions = tuple(json.loads(str(_attr(f, "simulator_versions", path))))
+    except ValueError:
+        raise StoreError(f"{path}: attribute simulator_versions is not a JSON list (damaged)") from None
+    return Provenance(versions, bool(_attr(f, "allow_dirty", path)), bool(_attr(f, "allow_mixed", path)))
 
 
 _EXPECTED_N = ["points/index", "points/seed", "points/status", "points/error", "points/code_version",
@@ -77,22 +114,38 @@ def check_store(path: str | Path, spec: SweepSpec | None = None) -> StoreInfo:
     """Validate a store (and, given spec, that it belongs to it); raise StoreError with the reason."""
     path = Path(path)
     with open_store(path) as f:
-        if f.attrs.get("format") != FORMAT:
+        try:
+            fmt = f.attrs.get("format")
+        except (OSError, KeyError, ValueError, RuntimeError):
+            fmt = None
+        if fmt != FORMAT:
             raise StoreError(f"{path}: an HDF5 file but not an impact database (no format={FORMAT!r} "
                              f"attribute); left untouched -- choose another --out")
-        if int(f.attrs["format_version"]) != FORMAT_VERSION:
-            raise StoreError(f"{path}: database format version {f.attrs['format_version']}, "
-                             f"this code reads {FORMAT_VERSION}")
-        n = int(f.attrs["n_stored"])
+        version = int(_attr(f, "format_version", path))
+        if version not in READABLE_VERSIONS:
+            raise StoreError(f"{path}: database format version {version}, "
+                             f"this code reads {', '.join(map(str, READABLE_VERSIONS))}")
+        n = int(_attr(f, "n_stored", path))
         for name in _EXPECTED_N:
-            if name not in f or f[name].shape[0] != n:
+            try:
+                shape = f[name].shape
+            except (OSError, KeyError, ValueError, RuntimeError):
+                shape = None
+            if shape is None or shape[0] != n:
                 raise StoreError(f"{path}: dataset {name} missing or not of length {n} (damaged file); "
                                  f"left untouched")
-        if f["fragments/offset"].shape[0] != n + 1 or f["fragments/mass"].shape[0] != f["fragments/offset"][-1]:
+        offset = _read(f, "fragments/offset", path)
+        try:
+            n_mass = f["fragments/mass"].shape[0]
+        except (OSError, KeyError, ValueError, RuntimeError):
+            n_mass = None
+        if offset.shape[0] != n + 1 or n_mass != offset[-1] or np.any(np.diff(offset) < 0):
             raise StoreError(f"{path}: fragment table inconsistent with its offsets (damaged file)")
-        info = StoreInfo(path, str(f.attrs["spec_name"]), str(f.attrs["spec_hash"]), str(f.attrs["points_hash"]),
-                         int(f.attrs["n_points_total"]), n, int(f.attrs["n_ok"]), int(f.attrs["n_failed"]),
-                         bool(f.attrs["complete"]), str(f.attrs["spec_text"]))
+        info = StoreInfo(path, str(_attr(f, "spec_name", path)), str(_attr(f, "spec_hash", path)),
+                         str(_attr(f, "points_hash", path)), int(_attr(f, "n_points_total", path)), n,
+                         int(_attr(f, "n_ok", path)), int(_attr(f, "n_failed", path)),
+                         bool(_attr(f, "complete", path)), str(_attr(f, "spec_text", path)), version,
+                         _provenance(f, path))
     if spec is not None:
         if info.spec_hash != spec.hash:
             raise StoreError(f"{path}: built from another sweep spec ({info.spec_name!r}, hash "
@@ -103,8 +156,38 @@ def check_store(path: str | Path, spec: SweepSpec | None = None) -> StoreInfo:
     return info
 
 
-def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict]) -> None:
-    """Write all records (canonical order: point index) atomically to path."""
+def verify_store(path: str | Path) -> list[str]:
+    """Read every dataset and attribute of a store; return the problems found ([] = every checksum holds).
+
+    HDF5 verifies a dataset's Fletcher-32 checksum on every read and fails on a mismatch; format 1 stores have
+    no checksums, which is reported as a problem (their content cannot be verified)."""
+    path = Path(path)
+    info = check_store(path)
+    problems: list[str] = []
+    with open_store(path) as f:
+        names: list[str] = []
+        try:
+            f.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
+        except (OSError, KeyError, ValueError, RuntimeError) as e:
+            return [f"the file's structure is damaged ({e})"]
+        for name in names:
+            try:
+                ds = f[name]
+                checksummed = ds.fletcher32
+                ds[()]
+                for k in ds.attrs:
+                    ds.attrs[k]
+            except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:
+                problems.append(f"dataset {name}: unreadable, checksum mismatch or damaged ({e})")
+                continue
+            if not checksummed:
+                problems.append(f"dataset {name}: no checksum (format {info.format_version} store), "
+                                f"content cannot be verified")
+    return problems
+
+
+def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict], provenance: Provenance) -> None:
+    """Write all records (canonical order: point index) atomically to path, with their simulator provenance."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.writing")
     recs = [records[i] for i in sorted(records)]
@@ -141,9 +224,12 @@ def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict]) -> 
         parts = [np.asarray(fr[key], dtype=dtype).reshape((-1,) + shape) for fr in frs]
         return np.concatenate(parts) if parts else np.zeros((0,) + shape, dtype=dtype)
 
-    with h5py.File(tmp, "w") as f:
+    with h5py.File(tmp, "w", libver=("v110", "v110"), track_order=False) as f:
         a = f.attrs
         a["format"], a["format_version"] = FORMAT, FORMAT_VERSION
+        a["simulator_version"] = provenance.version
+        a["simulator_versions"] = json.dumps(list(provenance.versions))
+        a["allow_dirty"], a["allow_mixed"] = provenance.allow_dirty, provenance.allow_mixed
         a["spec_name"], a["spec_text"], a["spec_format"] = spec.name, spec.source_text, spec.source_format
         a["spec_hash"], a["points_hash"] = spec.hash, spec.points_hash()
         a["n_points_total"], a["n_stored"] = spec.n_points, n
@@ -151,14 +237,19 @@ def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict]) -> 
         a["complete"] = n == spec.n_points
 
         def put(name, data, **attrs):
-            d = f.create_dataset(name, data=data, track_times=False)
+            data = np.asarray(data)
+            # chunked (one chunk) with a Fletcher-32 checksum; HDF5 cannot chunk an empty dataset
+            d = f.create_dataset(name, data=data, track_times=False, fletcher32=data.size > 0,
+                                 chunks=data.shape if data.size > 0 else None)
             for k, v in attrs.items():
                 d.attrs[k] = v
 
         put("points/index", np.array([r["index"] for r in recs], dtype=np.int64))
         put("points/seed", np.array([r["seed"] for r in recs], dtype=np.int64))
         def put_str(name, data):
-            f.create_dataset(name, data=data, dtype=_STR, track_times=False)
+            raw = [x.encode("utf-8") for x in data]      # fixed length: the bytes are in the checksummed chunk
+            width = max([len(b) for b in raw] + [1])
+            put(name, np.array(raw, dtype=f"S{width}"))
 
         for key in ("status", "error", "code_version"):
             put_str(f"points/{key}", [r[key] for r in recs])
@@ -198,29 +289,31 @@ def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict]) -> 
     fsync_dir(path.parent)
 
 
-def _strs(ds) -> list[str]:
-    return [s.decode() if isinstance(s, bytes) else s for s in ds[()]]
+def _strs(a: np.ndarray) -> list[str]:
+    return [x.decode("utf-8") if isinstance(x, bytes) else str(x) for x in a.tolist()]
 
 
 def load_records(path: str | Path) -> dict[int, dict]:
     """Records of a store, equal to the ones it was written from (exact float round trip)."""
     path = Path(path)
     with open_store(path) as f:
-        idx = f["points/index"][()].tolist()
-        seed = f["points/seed"][()].tolist()
-        status, error, version = (_strs(f[f"points/{k}"]) for k in ("status", "error", "code_version"))
-        params = _strs(f["points/parameters"])
-        inputs = {p: f[f"inputs/{p}"][()].tolist() for p in PARAMETERS if f"inputs/{p}" in f}
-        o = {k: f[f"outputs/{k}"][()].tolist() for k in
+        def get(name):
+            return _read(f, name, path)
+        idx = get("points/index").tolist()
+        seed = get("points/seed").tolist()
+        status, error, version = (_strs(get(f"points/{k}")) for k in ("status", "error", "code_version"))
+        params = _strs(get("points/parameters"))
+        inputs = {p: get(f"inputs/{p}").tolist() for p in PARAMETERS if f"inputs/{p}" in f}
+        o = {k: get(f"outputs/{k}").tolist() for k in
              ("n_fragments", "block_mass", "block_radius", "balance_error", "dt", "n_particles", "steps")}
-        stop = _strs(f["outputs/stop_reason"])
-        energy = {t: f[f"energy/{t}"][()].tolist() for t in ENERGY_TERMS}
-        etime = f["energy/time"][()].tolist()
-        off = f["fragments/offset"][()]
-        fr = {k: f[f"fragments/{k}"][()] for k in ("n_particles", "mass", "radius", "velocity")}
-        wall = f["timing/wall_time_s"][()].tolist()
-        rwall = f["timing/runner_wall_time_s"][()].tolist()
-        cpu = f["timing/cpu_time_s"][()].tolist()
+        stop = _strs(get("outputs/stop_reason"))
+        energy = {t: get(f"energy/{t}").tolist() for t in ENERGY_TERMS}
+        etime = get("energy/time").tolist()
+        off = get("fragments/offset")
+        fr = {k: get(f"fragments/{k}") for k in ("n_particles", "mass", "radius", "velocity")}
+        wall = get("timing/wall_time_s").tolist()
+        rwall = get("timing/runner_wall_time_s").tolist()
+        cpu = get("timing/cpu_time_s").tolist()
     out = {}
     for k, i in enumerate(idx):
         rec = {"index": i, "seed": seed[k], "inputs": {p: v[k] for p, v in inputs.items()},
@@ -241,6 +334,13 @@ def load_records(path: str | Path) -> dict[int, dict]:
     return out
 
 
+def code_versions(path: str | Path) -> list[str]:
+    """The per-row code versions (the impact's `git describe`) of a store."""
+    path = Path(path)
+    with open_store(path) as f:
+        return _strs(_read(f, "points/code_version", path))
+
+
 INPUT_COLUMNS = ("young_c", "cohesion", "friction_deg", "tensile", "ground_young", "velocity", "incidence_deg",
                  "ks_kn", "ground_poisson", "block_radius", "n_particles", "density", "seed")
 
@@ -256,16 +356,18 @@ def read_frame(path: str | Path) -> pd.DataFrame:
     path = Path(path)
     check_store(path)
     with open_store(path) as f:
-        cols = {c: f[f"inputs/{c}"][()] for c in INPUT_COLUMNS if c != "seed"}
-        cols["seed"] = f["points/seed"][()]
-        cols["status"] = _strs(f["points/status"])
-        cols["error"] = _strs(f["points/error"])
-        nf = f["outputs/n_fragments"][()]
+        def get(name):
+            return _read(f, name, path)
+        cols = {c: get(f"inputs/{c}") for c in INPUT_COLUMNS if c != "seed"}
+        cols["seed"] = get("points/seed")
+        cols["status"] = _strs(get("points/status"))
+        cols["error"] = _strs(get("points/error"))
+        nf = get("outputs/n_fragments")
         cols["n_fragments"] = pd.array(np.where(nf < 0, 0, nf), dtype="Int64")
         cols["n_fragments"][nf < 0] = pd.NA
-        cols["block_mass"] = f["outputs/block_mass"][()]
-        m, r, v = f["outputs/top_mass"][()], f["outputs/top_radius"][()], f["outputs/top_velocity"][()]
-        index = f["points/index"][()]
+        cols["block_mass"] = get("outputs/block_mass")
+        m, r, v = get("outputs/top_mass"), get("outputs/top_radius"), get("outputs/top_velocity")
+        index = get("points/index")
     for i in range(TOP):
         cols[f"mass_{i + 1}"], cols[f"radius_{i + 1}"] = m[:, i], r[:, i]
         for j, ax in enumerate("xyz"):
@@ -276,12 +378,16 @@ def read_frame(path: str | Path) -> pd.DataFrame:
 
 def read_fragments(path: str | Path, point: int) -> pd.DataFrame:
     """Full fragment table (largest first) of one stored point."""
-    with open_store(Path(path)) as f:
-        k = int(np.searchsorted(f["points/index"][()], point))
-        if k >= f["points/index"].shape[0] or f["points/index"][k] != point:
+    path = Path(path)
+    check_store(path)
+    with open_store(path) as f:
+        index = _read(f, "points/index", path)
+        k = int(np.searchsorted(index, point))
+        if k >= index.shape[0] or index[k] != point:
             raise KeyError(f"point {point} is not in {path}")
-        sl = slice(*f["fragments/offset"][k:k + 2])
-        vel = f["fragments/velocity"][sl]
-        return pd.DataFrame({"n_particles": f["fragments/n_particles"][sl], "mass": f["fragments/mass"][sl],
-                             "radius": f["fragments/radius"][sl], "vx": vel[:, 0], "vy": vel[:, 1],
+        sl = slice(*_read(f, "fragments/offset", path, slice(k, k + 2)))
+        vel = _read(f, "fragments/velocity", path, sl)
+        return pd.DataFrame({"n_particles": _read(f, "fragments/n_particles", path, sl),
+                             "mass": _read(f, "fragments/mass", path, sl),
+                             "radius": _read(f, "fragments/radius", path, sl), "vx": vel[:, 0], "vy": vel[:, 1],
                              "vz": vel[:, 2]})

@@ -7,60 +7,109 @@ bytes as an uninterrupted sweep except the measured wall times (store group timi
 from __future__ import annotations
 
 import fcntl
+import os
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm import tqdm
 
+from rockfrag.validation import InputError
+
 from .executors import Executor
-from .runner import ImpactCommand
+from .runner import REJECTED, ImpactCommand
 from .spec import SweepSpec
 from .spool import Spool
 from .store import check_store, load_records, write_store
+from .versions import Provenance, admit, current_simulator
+
+PROGRESS_REFRESH_S = 1.0      # the bar's clock moves at least this often while impacts run
 
 
 @dataclass(frozen=True)
 class SweepSummary:
     n_points: int
-    n_run: int          # impacts run by this call
+    n_run: int          # impacts run (or results collected) by this call
     n_ok: int
     n_failed: int
+    rejected: tuple[str, ...] = field(default=())   # results not stored (unreadable, not the point's): redo them
 
     @property
     def complete(self) -> bool:
-        return self.n_ok + self.n_failed == self.n_points
+        """Every point stored and none failed: the sweep did all it was asked."""
+        return self.n_ok == self.n_points
+
+    @property
+    def n_missing(self) -> int:
+        return self.n_points - self.n_ok - self.n_failed
+
+    def text(self) -> str:
+        state = "complete" if self.complete else (
+            "incomplete: run again to resume" if self.n_missing else
+            "incomplete: failed points remain (see `info`; --retry-failed runs them again)")
+        lines = [f"{self.n_ok + self.n_failed}/{self.n_points} points stored ({self.n_ok} ok, {self.n_failed} "
+                 f"failed, {self.n_missing} missing; {self.n_run} run now) -- {state}"]
+        if self.rejected:
+            lines.append(f"{len(self.rejected)} results not stored (the points stay to do):")
+            lines += [f"  {msg}" for msg in self.rejected[:10]]
+            if len(self.rejected) > 10:
+                lines.append(f"  ... and {len(self.rejected) - 10} more")
+        return "\n".join(lines)
+
+
+class StoreBusy(InputError, RuntimeError):
+    """Another sweep holds the store's writer lock."""
 
 
 def spool_dir(out: Path) -> Path:
+    out = Path(out).resolve()
     return out.with_name(out.name + ".spool")
 
 
+def _lock_path(out: Path) -> Path:
+    out = Path(out).resolve()
+    return out.with_name(f".{out.name}.lock")
+
+
 class _Lock:
-    """One writer per store: an flock on a side file (released by the kernel even on SIGKILL)."""
+    """One writer per store: an flock on a side file of the resolved store path (so a symlink reaches the same
+    lock), released by the kernel even on SIGKILL. The file is removed on release; a sweep that opened it just
+    before the removal sees that its inode is gone and takes the lock again on the new file."""
 
     def __init__(self, out: Path):
-        self.out, self.path = out, out.with_name(f".{out.name}.lock")
+        self.out, self.path = out, _lock_path(out)
 
     def __enter__(self):
-        self.fd = open(self.path, "w")
-        try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self.fd.close()
-            raise RuntimeError(f"{self.out}: another sweep is writing it") from None
-        return self
+        while True:
+            fd = open(self.path, "a")
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                fd.close()
+                raise StoreBusy(f"{self.out}: another sweep is writing it (lock {self.path})") from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd.fileno()).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self.fd = fd
+                return self
+            fd.close()
 
     def __exit__(self, *exc):
+        self.path.unlink(missing_ok=True)      # while still holding the lock
         self.fd.close()
 
 
 def sweep_running(out: Path) -> bool:
     """True while a sweep holds the store's writer lock."""
-    lock = out.with_name(f".{out.name}.lock")
-    if not lock.exists():
+    lock = _lock_path(out)
+    try:
+        fd = open(lock)
+    except FileNotFoundError:
         return False
-    with open(lock) as fd:
+    with fd:
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -68,48 +117,75 @@ def sweep_running(out: Path) -> bool:
         return False
 
 
+def _refresher(bar: tqdm, stop: threading.Event) -> threading.Thread:
+    """Redraw the bar (elapsed time, rate) every PROGRESS_REFRESH_S: impacts take minutes each."""
+    def loop():
+        while not stop.wait(PROGRESS_REFRESH_S):
+            bar.refresh()
+    t = threading.Thread(target=loop, daemon=True, name="progress")
+    t.start()
+    return t
+
+
 def run_sweep(spec: SweepSpec, out: str | Path, executor: Executor, command: ImpactCommand,
-              checkpoint_s: float = 60.0, progress: bool = True, retry_failed: bool = False) -> SweepSummary:
+              checkpoint_s: float = 60.0, progress: bool = True, retry_failed: bool = False, *,
+              simulator: str | None = None, allow_dirty: bool = False, allow_mixed: bool = False) -> SweepSummary:
     """Run what is missing from `out` (and its failed points if retry_failed); rewrite the store at most every
-    checkpoint_s seconds and at the end."""
-    out = Path(out)
+    checkpoint_s seconds and at the end.
+
+    `simulator` is the version recorded for the results (default: rockfrag.source_version() of this
+    checkout); a store refuses a second version or an uncommitted one unless allow_mixed / allow_dirty
+    (database/versions.py). The store is written at its resolved path (a symlink stays a symlink)."""
+    out = Path(out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     with _Lock(out):
-        records = {}
+        records, stored = {}, None
         if out.exists():
-            check_store(out, spec)                 # refuses truncated, foreign or other-spec files
+            info = check_store(out, spec)          # refuses truncated, foreign or other-spec files
+            stored = info.provenance
+            if stored is None:                     # format 1: per-row code versions, no simulator recorded
+                stored = Provenance()
             records = load_records(out)
+        provenance = admit(stored, simulator or current_simulator(), allow_dirty, allow_mixed)
         spool = Spool(spool_dir(out), spec.hash)
         unmerged = spool.load_into(records)
         if unmerged:
-            write_store(out, spec, records)
+            write_store(out, spec, records, provenance)
             spool.remove(unmerged)
         redo = {i for i, r in records.items() if r["status"] != "ok"} if retry_failed else set()
         pending = [p for p in spec.points() if p.index not in records or p.index in redo]
-        n_run = 0
+        n_run, rejected = 0, []
         bar = tqdm(total=spec.n_points, initial=len(records) - len(redo), unit="impact", disable=not progress,
                    dynamic_ncols=True, smoothing=0.05, desc=spec.name)
+        stop = threading.Event()
+        if progress:
+            _refresher(bar, stop)
         last = time.monotonic()
         n_failed = sum(r["status"] != "ok" for i, r in records.items() if i not in redo)
         try:
             for rec in (executor.run(pending, command) if pending else ()):
+                n_run += 1
+                if rec["status"] == REJECTED:
+                    rejected.append(f"point {rec['index']}: {rec['error']}")
+                    bar.set_postfix(failed=n_failed, rejected=len(rejected), refresh=False)
+                    continue
                 spool.put(rec)
                 records[rec["index"]] = rec
                 unmerged.append(rec["index"])
-                n_run += 1
                 bar.update(1)
                 rate = bar.format_dict["rate"]
                 n_failed += rec["status"] != "ok"
                 bar.set_postfix(failed=n_failed, per_hour=f"{3600 * rate:.0f}" if rate else "?", refresh=False)
                 if time.monotonic() - last >= checkpoint_s:
-                    write_store(out, spec, records)
+                    write_store(out, spec, records, provenance)
                     spool.remove(unmerged)
                     unmerged, last = [], time.monotonic()
         finally:
+            stop.set()
             bar.close()
             unmerged = spool.load_into(records)    # also a result spooled just before an interrupt
-            if unmerged:
-                write_store(out, spec, records)
+            if unmerged or not out.exists():
+                write_store(out, spec, records, provenance)
                 spool.remove(unmerged)
         n_ok = sum(r["status"] == "ok" for r in records.values())
-        return SweepSummary(spec.n_points, n_run, n_ok, len(records) - n_ok)
+        return SweepSummary(spec.n_points, n_run, n_ok, len(records) - n_ok, tuple(rejected))

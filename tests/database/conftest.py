@@ -23,6 +23,20 @@ SMALL = {
 }
 
 
+TEST_SIMULATOR = "test-simulator-1"
+# attributes that say which simulator made a store: they differ between a test process (TEST_SIMULATOR) and a
+# sweep started as `python -m database` (this checkout's source version, --allow-dirty when it is uncommitted)
+VERSION_ATTRS = ("simulator_version", "simulator_versions", "allow_dirty", "allow_mixed")
+
+
+@pytest.fixture(autouse=True, scope="session")
+def fixed_simulator():
+    """In-process sweeps record one committed-looking simulator version, whatever state this checkout is in."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("database.sweep.current_simulator", lambda: TEST_SIMULATOR)
+        yield
+
+
 @pytest.fixture
 def small_spec(tmp_path):
     """Write SMALL (or a changed copy) as a JSON spec file; returns a function(**overrides) -> path."""
@@ -35,10 +49,12 @@ def small_spec(tmp_path):
 
 
 def datasets(path) -> dict:
-    """Every dataset (as bytes or string lists) and file attribute, except the measured timing/ group."""
+    """Every dataset (as bytes or string lists) and file attribute, except the measured timing/ group and the
+    simulator-version attributes (VERSION_ATTRS)."""
     out = {}
     with h5py.File(path, "r") as f:
-        out["attrs"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in f.attrs.items()}
+        out["attrs"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in f.attrs.items()
+                        if k not in VERSION_ATTRS}
 
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset) and not name.startswith("timing/"):

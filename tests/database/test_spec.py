@@ -117,7 +117,7 @@ def test_validation_of_sampled_designs():
 def test_range_message_gives_allowed_range(small_spec):
     d = json.loads(json.dumps(SMALL))
     d["fixed"]["friction_deg"] = 90.0
-    with pytest.raises(SpecError, match=r"fixed.friction_deg: 90.0 is outside the allowed range \[0, 90\) deg"):
+    with pytest.raises(SpecError, match=r"fixed.friction_deg = 90.0: must be a number in \[0, 90\) deg"):
         parse_spec(d)
     bad = small_spec("bad.toml")
     bad.write_text("name = 'x'\n[design\n")

@@ -38,7 +38,7 @@ def test_round_trip_is_exact(built, tmp_path):
     spec, out = built
     recs = load_records(out)
     again = tmp_path / "again.h5"
-    write_store(again, spec, recs)
+    write_store(again, spec, recs, check_store(out).provenance)
     assert load_records(again) == recs
     assert again.read_bytes() == out.read_bytes()       # deterministic layout, no timestamps
 

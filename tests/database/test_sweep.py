@@ -69,7 +69,7 @@ def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
     marker = f"DB_TEST_MARKER={tmp_path}"
     env = os.environ | {"FAKE_IMPACT_SLEEP": "0.2", "DB_TEST_MARKER": str(tmp_path)}
     argv = [sys.executable, "-m", "database", "run", str(spec_path), "--out", str(db), "-j", "2",
-            "--checkpoint", "0", "--quiet", "--impact-cmd", FAKE_CMD]
+            "--checkpoint", "0", "--quiet", "--impact-cmd", FAKE_CMD, "--allow-dirty"]
     done_before = []
     # kill when 2, 6, 10 points are done, plus a jitter: during impacts, spool writes and store rewrites
     for target, jitter in ((2, 0.0), (6, 0.03), (10, 0.11)):
@@ -87,7 +87,7 @@ def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
         done_before.append(stored + spooled)
     assert target <= done_before[-1] < 16 and done_before == sorted(done_before)
     out = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, check=True).stdout
-    assert re.search(rf"16/16 points stored \(16 ok, 0 failed; {16 - done_before[-1]} run now\) -- complete", out), out
+    assert re.search(rf"16/16 points stored \(16 ok, 0 failed, 0 missing; {16 - done_before[-1]} run now\) -- complete", out), out
     assert not spool_dir(db).exists()
     assert datasets(db) == datasets(ref)
     again = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, check=True).stdout
@@ -135,7 +135,8 @@ def test_yade_batch_table_and_collect(reference, tmp_path):
     for p in spec.points()[::3]:
         subprocess.run([*CMD.argv, *impact_options(p), "--out", str(results / f"p{p.index:07d}.json")], check=True)
     db = tmp_path / "db.h5"
-    assert run_sweep(spec, db, CollectExecutor(results), CMD, progress=False).n_run == 6
+    # the stand-in records code version 'fake-1', not a commit: accepted only when told to
+    assert run_sweep(spec, db, CollectExecutor(results, allow_dirty=True), CMD, progress=False).n_run == 6
     assert run_sweep(spec, db, LocalExecutor(2), CMD, progress=False).n_run == 10
     assert datasets(db) == datasets(ref)
 
@@ -151,7 +152,7 @@ def test_retry_failed_and_interrupt(small_spec, tmp_path):
     db2 = tmp_path / "i.h5"
     env = os.environ | {"FAKE_IMPACT_SLEEP": "0.3"}
     argv = [sys.executable, "-m", "database", "run", str(tmp_path / "spec.json"), "--out", str(db2), "-j", "2",
-            "--quiet", "--impact-cmd", FAKE_CMD]
+            "--quiet", "--impact-cmd", FAKE_CMD, "--allow-dirty"]
     proc = subprocess.Popen(argv, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True)
     t0 = time.monotonic()
     while _done(db2) < 2 and time.monotonic() - t0 < 60:

@@ -1,0 +1,77 @@
+"""Which simulator made a store's results: one committed version of rockdem/ + yade_scripts/ per store.
+
+The sweep records `rockfrag.source_version()` (a hash of the committed simulator sources, '-dirty' when they
+have uncommitted changes) once in the store and refuses a second version, or an uncommitted/unknown one,
+unless it is told to (`allow_mixed`, `allow_dirty`; both recorded in the store). Results collected from a
+yade-batch run carry their checkout's `git describe`; they are accepted when that commit's simulator sources
+are the ones of this checkout.
+"""
+from __future__ import annotations
+
+import subprocess
+from dataclasses import dataclass
+
+from rockfrag.validation import InputError
+from rockfrag.version import ROOT, SIMULATOR_PATHS, is_dirty, source_version
+
+LEGACY = "legacy"     # stores written before the simulator version was recorded (per-row code versions only)
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """The simulator versions a store holds and what its sweeps were allowed to accept."""
+    versions: tuple[str, ...] = ()
+    allow_dirty: bool = False
+    allow_mixed: bool = False
+
+    @property
+    def version(self) -> str:
+        """The one simulator version, 'mixed' when several were allowed in, LEGACY for old stores."""
+        if not self.versions:
+            return LEGACY
+        return self.versions[0] if len(self.versions) == 1 else "mixed"
+
+
+def admit(stored: Provenance | None, current: str, allow_dirty: bool, allow_mixed: bool) -> Provenance:
+    """The provenance after a sweep with simulator `current` writes to a store holding `stored` (None: new
+    store); InputError when that would mix versions or admit an uncommitted one without being told."""
+    if is_dirty(current) and not allow_dirty:
+        raise InputError(f"simulator version {current!r}: rockdem/ or yade_scripts/ have uncommitted changes "
+                         f"(or this is not a git checkout); commit them, or pass --allow-dirty "
+                         f"(recorded in the store)")
+    if stored is not None and current not in stored.versions and not allow_mixed:
+        held = ", ".join(stored.versions) if stored.versions else \
+            "old code versions (written before simulator versions were recorded)"
+        raise InputError(f"store holds results of simulator {held}; this checkout's simulator is {current!r}; "
+                         f"choose another --out, or pass --allow-mixed (recorded in the store)")
+    before = stored or Provenance()
+    versions = before.versions + (() if current in before.versions else (current,))
+    return Provenance(versions, before.allow_dirty or (allow_dirty and is_dirty(current)),
+                      before.allow_mixed or len(versions) > 1 or (stored is not None and not stored.versions))
+
+
+def _git(*args: str) -> subprocess.CompletedProcess | None:
+    try:
+        return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def collected_version_problem(code_version: str, allow_dirty: bool, allow_mixed: bool) -> str:
+    """'' if a collected result's code version ran this checkout's committed simulator, else why not."""
+    if is_dirty(code_version) or not code_version:
+        return "" if allow_dirty else (f"made by code version {code_version!r} (uncommitted or unknown); "
+                                       f"pass --allow-dirty to accept it")
+    rev = _git("rev-parse", "--verify", "--quiet", f"{code_version}^{{commit}}")
+    if rev is None or rev.returncode != 0:
+        return "" if allow_dirty else (f"made by code version {code_version!r}, not a commit of this "
+                                       f"repository; pass --allow-dirty to accept it")
+    diff = _git("diff", "--quiet", rev.stdout.strip(), "HEAD", "--", *SIMULATOR_PATHS)
+    if diff is not None and diff.returncode == 0:
+        return ""
+    return "" if allow_mixed else (f"made by code version {code_version!r}, whose simulator sources differ "
+                                   f"from this checkout's; pass --allow-mixed to accept it")
+
+
+def current_simulator() -> str:
+    return source_version()
