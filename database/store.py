@@ -186,6 +186,24 @@ def verify_store(path: str | Path) -> list[str]:
     return problems
 
 
+GROUPS = ("points", "inputs", "outputs", "energy", "fragments", "timing")
+
+
+def _new_file(path: Path) -> h5py.File:
+    """An empty HDF5 file with checksummed metadata (libver v110) and no creation times (canonical bytes)."""
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    fapl.set_libver_bounds(h5py.h5f.LIBVER_V110, h5py.h5f.LIBVER_V110)
+    fcpl = h5py.h5p.create(h5py.h5p.FILE_CREATE)
+    fcpl.set_obj_track_times(False)           # the root group's header holds no time stamps
+    return h5py.File(h5py.h5f.create(os.fsencode(path), h5py.h5f.ACC_TRUNC, fapl=fapl, fcpl=fcpl))
+
+
+def _new_group(f: h5py.File, name: str) -> None:
+    gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
+    gcpl.set_obj_track_times(False)
+    h5py.h5g.create(f.id, name.encode(), gcpl=gcpl)
+
+
 def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict], provenance: Provenance) -> None:
     """Write all records (canonical order: point index) atomically to path, with their simulator provenance."""
     path = Path(path)
@@ -224,7 +242,9 @@ def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict], pro
         parts = [np.asarray(fr[key], dtype=dtype).reshape((-1,) + shape) for fr in frs]
         return np.concatenate(parts) if parts else np.zeros((0,) + shape, dtype=dtype)
 
-    with h5py.File(tmp, "w", libver=("v110", "v110"), track_order=False) as f:
+    with _new_file(tmp) as f:
+        for group in GROUPS:
+            _new_group(f, group)
         a = f.attrs
         a["format"], a["format_version"] = FORMAT, FORMAT_VERSION
         a["simulator_version"] = provenance.version

@@ -146,7 +146,10 @@ def run_sweep(spec: SweepSpec, out: str | Path, executor: Executor, command: Imp
             if stored is None:                     # format 1: per-row code versions, no simulator recorded
                 stored = Provenance()
             records = load_records(out)
-        provenance = admit(stored, simulator or current_simulator(), allow_dirty, allow_mixed)
+        try:
+            provenance = admit(stored, simulator or current_simulator(), allow_dirty, allow_mixed)
+        except InputError as e:
+            raise InputError(f"{out}: {e}") from None
         spool = Spool(spool_dir(out), spec.hash)
         unmerged = spool.load_into(records)
         if unmerged:

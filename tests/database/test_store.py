@@ -1,5 +1,6 @@
 """HDF5 store: exact round trip, the pandas view of INTERFACES.md §2, and refusal of damaged or foreign files."""
 import shutil
+import time
 
 import h5py
 import numpy as np
@@ -37,6 +38,7 @@ def built(tmp_path_factory):
 def test_round_trip_is_exact(built, tmp_path):
     spec, out = built
     recs = load_records(out)
+    time.sleep(1.1)                 # a file that recorded creation times would now differ
     again = tmp_path / "again.h5"
     write_store(again, spec, recs, check_store(out).provenance)
     assert load_records(again) == recs
