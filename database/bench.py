@@ -30,6 +30,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--project", type=int, help="project core-hours for this many impacts")
     ap.add_argument("--impact-cmd")
     ap.add_argument("--workdir", default="out/bench")
+    ap.add_argument("--allow-dirty", action="store_true", help="measure uncommitted simulator sources")
     a = ap.parse_args(argv)
     spec = load_spec(a.spec)
     command = ImpactCommand.from_text(a.impact_cmd)
@@ -39,7 +40,7 @@ def main(argv: list[str] | None = None) -> None:
         shutil.rmtree(d, ignore_errors=True)
         ex = DaskExecutor(a.jobs) if a.executor == "dask" else LocalExecutor(a.jobs)
         t0 = time.perf_counter()
-        s = run_sweep(spec, d / "db.h5", ex, command, progress=False)
+        s = run_sweep(spec, d / "db.h5", ex, command, progress=False, allow_dirty=a.allow_dirty)
         elapsed.append(time.perf_counter() - t0)
         n_ok.append(s.n_ok)
         with h5py.File(d / "db.h5") as f:

@@ -170,19 +170,21 @@ def verify_store(path: str | Path) -> list[str]:
             f.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
         except (OSError, KeyError, ValueError, RuntimeError) as e:
             return [f"the file's structure is damaged ({e})"]
+        unchecked = 0
         for name in names:
             try:
                 ds = f[name]
-                checksummed = ds.fletcher32
+                checksummed = ds.fletcher32 or ds.size == 0
                 ds[()]
                 for k in ds.attrs:
                     ds.attrs[k]
             except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:
                 problems.append(f"dataset {name}: unreadable, checksum mismatch or damaged ({e})")
                 continue
-            if not checksummed:
-                problems.append(f"dataset {name}: no checksum (format {info.format_version} store), "
-                                f"content cannot be verified")
+            unchecked += not checksummed
+    if unchecked:
+        problems.append(f"{unchecked} of {len(names)} datasets have no checksum (format {info.format_version} "
+                        f"store): they were read back, but their content cannot be verified")
     return problems
 
 

@@ -154,7 +154,7 @@ def test_legacy_committed_store_is_read_and_said_to_be_old(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "made by old code versions" in out and "per-row code versions:" in out
     assert main(["verify", str(LEGACY_STORE)]) == 1            # no checksums: it cannot be verified
-    assert "no checksum (format 1 store)" in capsys.readouterr().out
+    assert "datasets have no checksum (format 1 store)" in capsys.readouterr().out
     copy = tmp_path / "old.h5"
     shutil.copy(LEGACY_STORE, copy)
     spec = tmp_path / "spec.toml"

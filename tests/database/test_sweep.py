@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import h5py
 import pytest
 
 from database.batch_table import table_text
@@ -53,14 +54,18 @@ def _alive_with(marker: str) -> list[int]:
 
 
 def _done(db: Path) -> int:
-    """Points finished so far: in the store (read while it may be replaced) plus spooled."""
-    n = 0
+    """Points finished so far: stored (read while the store may be replaced) or spooled, each counted once."""
+    done = set()
     try:
-        n = check_store(db).n_stored if db.exists() else 0
-    except Exception:      # renamed away between exists() and open
+        with h5py.File(db, "r") as f:
+            done |= set(f["points/index"][()].tolist())
+    except Exception:      # not there yet, or renamed away between the check and the open
         pass
-    sp = spool_dir(db)
-    return n + (len(list(sp.glob("p*.json"))) if sp.exists() else 0)
+    try:
+        done |= {int(p.stem[1:]) for p in spool_dir(db).glob("p*.json")}
+    except OSError:        # the spool directory is removed once merged
+        pass
+    return len(done)
 
 
 def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
@@ -82,9 +87,9 @@ def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
         proc.wait()
         time.sleep(0.3)
         assert _alive_with(marker) == [], "impacts outlived the killed sweep"
-        stored = check_store(db, spec).n_stored if db.exists() else 0    # never left damaged
-        spooled = len(list(spool_dir(db).glob("p*.json"))) if spool_dir(db).exists() else 0
-        done_before.append(stored + spooled)
+        if db.exists():
+            check_store(db, spec)                                         # never left damaged
+        done_before.append(_done(db))
     assert target <= done_before[-1] < 16 and done_before == sorted(done_before)
     out = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, check=True).stdout
     assert re.search(rf"16/16 points stored \(16 ok, 0 failed, 0 missing; {16 - done_before[-1]} run now\) -- complete", out), out
