@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import h5py
 import pytest
 
 from database.batch_table import table_text
@@ -53,14 +54,18 @@ def _alive_with(marker: str) -> list[int]:
 
 
 def _done(db: Path) -> int:
-    """Points finished so far: in the store (read while it may be replaced) plus spooled."""
-    n = 0
+    """Points finished so far: stored (read while the store may be replaced) or spooled, each counted once."""
+    done = set()
     try:
-        n = check_store(db).n_stored if db.exists() else 0
-    except Exception:      # renamed away between exists() and open
+        with h5py.File(db, "r") as f:
+            done |= set(f["points/index"][()].tolist())
+    except Exception:      # not there yet, or renamed away between the check and the open
         pass
-    sp = spool_dir(db)
-    return n + (len(list(sp.glob("p*.json"))) if sp.exists() else 0)
+    try:
+        done |= {int(p.stem[1:]) for p in spool_dir(db).glob("p*.json")}
+    except OSError:        # the spool directory is removed once merged
+        pass
+    return len(done)
 
 
 def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
@@ -69,7 +74,7 @@ def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
     marker = f"DB_TEST_MARKER={tmp_path}"
     env = os.environ | {"FAKE_IMPACT_SLEEP": "0.2", "DB_TEST_MARKER": str(tmp_path)}
     argv = [sys.executable, "-m", "database", "run", str(spec_path), "--out", str(db), "-j", "2",
-            "--checkpoint", "0", "--quiet", "--impact-cmd", FAKE_CMD]
+            "--checkpoint", "0", "--quiet", "--impact-cmd", FAKE_CMD, "--allow-dirty"]
     done_before = []
     # kill when 2, 6, 10 points are done, plus a jitter: during impacts, spool writes and store rewrites
     for target, jitter in ((2, 0.0), (6, 0.03), (10, 0.11)):
@@ -82,12 +87,12 @@ def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
         proc.wait()
         time.sleep(0.3)
         assert _alive_with(marker) == [], "impacts outlived the killed sweep"
-        stored = check_store(db, spec).n_stored if db.exists() else 0    # never left damaged
-        spooled = len(list(spool_dir(db).glob("p*.json"))) if spool_dir(db).exists() else 0
-        done_before.append(stored + spooled)
+        if db.exists():
+            check_store(db, spec)                                         # never left damaged
+        done_before.append(_done(db))
     assert target <= done_before[-1] < 16 and done_before == sorted(done_before)
     out = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, check=True).stdout
-    assert re.search(rf"16/16 points stored \(16 ok, 0 failed; {16 - done_before[-1]} run now\) -- complete", out), out
+    assert re.search(rf"16/16 points stored \(16 ok, 0 failed, 0 missing; {16 - done_before[-1]} run now\) -- complete", out), out
     assert not spool_dir(db).exists()
     assert datasets(db) == datasets(ref)
     again = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, check=True).stdout
@@ -135,7 +140,8 @@ def test_yade_batch_table_and_collect(reference, tmp_path):
     for p in spec.points()[::3]:
         subprocess.run([*CMD.argv, *impact_options(p), "--out", str(results / f"p{p.index:07d}.json")], check=True)
     db = tmp_path / "db.h5"
-    assert run_sweep(spec, db, CollectExecutor(results), CMD, progress=False).n_run == 6
+    # the stand-in records code version 'fake-1', not a commit: accepted only when told to
+    assert run_sweep(spec, db, CollectExecutor(results, allow_dirty=True), CMD, progress=False).n_run == 6
     assert run_sweep(spec, db, LocalExecutor(2), CMD, progress=False).n_run == 10
     assert datasets(db) == datasets(ref)
 
@@ -151,7 +157,7 @@ def test_retry_failed_and_interrupt(small_spec, tmp_path):
     db2 = tmp_path / "i.h5"
     env = os.environ | {"FAKE_IMPACT_SLEEP": "0.3"}
     argv = [sys.executable, "-m", "database", "run", str(tmp_path / "spec.json"), "--out", str(db2), "-j", "2",
-            "--quiet", "--impact-cmd", FAKE_CMD]
+            "--quiet", "--impact-cmd", FAKE_CMD, "--allow-dirty"]
     proc = subprocess.Popen(argv, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True)
     t0 = time.monotonic()
     while _done(db2) < 2 and time.monotonic() - t0 < 60:
