@@ -1,1 +1,4 @@
-"""Rockfall tracer: lumped-mass 3-D trajectories on a DTM with impact fragmentation (SPEC §7)."""
+"""3-D lumped-mass rockfall tracer with impact fragmentation (see rockfall/README.md)."""
+from .trajectories import read_trajectories
+
+__all__ = ["read_trajectories"]

@@ -35,6 +35,21 @@ def compare_runs(without: Path, with_frag: Path, out_dir: Path, dtm: Path | None
         s = json.loads((d / "summary.json").read_text())
         res[f"summary_{label}"] = {k: s[k] for k in ("name", "totals", "runout_m", "max_speed_m_s", "max_height_m",
                                                     "fragmentation")}
+    designs = {label: d / "barrier_design.csv" for label, d in (("without fragmentation", without),
+                                                                  ("with fragmentation", with_frag))}
+    if all(f.is_file() for f in designs.values()):
+        import pandas as pd
+
+        from .plots import barrier_design_plot
+        tables = {k: pd.read_csv(f) for k, f in designs.items()}
+        a_d, b_d = tables.values()
+        merged = a_d.merge(b_d, on=["chainage_from_m", "chainage_to_m"], suffixes=("_without", "_with"))
+        merged.to_csv(out_dir / "barrier_design_comparison.csv", index=False)
+        barrier_design_plot(out_dir / "barrier_design_comparison.png", tables, "barrier")
+        res["barrier_design"] = {k: {"energy_p95_J_max_along_line": float(t["energy_p95_J"].max()),
+                                     "height_p95_m_max_along_line": float(t["height_p95_m"].max()),
+                                     "passages_per_released_block": float(t["passages_per_released_block"].sum())}
+                                 for k, t in tables.items()}
     (out_dir / "comparison.json").write_text(json.dumps(res, indent=2))
     if dtm is not None:
         from .plots import hillshade

@@ -1,14 +1,31 @@
-"""Run configuration (TOML): parsing, defaults and range checks with messages naming the parameter."""
+"""Run configuration (TOML): one strict schema for every section (rockfrag.validation), defaults, ranges.
+
+Unknown keys are refused with the allowed keys listed; numbers, integers, booleans and paths are typed
+(`density = "heavy"`, `density = true`, `trajectories = "no"`, `cor_n = "abc"` are all refused); every
+message names the section, the key and its allowed range.
+"""
 from __future__ import annotations
 
 import tomllib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
+
+from rockfrag.validation import Field, InputError, check_choice, check_keys, check_number, check_section
 
 from .errors import RockfallInputError
 
-Number = float | str  # a constant, or a raster path (relative to the config file)
+Number = float | Path  # a constant, or a raster path (resolved against the config file)
+STEEPEST = "steepest"
+
+
+@dataclass
+class SourceConfig:
+    """One source raster (blocks per cell) and how its blocks are released."""
+    raster: Path
+    release_height: float = 0.0        # m above the ground; 0: released on the ground, in rolling contact
+    direction: str | float = STEEPEST  # "steepest" descent, or an azimuth in degrees clockwise from north (+y)
+    start_velocity: float = 1.0        # m/s, horizontal, along `direction` (along the ground when on it)
 
 
 @dataclass
@@ -18,7 +35,6 @@ class BlockConfig:
     radius_sd: float = 0.1           # m, normal distribution truncated to [radius_min, radius_max]
     radius_min: float = 0.1
     radius_max: float = 0.5
-    start_velocity: float = 1.0      # m/s, horizontal along the steepest descent
     start_spin: float = 0.5          # rad/s (recorded; the lumped mass does not use it)
 
 
@@ -39,7 +55,7 @@ class StochasticConfig:
     friction_sd: float = 0.05           # per rolling step
     start_velocity_sd: float = 0.05     # per trajectory
     young_sd: float = 0.05              # per impact, ground Young's modulus
-    start_direction_sd_deg: float = 0.0  # per trajectory, deviation from the steepest descent
+    start_direction_sd_deg: float = 0.0  # per trajectory, deviation from the start direction
 
 
 @dataclass
@@ -48,6 +64,7 @@ class FragmentationConfig:
     backend: str = "module"         # "module": the real fragmentation package; "test-double": rockfall's stand-in
     model: str = ""                 # model file (backend "module")
     clamp: bool = False
+    scatter: bool = True            # a distributional model samples each impact (seeded); false: its median
     max_generation: int = 1         # fragments of this generation do not break again
     min_radius: float = 0.0         # m: blocks smaller than this are not offered to the model
     min_velocity: float = 0.0       # m/s: slower impacts are not offered (rebound with restitution)
@@ -68,7 +85,7 @@ class OutputConfig:
 @dataclass
 class RunConfig:
     dtm: Path
-    sources: Path
+    sources: list[SourceConfig]
     cor_n: Number
     cor_t: Number
     rolling_friction: Number
@@ -81,88 +98,111 @@ class RunConfig:
     fragmentation: FragmentationConfig = field(default_factory=FragmentationConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
     barrier: list[list[float]] | None = None    # polyline [[x, y], ...]
+    barrier_bin_length: float = 10.0            # m of barrier line per design-value bin
     section: list[list[float]] | None = None    # profile line [[x, y], [x, y]]
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        return {k: (str(v) if isinstance(v, Path) else v) for k, v in d.items()}
+        return _plain(asdict(self))
 
 
-def _check(name: str, value: float, lo: float, hi: float, lo_open: bool = False) -> None:
-    ok = (value > lo if lo_open else value >= lo) and value <= hi
-    if not ok:
-        bracket = "(" if lo_open else "["
-        raise RockfallInputError(f"{name} = {value} is outside the allowed range {bracket}{lo}, {hi}]")
+def _plain(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    return str(v) if isinstance(v, Path) else v
 
 
-def _section(raw: dict, key: str, cls: type) -> Any:
-    table = raw.get(key, {})
-    if not isinstance(table, dict):
-        raise RockfallInputError(f"[{key}] must be a table")
-    known = set(cls.__dataclass_fields__)
-    unknown = set(table) - known
-    if unknown:
-        raise RockfallInputError(f"[{key}]: unknown parameter(s) {sorted(unknown)}; allowed: {sorted(known)}")
-    return cls(**table)
+# ---------------------------------------------------------------- schema (one Field per key)
+def _num(lo: float, hi: float, unit: str = "", lo_open: bool = False) -> Field:
+    return Field("number", lo=lo, hi=hi, lo_open=lo_open, unit=unit)
 
 
-def _resolve(base: Path, value: Any, name: str) -> Number:
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    if isinstance(value, str):
-        return (base / value).resolve()
-    raise RockfallInputError(f"{name} must be a number or a raster path, got {value!r}")
+TOP = {"seed": Field("integer", lo=0, hi=2 ** 63 - 1), "name": Field("string"), "terrain": None, "sources": None,
+       "ground": None, "block": None, "motion": None, "stochastic": None, "fragmentation": None, "output": None,
+       "barrier": None, "section": None}
+TERRAIN = {"dtm": Field("path", required=True)}
+SOURCE = {"raster": Field("path", required=True), "release_height": _num(0, 1e4, "m"),
+          "direction": None, "start_velocity": _num(0, 1e3, "m/s")}
+GROUND = {"cor_n": Field("number_or_path", lo=0, hi=1, required=True),
+          "cor_t": Field("number_or_path", lo=0, hi=1, required=True),
+          "rolling_friction": Field("number_or_path", lo=0, hi=10, required=True),
+          "young": Field("number_or_path", lo=0, hi=1e13, lo_open=True, unit="Pa", required=True)}
+BLOCK = {"density": _num(0, 1e5, "kg/m3", lo_open=True), "radius_mean": _num(0, 100, "m", lo_open=True),
+         "radius_sd": _num(0, 10, "m"), "radius_min": _num(0, 100, "m", lo_open=True),
+         "radius_max": _num(0, 100, "m", lo_open=True), "start_spin": _num(0, 1e4, "rad/s")}
+MOTION = {"gravity": _num(0, 100, "m/s2", lo_open=True), "stop_velocity": _num(0, 100, "m/s", lo_open=True),
+          "rolling_transition_velocity": _num(0, 100, "m/s"), "pit_reversals": Field("integer", lo=1, hi=1e6),
+          "max_time": _num(0, 1e6, "s", lo_open=True), "max_impacts": Field("integer", lo=1, hi=1e9)}
+STOCHASTIC = {"restitution_sd": _num(0, 1), "friction_sd": _num(0, 1), "start_velocity_sd": _num(0, 1),
+              "young_sd": _num(0, 1), "start_direction_sd_deg": _num(0, 90, "deg")}
+FRAGMENTATION = {"enabled": Field("bool"), "backend": Field("choice", choices=("module", "test-double")),
+                 "model": Field("string"), "clamp": Field("bool"), "scatter": Field("bool"),
+                 "max_generation": Field("integer", lo=0, hi=100),
+                 "min_radius": _num(0, 100, "m"), "min_velocity": _num(0, 1e3, "m/s"),
+                 "young_c": _num(0, 1e13, "Pa", lo_open=True), "cohesion": _num(0, 1e11, "Pa", lo_open=True),
+                 "friction_deg": _num(0, 90, "deg"), "tensile": _num(0, 1e11, "Pa", lo_open=True)}
+OUTPUT = {"trajectories": Field("bool"), "plots": Field("bool"), "batch_size": Field("integer", lo=1, hi=1e7),
+          "plot_trajectories": Field("integer", lo=0, hi=1e6)}
+BARRIER = {"points": None, "bin_length": _num(0, 1e5, "m", lo_open=True)}
+SECTION = {"points": None}
 
 
-def _polyline(value: Any, name: str, min_points: int) -> list[list[float]] | None:
-    if value is None:
-        return None
-    try:
-        pts = [[float(p[0]), float(p[1])] for p in value]
-    except (TypeError, ValueError, IndexError):
-        raise RockfallInputError(f"{name} must be a list of [x, y] points") from None
-    if len(pts) < min_points:
-        raise RockfallInputError(f"{name} needs at least {min_points} points, got {len(pts)}")
-    return pts
+def _checked(section: str, raw: Any, schema: Mapping[str, Field | None], base: Path) -> dict[str, Any]:
+    """Unknown keys refused (allowed ones listed), typed keys checked; keys whose Field is None are checked
+    by the caller."""
+    label = f"[{section}]" if section else "config"
+    if not isinstance(raw, Mapping):
+        raise RockfallInputError(f"{label}: must be a table of keys, got {raw!r}")
+    check_keys(label, raw, schema)
+    typed = {k: f for k, f in schema.items() if f is not None}
+    return check_section(label, {k: v for k, v in raw.items() if k in typed}, typed, base)
+
+
+def _polyline(value: Any, name: str, min_points: int) -> list[list[float]]:
+    real = lambda x: isinstance(x, (int, float)) and not isinstance(x, bool)  # noqa: E731
+    if not (isinstance(value, list) and all(isinstance(p, list) and len(p) == 2 and all(map(real, p))
+                                            for p in value)):
+        raise RockfallInputError(f"{name} = {value!r}: must be a list of [x, y] points (m)")
+    if len(value) < min_points:
+        raise RockfallInputError(f"{name}: needs at least {min_points} [x, y] points, got {len(value)}")
+    return [[float(x), float(y)] for x, y in value]
+
+
+def _source(raw: Any, label: str, base: Path) -> SourceConfig:
+    d = _checked(label, raw, SOURCE, base)
+    if "direction" in raw:
+        v = raw["direction"]
+        name = f"[{label}] direction"
+        if isinstance(v, str):
+            check_choice(name, v, (STEEPEST,))
+        else:
+            try:
+                v = check_number(name, v, 0, 360, hi_open=True, unit="deg")
+            except InputError as e:
+                raise RockfallInputError(f"{e} (azimuth clockwise from north), or \"steepest\"") from None
+        d["direction"] = v
+    return SourceConfig(**d)
+
+
+def _dataclass(cls: type, label: str, raw: Any, schema: Mapping[str, Field], base: Path) -> Any:
+    assert set(schema) == {f.name for f in fields(cls)}, f"schema of [{label}] out of step with {cls.__name__}"
+    return cls(**_checked(label, raw, schema, base))
 
 
 def validate(cfg: RunConfig) -> RunConfig:
-    b, m, s, f, o = cfg.block, cfg.motion, cfg.stochastic, cfg.fragmentation, cfg.output
-    _check("block.density", b.density, 0, 1e5, lo_open=True)
-    _check("block.radius_min", b.radius_min, 0, b.radius_max, lo_open=True)
-    _check("block.radius_mean", b.radius_mean, b.radius_min, b.radius_max)
-    _check("block.radius_sd", b.radius_sd, 0, 10)
-    _check("block.start_velocity", b.start_velocity, 0, 1e3, lo_open=True)
-    _check("block.start_spin", b.start_spin, 0, 1e4)
-    _check("motion.gravity", m.gravity, 0, 100, lo_open=True)
-    _check("motion.stop_velocity", m.stop_velocity, 0, 100, lo_open=True)
-    _check("motion.rolling_transition_velocity", m.rolling_transition_velocity, 0, 100)
-    _check("motion.pit_reversals", m.pit_reversals, 1, 1e6)
-    _check("motion.max_time", m.max_time, 0, 1e6, lo_open=True)
-    _check("motion.max_impacts", m.max_impacts, 1, 1e9)
-    for k in ("restitution_sd", "friction_sd", "start_velocity_sd", "young_sd"):
-        _check(f"stochastic.{k}", getattr(s, k), 0, 1)
-    _check("stochastic.start_direction_sd_deg", s.start_direction_sd_deg, 0, 90)
-    if f.backend not in ("module", "test-double"):
-        raise RockfallInputError(f"fragmentation.backend = {f.backend!r}; allowed: 'module', 'test-double'")
-    _check("fragmentation.max_generation", f.max_generation, 0, 100)
-    _check("fragmentation.min_radius", f.min_radius, 0, 100)
-    _check("fragmentation.min_velocity", f.min_velocity, 0, 1e3)
+    """Checks across keys (each key's own type and range is checked by the schema)."""
+    b, f = cfg.block, cfg.fragmentation
+    if not b.radius_min <= b.radius_mean <= b.radius_max:
+        raise RockfallInputError(f"[block] radius_mean = {b.radius_mean}: must lie in [radius_min, radius_max] = "
+                                 f"[{b.radius_min}, {b.radius_max}] m")
     if f.enabled and f.backend == "module":
         if not f.model:
-            raise RockfallInputError("fragmentation.model: a model file is required when fragmentation.enabled = true")
+            raise RockfallInputError("[fragmentation] model: a model file is required when enabled = true "
+                                     "(or backend = \"test-double\")")
         if not Path(f.model).is_file():
-            raise RockfallInputError(f"fragmentation.model: model file '{f.model}' not found "
-                                     "(required when fragmentation.enabled = true)")
-    _check("output.batch_size", o.batch_size, 1, 1e7)
-    for name in ("cor_n", "cor_t"):
-        v = getattr(cfg, name)
-        if isinstance(v, float):
-            _check(f"ground.{name}", v, 0, 1)
-    if isinstance(cfg.rolling_friction, float):
-        _check("ground.rolling_friction", cfg.rolling_friction, 0, 10)
-    if isinstance(cfg.young, float):
-        _check("ground.young", cfg.young, 0, 1e13, lo_open=True)
+            raise RockfallInputError(f"[fragmentation] model: model file '{f.model}' not found "
+                                     "(required when enabled = true)")
     return cfg
 
 
@@ -179,30 +219,46 @@ def load_config(path: str | Path) -> RunConfig:
 
 
 def config_from_dict(raw: dict, base: Path) -> RunConfig:
-    allowed = {"seed", "name", "terrain", "sources", "ground", "block", "motion", "stochastic",
-               "fragmentation", "output", "barrier", "section"}
-    unknown = set(raw) - allowed
-    if unknown:
-        raise RockfallInputError(f"unknown top-level key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+    """Check a parsed configuration against the schema; every refusal is a RockfallInputError."""
     try:
-        dtm = raw["terrain"]["dtm"]
-        src = raw["sources"]["raster"]
-        ground = raw["ground"]
-        g = {k: _resolve(base, ground[k], f"ground.{k}") for k in ("cor_n", "cor_t", "rolling_friction", "young")}
-    except KeyError as e:
-        raise RockfallInputError(f"missing required parameter {e} (need terrain.dtm, sources.raster, "
-                                 "ground.cor_n, ground.cor_t, ground.rolling_friction, ground.young)") from None
-    seed = raw.get("seed", 0)
-    if not isinstance(seed, int) or seed < 0:
-        raise RockfallInputError(f"seed = {seed!r} must be a non-negative integer")
-    frag = _section(raw, "fragmentation", FragmentationConfig)
+        return _config_from_dict(raw, base)
+    except RockfallInputError:
+        raise
+    except InputError as e:       # rockfrag's checks: the same message, as rockfall's error type
+        raise RockfallInputError(str(e)) from None
+
+
+def _config_from_dict(raw: dict, base: Path) -> RunConfig:
+    top = _checked("", raw, TOP, base)
+    for key in ("terrain", "sources", "ground"):
+        if key not in raw:
+            raise RockfallInputError(f"missing required table [{key}] (need [terrain] dtm, [sources] raster, "
+                                     "[ground] cor_n, cor_t, rolling_friction, young)")
+    dtm = _checked("terrain", raw["terrain"], TERRAIN, base)["dtm"]
+    src = raw["sources"]
+    tables = src if isinstance(src, list) else [src]
+    if not tables:
+        raise RockfallInputError("[sources]: needs at least one source table with a raster")
+    sources = [_source(t, "sources" if len(tables) == 1 else f"sources #{i + 1}", base) for i, t in enumerate(tables)]
+    ground = {k: (v.resolve() if isinstance(v, Path) else v)
+              for k, v in _checked("ground", raw["ground"], GROUND, base).items()}
+    frag = _dataclass(FragmentationConfig, "fragmentation", raw.get("fragmentation", {}), FRAGMENTATION, base)
     if frag.model:
         frag.model = str((base / frag.model).resolve())
+    lines = {}
+    for key, schema in (("barrier", BARRIER), ("section", SECTION)):
+        if key in raw:
+            lines[key] = _checked(key, raw[key], schema, base)
+            if "points" not in raw[key]:
+                raise RockfallInputError(f"[{key}]: missing required key 'points' (a list of [x, y] points, m)")
+            lines[key]["points"] = _polyline(raw[key]["points"], f"[{key}] points", 2)
+    barrier = lines.get("barrier", {})
     cfg = RunConfig(
-        dtm=(base / dtm).resolve(), sources=(base / src).resolve(), seed=seed, name=str(raw.get("name", "run")),
-        block=_section(raw, "block", BlockConfig), motion=_section(raw, "motion", MotionConfig),
-        stochastic=_section(raw, "stochastic", StochasticConfig), fragmentation=frag,
-        output=_section(raw, "output", OutputConfig),
-        barrier=_polyline(raw.get("barrier", {}).get("points"), "barrier.points", 2),
-        section=_polyline(raw.get("section", {}).get("points"), "section.points", 2), **g)
+        dtm=dtm.resolve(), sources=sources, seed=top.get("seed", 0), name=top.get("name", "run"),
+        block=_dataclass(BlockConfig, "block", raw.get("block", {}), BLOCK, base),
+        motion=_dataclass(MotionConfig, "motion", raw.get("motion", {}), MOTION, base),
+        stochastic=_dataclass(StochasticConfig, "stochastic", raw.get("stochastic", {}), STOCHASTIC, base),
+        fragmentation=frag, output=_dataclass(OutputConfig, "output", raw.get("output", {}), OUTPUT, base),
+        barrier=barrier.get("points"), barrier_bin_length=barrier.get("bin_length", 10.0),
+        section=lines.get("section", {}).get("points"), **ground)
     return validate(cfg)

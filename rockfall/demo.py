@@ -5,6 +5,8 @@ import json
 import tomllib
 from pathlib import Path
 
+from rockfrag.validation import check_integer
+
 from .compare import compare_runs
 from .config import load_config
 from .errors import RockfallInputError
@@ -15,7 +17,7 @@ from .scenes.quarry import PARAMS, make_scene
 def demo(out_dir: Path, model: Path | None = None, blocks_per_cell: int | None = None) -> dict:
     params = tomllib.loads(PARAMS.read_text())
     if blocks_per_cell is not None:
-        params["sources"]["blocks_per_cell"] = blocks_per_cell
+        params["sources"]["blocks_per_cell"] = check_integer("--blocks-per-cell", blocks_per_cell, 1, 10_000)
     scene_dir = out_dir / "scene"
     paths = make_scene(scene_dir, params)
     cfg_off = load_config(paths["quarry_intact"])

@@ -1,5 +1,6 @@
-"""One exception type for every bad-input message the tracer gives."""
+"""One exception type for every bad-input message the tracer gives (the shared rockfrag InputError)."""
+from rockfrag.validation import InputError
 
 
-class RockfallInputError(ValueError):
+class RockfallInputError(InputError):
     """Bad input: the message names the parameter (or raster) and the allowed range."""

@@ -2,7 +2,9 @@
 
 Used by the tests and by the demo when no trained model file is available. It is not a physical model:
 a block breaks when the normal impact velocity exceeds a threshold, into fixed mass fractions that add up
-exactly to the block mass, each leaving with the restitution rebound plus a sideways spread.
+exactly to the block mass, each leaving with the restitution rebound plus a sideways spread. Like the
+distributional fragmentation model, `predict(..., rng=generator)` returns one independent sample per impact
+(threshold and spread directions scattered); rng=None gives the deterministic median prediction.
 """
 from __future__ import annotations
 
@@ -44,14 +46,16 @@ class DoubleModel:
     SPEED_RANGE = (0.0, 100.0)   # m/s, inputs outside raise ValueError unless clamp=True
 
     def __init__(self, threshold_velocity: float = 12.0, fractions: tuple[float, ...] = (0.4, 0.3, 0.2, 0.1),
-                 spread: float = 0.3):
+                 spread: float = 0.3, threshold_scatter: float = 0.2):
         self.threshold_velocity = threshold_velocity
+        self.threshold_scatter = threshold_scatter   # log-normal sigma of the threshold per sampled impact
         self.fractions = np.asarray(fractions, dtype=float)
         self.spread = spread
         self.calls = 0
         self.rows = 0
 
-    def predict(self, batch: ImpactBatch, clamp: bool = False) -> FragmentPrediction:
+    def predict(self, batch: ImpactBatch, clamp: bool = False,
+                rng: np.random.Generator | None = None) -> FragmentPrediction:
         self.calls += 1
         v = np.asarray(batch.velocity, dtype=float)
         nrm = np.asarray(batch.normal, dtype=float)
@@ -65,7 +69,12 @@ class DoubleModel:
         vn = np.einsum("ij,ij->i", v, nrm)
         vt = v - vn[:, None] * nrm
         rebound = batch.cor_s[:, None] * vt - (batch.cor_n * np.minimum(vn, 0.0))[:, None] * nrm
-        broken = -vn > self.threshold_velocity
+        threshold = np.full(n, self.threshold_velocity)
+        turn = np.zeros(n)
+        if rng is not None:
+            threshold *= np.exp(self.threshold_scatter * rng.standard_normal(n))
+            turn = rng.uniform(0.0, 2 * np.pi, n)
+        broken = -vn > threshold
         k = len(self.fractions)
         mass = np.zeros((n, MAX_FRAGMENTS))
         radius = np.zeros((n, MAX_FRAGMENTS))
@@ -79,8 +88,8 @@ class DoubleModel:
             # sideways spread in the tangent plane, fragment i turned by 2*pi*i/k
             e1 = vt[broken] / np.maximum(np.linalg.norm(vt[broken], axis=1), 1e-12)[:, None]
             e2 = np.cross(nrm[broken], e1)
-            ang = 2 * np.pi * np.arange(k) / k
-            side = np.cos(ang)[None, :, None] * e1[:, None] + np.sin(ang)[None, :, None] * e2[:, None]
+            ang = 2 * np.pi * np.arange(k)[None, :] / k + turn[broken][:, None]
+            side = np.cos(ang)[:, :, None] * e1[:, None] + np.sin(ang)[:, :, None] * e2[:, None]
             mag = self.spread * np.linalg.norm(rebound[broken], axis=1)
             vel[broken, :k] = rebound[broken][:, None] + mag[:, None, None] * side
         n_frag = np.where(broken, k, 1)

@@ -117,3 +117,55 @@ def barrier_plot(path: Path, df: pd.DataFrame, title: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+HAZARD_PANELS = (("reach_probability", "reach probability (fraction of released blocks)", "magma_r", 1.0),
+                 ("energy_p95", "kinetic energy, 95th percentile (kJ)", "inferno", 1e3),
+                 ("height_p95", "passing height, 95th percentile (m)", "viridis", 1.0),
+                 ("speed_mean", "mean speed (m/s)", "plasma", 1.0))
+
+
+def hazard_plot(path: Path, ter: Terrain, rasters: dict, barrier, title: str) -> None:
+    """The four hazard rasters a designer reads first, on the hillshade."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 9.5), sharex=True, sharey=True)
+    for ax, (name, label, cmap, scale) in zip(axes.flat, HAZARD_PANELS):
+        hillshade(ax, ter)
+        val = np.ma.masked_invalid(np.where(rasters["passage_count"] > 0, rasters[name] / scale, np.nan))
+        if val.count():
+            im = ax.imshow(val, origin="lower", extent=_extent(ter), cmap=cmap, alpha=0.8,
+                           norm=LogNorm(vmin=max(val.min(), 1e-3 * max(val.max(), 1e-9), 1e-9),
+                                        vmax=max(val.max(), 1e-8)) if name == "reach_probability" else None)
+            fig.colorbar(im, ax=ax, shrink=0.8, label=label)
+        if barrier:
+            b = np.asarray(barrier)
+            ax.plot(b[:, 0], b[:, 1], "c-", lw=1.5)
+        ax.set_aspect("equal")
+    for ax in axes[1]:
+        ax.set_xlabel("x (m)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("y (m)")
+    fig.suptitle(f"{title}: hazard rasters")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def barrier_design_plot(path: Path, designs: dict[str, pd.DataFrame], title: str) -> None:
+    """Design values along the barrier line for one or more runs (e.g. without / with fragmentation)."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for label, d in designs.items():
+        mid = 0.5 * (d["chainage_from_m"] + d["chainage_to_m"])
+        axes[0].step(mid, d["energy_p95_J"] / 1e3, where="mid", label=label)
+        axes[1].step(mid, d["height_p95_m"], where="mid", label=label)
+        axes[2].step(mid, d["passages_per_released_block"], where="mid", label=label)
+    axes[0].set_ylabel("energy p95 (kJ)")
+    axes[1].set_ylabel("passing height p95 (m)")
+    axes[2].set_ylabel("passages per\nreleased block")
+    axes[2].set_xlabel("chainage along the barrier (m)")
+    axes[0].legend()
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{title}: barrier design values")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

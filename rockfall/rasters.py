@@ -1,4 +1,9 @@
-"""Per-cell rasters from trajectory points: passages, speed, energy, height above ground, stops."""
+"""Per-cell hazard rasters from trajectory points (the outputs Rockyfor3D and RAMMS users read).
+
+A passage is one block (or fragment) in one cell; its speed, energy and height are the block's maxima in the
+cell. Per cell: reach probability (fraction of released blocks that pass, themselves or any of their
+fragments), passage counts, the 95th percentile and maximum of kinetic energy and of passing height over the
+passages, the mean and maximum speed, stops, invasion (reached at all)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,8 +13,11 @@ import numpy as np
 from .terrain import Grid, write_raster
 from .tracer import R_PIT, R_VELOCITY
 
-RASTERS = ("passage_count", "point_count", "speed_max", "speed_p95", "energy_max", "energy_p95", "height_max",
-           "stop_count", "invasion")
+RASTERS = ("reach_probability", "passage_count", "point_count", "speed_mean", "speed_max", "speed_p95",
+           "energy_max", "energy_p95", "height_max", "height_p95", "stop_count", "invasion")
+UNITS = {"reach_probability": "fraction of released blocks", "passage_count": "blocks", "point_count": "points",
+         "speed_mean": "m/s", "speed_max": "m/s", "speed_p95": "m/s", "energy_max": "J", "energy_p95": "J",
+         "height_max": "m", "height_p95": "m", "stop_count": "blocks", "invasion": "0/1"}
 
 
 def _group_percentile(group: np.ndarray, values: np.ndarray, q: float, n_groups: int) -> np.ndarray:
@@ -49,19 +57,26 @@ def cell_rasters(points: dict[str, np.ndarray], blocks: dict[str, np.ndarray], g
     pcell = ks[starts] % ncell
     out: dict[str, np.ndarray] = {"passage_count": np.bincount(pcell, minlength=ncell).astype(float),
                                   "point_count": np.bincount(cell, minlength=ncell).astype(float)}
-    for name, val in (("speed", speed), ("energy", energy), ("height", points["height"])):
+    # released blocks reaching each cell, by themselves or by any of their fragments
+    rkey = np.unique(blocks["root"][blk].astype(np.int64) * ncell + cell)
+    n_released = max(int((blocks["parent"] < 0).sum()), 1)
+    out["reach_probability"] = np.bincount(rkey % ncell, minlength=ncell) / n_released
+    height = np.nan_to_num(points["height"], nan=0.0)   # NaN: a stop over nodata, height unknown
+    for name, val in (("speed", speed), ("energy", energy), ("height", height)):
         pmax = np.maximum.reduceat(val[order], starts) if starts.size else np.zeros(0)
         mx = np.full(ncell, -np.inf)
         np.maximum.at(mx, pcell, pmax)
         out[f"{name}_max"] = np.where(np.isfinite(mx), mx, np.nan)
-        if name != "height":
-            out[f"{name}_p95"] = _group_percentile(pcell, pmax, 95.0, ncell)
+        out[f"{name}_p95"] = _group_percentile(pcell, pmax, 95.0, ncell)
+        if name == "speed":
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out["speed_mean"] = np.bincount(pcell, weights=pmax, minlength=ncell) / out["passage_count"]
     rest = np.isin(blocks["reason"], (R_VELOCITY, R_PIT))
     sp = blocks["stop_pos"][rest]
     siy, six = grid.cell_index(sp[:, 0], sp[:, 1])
     out["stop_count"] = np.bincount(siy * grid.nx + six, minlength=ncell).astype(float)
     out["invasion"] = (out["passage_count"] > 0).astype(float)
-    return {k: v.reshape(grid.ny, grid.nx) for k, v in out.items()}
+    return {k: out[k].reshape(grid.ny, grid.nx) for k in RASTERS}
 
 
 def write_rasters(rasters: dict[str, np.ndarray], grid: Grid, out_dir: Path) -> list[Path]:

@@ -4,29 +4,21 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from .barrier import crossing_summary, crossings
+from rockfrag import code_version
+
+from .barrier import crossing_summary, crossings, design_values
 from .config import RunConfig
 from .fragmentation_link import load_fragmentation
 from .rasters import cell_rasters, write_rasters
 from .scene import Scene, load_scene
 from .tracer import REASONS, R_FRAGMENTED, R_PIT, R_VELOCITY, BatchResult, Tracer
 from .trajectories import runout, write_trajectories
-
-
-def code_version() -> str:
-    try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=Path(__file__).parent,
-                             capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def _save_batch(path: Path, res: BatchResult) -> None:
@@ -78,14 +70,18 @@ def trace_batches(cfg: RunConfig, scene: Scene, part: Path, progress: bool = Tru
     seeds = np.random.SeedSequence(cfg.seed).spawn(nb)     # one stream per batch: resuming is exact
     part.mkdir(parents=True, exist_ok=True)
     results = []
-    for k in tqdm(range(nb), desc=f"{cfg.name}: batches of {bs} blocks", disable=not progress):
-        f = part / f"batch_{k:05d}.npz"
-        if f.is_file():
-            results.append(_load_batch(f))
-            continue
-        res = tracer.trace(scene.sources[k * bs:(k + 1) * bs], np.random.default_rng(seeds[k]))
-        _save_batch(f, res)
-        results.append(res)
+    # the bar counts released blocks and moves while a batch runs (every PROGRESS_INTERVAL_S)
+    with tqdm(total=n, desc=f"{cfg.name}: blocks", unit="block", disable=not progress) as bar:
+        for k in range(nb):
+            f = part / f"batch_{k:05d}.npz"
+            if f.is_file():
+                results.append(_load_batch(f))
+                bar.update(len(scene.sources[k * bs:(k + 1) * bs]))
+                continue
+            res = tracer.trace(scene.sources[k * bs:(k + 1) * bs], np.random.default_rng(seeds[k]),
+                               progress=bar.update if progress else None)
+            _save_batch(f, res)
+            results.append(res)
     return results
 
 
@@ -103,6 +99,7 @@ def run(cfg: RunConfig, out_dir: Path, progress: bool = True) -> dict:
     t_trace = time.perf_counter() - t0
     blocks, points, n_imp, n_frag = _merge(results)
     version = code_version()
+    n_released = int(len(scene.sources))
     meta = {"seed": cfg.seed, "config": cfg.to_dict(), "code_version": version, "name": cfg.name}
     if cfg.output.trajectories:
         write_trajectories(out_dir / "trajectories.h5", points, blocks, meta)
@@ -112,7 +109,9 @@ def run(cfg: RunConfig, out_dir: Path, progress: bool = True) -> dict:
     if cfg.barrier:
         df = crossings(points, blocks, cfg.barrier, scene.terrain)
         df.to_csv(out_dir / "barrier_crossings.csv", index=False)
-        barrier = crossing_summary(df)
+        design = design_values(df, cfg.barrier, cfg.barrier_bin_length, n_released)
+        design.to_csv(out_dir / "barrier_design.csv", index=False)
+        barrier = crossing_summary(df, n_released)
     gen = blocks["generation"]
     kids = blocks["parent"] >= 0
     listed = np.bincount(blocks["parent"][kids], weights=blocks["mass"][kids], minlength=len(gen))
@@ -128,7 +127,7 @@ def run(cfg: RunConfig, out_dir: Path, progress: bool = True) -> dict:
                           "model": frag_cfg.model if frag_cfg.enabled and frag_cfg.backend == "module" else None,
                           "note": "TEST DOUBLE (rockfall.fragmentation_double), not a trained model"
                           if frag_cfg.enabled and frag_cfg.backend == "test-double" else ""},
-        "totals": {"source_blocks": int(len(scene.sources)), "trajectories": int(len(gen)),
+        "totals": {"source_blocks": n_released, "trajectories": int(len(gen)),
                    "fragments": int((gen > 0).sum()), "impacts": n_imp, "fragmenting_impacts": n_frag,
                    "points": int(len(points["t"])),
                    "stop_reasons": {REASONS[i]: int((blocks["reason"] == i).sum()) for i in range(1, len(REASONS))},
@@ -140,6 +139,7 @@ def run(cfg: RunConfig, out_dir: Path, progress: bool = True) -> dict:
         "max_speed_m_s": float(np.nanmax(rasters["speed_max"])),
         "max_energy_J": float(np.nanmax(rasters["energy_max"])),
         "max_height_m": float(np.nanmax(rasters["height_max"])),
+        "max_reach_probability": float(np.nanmax(rasters["reach_probability"])),
         "barrier": barrier,
         "run_time_s": {"trace": t_trace, "total": None},
         "config": cfg.to_dict(),
@@ -149,8 +149,10 @@ def run(cfg: RunConfig, out_dir: Path, progress: bool = True) -> dict:
                        cfg.output.plot_trajectories, cfg.name)
         if cfg.section:
             plots.profile_plot(out_dir / "profile.png", scene.terrain, points, blocks, cfg.section, cfg.name)
+        plots.hazard_plot(out_dir / "hazard.png", scene.terrain, rasters, cfg.barrier, cfg.name)
         if cfg.barrier:
             plots.barrier_plot(out_dir / "barrier_hist.png", df, cfg.name)
+            plots.barrier_design_plot(out_dir / "barrier_design.png", {cfg.name: design}, cfg.name)
     summary["run_time_s"]["total"] = time.perf_counter() - t0
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     shutil.rmtree(part)

@@ -6,10 +6,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import RunConfig
+from .config import STEEPEST, RunConfig, SourceConfig
 from .errors import RockfallInputError
 from .terrain import Grid, Terrain, read_raster
 
+# release of each block: position (m), height above the ground (m), azimuth (deg clockwise from north; NaN:
+# steepest descent), horizontal start speed (m/s)
+SOURCE_COLUMNS = ("x", "y", "release_height", "azimuth_deg", "start_velocity")
 GROUND_RANGES = {"cor_n": (0.0, 1.0), "cor_t": (0.0, 1.0), "rolling_friction": (0.0, 10.0), "young": (1e-300, 1e13)}
 
 
@@ -20,7 +23,7 @@ class Scene:
     cor_t: np.ndarray
     rolling_friction: np.ndarray
     young: np.ndarray              # Pa
-    sources: np.ndarray            # (n, 2) start points (x, y), one row per block
+    sources: np.ndarray            # (n, 5) one row per block, columns SOURCE_COLUMNS
 
     @property
     def grid(self) -> Grid:
@@ -32,11 +35,21 @@ def _co_registered(path: Path, name: str, grid: Grid) -> np.ndarray:
     if (g.ny, g.nx) != (grid.ny, grid.nx):
         raise RockfallInputError(f"{name}: raster '{path}' has shape {g.ny} x {g.nx}, "
                                  f"the DTM has {grid.ny} x {grid.nx}")
-    if not g.same_as(grid) or (g.crs and grid.crs and g.crs != grid.crs):
+    if not g.same_as(grid):
         raise RockfallInputError(f"{name}: raster '{path}' has a different georeferencing from the DTM "
-                                 f"(origin {g.x0 - g.h / 2:.3f}, {g.y0 - g.h / 2:.3f}, cell {g.h} m vs "
-                                 f"{grid.x0 - grid.h / 2:.3f}, {grid.y0 - grid.h / 2:.3f}, cell {grid.h} m)")
+                                 f"(lower-left corner {g.x0 - g.h / 2:.3f}, {g.y0 - g.h / 2:.3f} m, cell {g.h} m; "
+                                 f"the DTM: {grid.x0 - grid.h / 2:.3f}, {grid.y0 - grid.h / 2:.3f} m, "
+                                 f"cell {grid.h} m)")
+    if g.crs and grid.crs and g.crs != grid.crs:
+        raise RockfallInputError(f"{name}: raster '{path}' has the coordinate reference system "
+                                 f"{_crs_name(g.crs)}, the DTM has {_crs_name(grid.crs)}; reproject it onto the "
+                                 "DTM's grid")
     return values
+
+
+def _crs_name(crs) -> str:
+    epsg = crs.to_epsg()
+    return f"EPSG:{epsg}" if epsg else crs.to_string()
 
 
 def _ground_layer(value: float | Path, name: str, grid: Grid, dtm_ok: np.ndarray) -> np.ndarray:
@@ -52,23 +65,31 @@ def _ground_layer(value: float | Path, name: str, grid: Grid, dtm_ok: np.ndarray
     return arr
 
 
+def _source_blocks(src: SourceConfig, k: int | None, grid: Grid, ok: np.ndarray) -> np.ndarray:
+    """One row per block of one source raster (SOURCE_COLUMNS)."""
+    name = "sources.raster" if k is None else f"sources #{k + 1}.raster"
+    counts = np.nan_to_num(_co_registered(src.raster, name, grid), nan=0.0)
+    if (counts < 0).any() or (counts != np.round(counts)).any():
+        raise RockfallInputError(f"{name}: block counts must be non-negative integers")
+    xs, ys = grid.node_xy()
+    if (counts[~ok] > 0).any():
+        iy, ix = np.argwhere((counts > 0) & ~ok)[0]
+        raise RockfallInputError(f"{name}: source cell at x = {xs[ix]:.2f} m, y = {ys[iy]:.2f} m "
+                                 "lies outside the DTM (nodata)")
+    iy, ix = np.nonzero(counts)
+    reps = counts[iy, ix].astype(np.int64)
+    az = np.nan if src.direction == STEEPEST else float(src.direction)
+    n = int(reps.sum())
+    return np.column_stack([np.repeat(xs[ix], reps), np.repeat(ys[iy], reps), np.full(n, src.release_height),
+                            np.full(n, az), np.full(n, src.start_velocity)])
+
+
 def load_scene(cfg: RunConfig) -> Scene:
     z, grid = read_raster(cfg.dtm, "terrain.dtm")
     ok = np.isfinite(z)
-    counts = _co_registered(cfg.sources, "sources.raster", grid)
-    counts = np.nan_to_num(counts, nan=0.0)
-    if (counts < 0).any() or (counts != np.round(counts)).any():
-        raise RockfallInputError("sources.raster: block counts must be non-negative integers")
-    if (counts[~ok] > 0).any():
-        iy, ix = np.argwhere((counts > 0) & ~ok)[0]
-        xs, ys = grid.node_xy()
-        raise RockfallInputError(f"sources.raster: source cell at x = {xs[ix]:.2f} m, y = {ys[iy]:.2f} m "
-                                 "lies outside the DTM (nodata)")
-    if counts.sum() == 0:
+    rows = [_source_blocks(sc, k if len(cfg.sources) > 1 else None, grid, ok) for k, sc in enumerate(cfg.sources)]
+    sources = np.concatenate(rows)
+    if len(sources) == 0:
         raise RockfallInputError("sources.raster: no source cell (all counts are zero)")
-    iy, ix = np.nonzero(counts)
-    reps = counts[iy, ix].astype(np.int64)
-    xs, ys = grid.node_xy()
-    sources = np.repeat(np.stack([xs[ix], ys[iy]], axis=1), reps, axis=0)
     layers = {k: _ground_layer(getattr(cfg, k), k, grid, ok) for k in GROUND_RANGES}
     return Scene(terrain=Terrain(z, grid), sources=sources, **layers)

@@ -74,6 +74,9 @@ def write_raster(path: str | Path, values: np.ndarray, grid: Grid, nodata: float
         ds.write(data, 1)
 
 
+EDGE_TOL = 1e-9   # cells: a point this close to a patch edge lies on it
+
+
 class Terrain:
     """Bilinear terrain surface over the DTM nodes: heights, gradients and normals, vectorised."""
 
@@ -85,6 +88,7 @@ class Terrain:
         z00, z10 = self.z[:-1, :-1], self.z[:-1, 1:]
         z01, z11 = self.z[1:, :-1], self.z[1:, 1:]
         self.coef = np.stack([z00, z10 - z00, z01 - z00, z00 - z10 - z01 + z11], axis=-1).reshape(-1, 4)
+        self.valid = np.isfinite(self.coef).all(axis=1)   # patches without a nodata corner
         self.npx, self.npy = grid.nx - 1, grid.ny - 1
         self.xmax = grid.x0 + self.npx * self.h
         self.ymax = grid.y0 + self.npy * self.h
@@ -101,25 +105,36 @@ class Terrain:
         py = np.minimum(np.maximum(np.floor(fy).astype(np.int64), 0), self.npy - 1)
         return py * self.npx + px, fx - px, fy - py
 
-    def coefficients(self, patch: np.ndarray, where: str = "") -> np.ndarray:
-        c = self.coef[patch]
-        bad = ~np.isfinite(c).all(axis=1)
-        if bad.any():
-            k = int(patch[bad][0])
-            x = self.grid.x0 + (k % self.npx + 0.5) * self.h
-            y = self.grid.y0 + (k // self.npx + 0.5) * self.h
-            raise RockfallInputError(f"terrain.dtm: nodata in the area reached by the blocks{where}, "
-                                     f"near x = {x:.2f} m, y = {y:.2f} m")
-        return c
+    def patch_ahead(self, x: np.ndarray, y: np.ndarray, dx: np.ndarray, dy: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Like patch_of, but a point on a patch edge belongs to the patch that direction (dx, dy) enters:
+        a block standing on a slope break sees the surface ahead of it. Returns (patch, u, w, px, py)."""
+        fx = (x - self.grid.x0) / self.h
+        fy = (y - self.grid.y0) / self.h
+        rx, ry = np.round(fx), np.round(fy)
+        onx, ony = np.abs(fx - rx) < EDGE_TOL, np.abs(fy - ry) < EDGE_TOL
+        px = np.where(onx, np.where(dx >= 0, rx, rx - 1), np.floor(fx)).astype(np.int64)
+        py = np.where(ony, np.where(dy >= 0, ry, ry - 1), np.floor(fy)).astype(np.int64)
+        px = np.minimum(np.maximum(px, 0), self.npx - 1)
+        py = np.minimum(np.maximum(py, 0), self.npy - 1)
+        u = np.where(onx, rx, fx) - px
+        w = np.where(ony, ry, fy) - py
+        return py * self.npx + px, u, w, px, py
+
+    def coefficients(self, patch: np.ndarray) -> np.ndarray:
+        """(a, b, c, d) of each patch; NaN rows where a corner node is nodata (see `valid`)."""
+        return self.coef[patch]
 
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         k, u, w = self.patch_of(x, y)
         a, b, c, d = self.coefficients(k).T
         return a + b * u + c * w + d * u * w
 
-    def height_normal(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Height and the unit upward normal (n, 3) of the bilinear surface."""
-        k, u, w = self.patch_of(x, y)
+    def height_normal(self, x: np.ndarray, y: np.ndarray, dx: np.ndarray | None = None,
+                      dy: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Height and the unit upward normal (n, 3) of the bilinear surface; with a direction (dx, dy), the
+        normal on a patch edge is that of the patch ahead."""
+        k, u, w = self.patch_of(x, y) if dx is None else self.patch_ahead(x, y, dx, dy)[:3]
         a, b, c, d = self.coefficients(k).T
         z = a + b * u + c * w + d * u * w
         return z, normal_from_gradient((b + d * w) / self.h, (c + d * u) / self.h)

@@ -5,12 +5,19 @@ Every active block advances one event per iteration, all blocks together in nump
   (half a DTM cell, each within one bilinear patch) the terrain height along the parabola is a quadratic in
   time and so is the height difference f(t) = z(t) - z_s(t); its entering root is solved in closed form.
   Every sub-cell crossed is tested, so nothing tunnels through a ridge whatever the speed.
-- rolling: one constant-acceleration step (at most a sub-cell long) on the local tangent plane,
-  a = g_t - mu g cos(beta) v_hat (exact on a plane: a = g (sin beta - mu cos beta) down the fall line).
+- rolling: one constant-acceleration step on the tangent plane of the patch ahead, a = g_t - mu g cos(beta) v_hat
+  (exact on a plane: a = g (sin beta - mu cos beta) down the fall line), at most a cell long and ended exactly
+  on the next patch edge, where the slope breaks. There the block leaves the surface when the normal force
+  would become negative: its velocity points away from the next patch faster than gravity brings it back while
+  it crosses that patch (v.n' > g cos(beta') h / |v_axis|, the discrete form of v^2 > g R cos(beta) on a crest
+  of radius R), and flies from the edge; on a cliff it leaves at the edge.
+- faults stay local: a block reaching nodata stops there (reason "nodata"), one leaving the grid "left_grid".
 All impacts of an iteration go to the fragmentation model in one batch.
 """
 from __future__ import annotations
 
+import inspect
+import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -24,15 +31,17 @@ from .terrain import normal_from_gradient
 FLYING, ROLLING, STOPPED = 0, 1, 2
 STATE_NAMES = ("flying", "rolling", "stopped")
 # stop reasons (code = index)
-REASONS = ("active", "velocity", "pit", "left_grid", "fragmented", "max_time", "max_impacts")
-R_VELOCITY, R_PIT, R_LEFT, R_FRAGMENTED, R_MAXTIME, R_MAXIMPACTS = 1, 2, 3, 4, 5, 6
+REASONS = ("active", "velocity", "pit", "left_grid", "fragmented", "max_time", "max_impacts", "nodata")
+R_VELOCITY, R_PIT, R_LEFT, R_FRAGMENTED, R_MAXTIME, R_MAXIMPACTS, R_NODATA = 1, 2, 3, 4, 5, 6, 7
 # trajectory point events
 EVENTS = ("flight", "impact", "roll", "start", "stop")
 E_FLIGHT, E_IMPACT, E_ROLL, E_START, E_STOP = range(5)
 
+PROGRESS_INTERVAL_S = 1.0   # s between progress reports of a batch
 _SEG_MIN = 1e-12    # s: shorter flight segments (on a sub-cell corner) are skipped
 _ROOT_TOL = 1e-12   # s: roots this far before a segment start still count (rounding)
 _BELOW_TOL = 1e-7   # m: a block found this far below the surface impacts at once
+_START_TOL = 1e-6   # m: a start this far below the ground is refused; a rolling start must be this close to it
 
 
 class Blocks:
@@ -133,6 +142,20 @@ def entering_root(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(root), np.inf, root)
 
 
+def first_crossing(A: np.ndarray, V: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Smallest t > 0 with A t^2 / 2 + V t = c (c >= 0: distance to an edge ahead); inf if none."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a2 = 0.5 * A
+        disc = V * V + 4.0 * a2 * c
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        q = -0.5 * (V + np.where(V >= 0, sq, -sq))
+        r1, r2 = q / a2, -c / q
+        r1 = np.where(r1 > 0, r1, np.inf)
+        r2 = np.where(r2 > 0, r2, np.inf)
+        t = np.fmin(r1, r2)
+    return np.where((disc < 0) | np.isnan(t), np.inf, t)
+
+
 class Tracer:
     """Traces one batch of blocks from start to stop; `model` is a fragmentation model or None."""
 
@@ -143,6 +166,8 @@ class Tracer:
         self.s = 0.5 * self.ter.h                     # sub-cell size
         self.kx_max, self.ky_max = 2 * self.ter.npx, 2 * self.ter.npy
         self.model, self.batch_cls = model, batch_cls
+        # a distributional model draws one sample per impact from rng (None: its median); older models take none
+        self.model_takes_rng = model is not None and "rng" in inspect.signature(model.predict).parameters
         gy, gx = np.gradient(self.ter.z, self.ter.h)  # node gradients for the start direction
         self.node_grad = (gx, gy)
 
@@ -184,10 +209,22 @@ class Tracer:
         B, ter, g, h = self.B, self.ter, self.g, self.ter.h
         p0, v0, tau = B.p0[ids], B.v0[ids], B.tau[ids]
         kx, ky, tnx, tny = B.kx[ids], B.ky[ids], B.tnx[ids], B.tny[ids]
+        px, py = kx // 2, ky // 2
+        patch = py * ter.npx + px
+        bad = ~ter.valid[patch]
+        if bad.any():                  # this sub-cell's patch has a nodata corner: the block stops entering it
+            e = ids[bad]
+            pos_e, vel_e = self._ballistic(p0[bad], v0[bad], tau[bad])
+            B.pos[e], B.vel[e] = pos_e, vel_e
+            B.t[e] = B.tf0[e] + tau[bad]
+            self._stop(e, R_NODATA)
+            self._record(e, B.t[e], pos_e, vel_e, np.nan, STOPPED, E_STOP)
+            ok = ~bad
+            ids, p0, v0, tau, kx, ky, tnx, tny, px, py, patch = (
+                a[ok] for a in (ids, p0, v0, tau, kx, ky, tnx, tny, px, py, patch))
         t_hi = np.minimum(tnx, tny)
         seg = t_hi - tau
-        px, py = kx // 2, ky // 2
-        a, b, c, d = ter.coefficients(py * ter.npx + px).T
+        a, b, c, d = ter.coefficients(patch).T
         x = p0[:, 0] + v0[:, 0] * tau
         y = p0[:, 1] + v0[:, 1] * tau
         z = p0[:, 2] + v0[:, 2] * tau - 0.5 * g * tau * tau
@@ -256,16 +293,28 @@ class Tracer:
         return pos, vel
 
     # ------------------------------------------------------------------ rolling
+    def _surface_ahead(self, p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Height, unit normal, patch column/row and validity of the patch that direction d enters from p."""
+        ter = self.ter
+        k, u, w, px, py = ter.patch_ahead(p[:, 0], p[:, 1], d[:, 0], d[:, 1])
+        a, b, c, dd = ter.coefficients(k).T
+        z = a + b * u + c * w + dd * u * w
+        return z, normal_from_gradient((b + dd * w) / ter.h, (c + dd * u) / ter.h), px, py, ter.valid[k]
+
     def _roll(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
         """One rolling step per block; returns impacts on steep concave breaks (ids, pos, vel, normal)."""
-        B, ter, g, mo = self.B, self.ter, self.g, self.cfg.motion
+        B, ter, g, mo, h = self.B, self.ter, self.g, self.cfg.motion, self.ter.h
         p, v = B.pos[ids], B.vel[ids]
-        _, n = ter.height_normal(p[:, 0], p[:, 1])
+        speed = np.linalg.norm(v, axis=1)
+        _, n, px, py, _ = self._surface_ahead(p, v)
+        rest = speed == 0                      # at rest on an edge: the patch it will slide into
+        if rest.any():
+            down = np.column_stack([n[rest, 0], n[rest, 1], np.zeros(int(rest.sum()))])
+            _, n[rest], px[rest], py[rest], _ = self._surface_ahead(p[rest], down)
         iy, ix = self._cell(p)
         mu = np.maximum(self._vary(self.sc.rolling_friction[iy, ix], self.cfg.stochastic.friction_sd), 0.0)
         cosb = n[:, 2]
         sinb = np.sqrt(np.maximum(1.0 - cosb * cosb, 0.0))
-        speed = np.linalg.norm(v, axis=1)
         hold = mu * cosb >= sinb
         slow = speed < mo.stop_velocity
         stop = slow & hold
@@ -284,6 +333,7 @@ class Tracer:
             self._record(e, B.t[e], p[pit], v[pit], 0.0, STOPPED, E_STOP)
         go = ~(stop | pit)
         ids, p, v, n, mu, cosb, speed = ids[go], p[go], v[go], n[go], mu[go], cosb[go], speed[go]
+        px, py = px[go], py[go]
         g_t = g * cosb[:, None] * n
         g_t[:, 2] -= g                                         # gravity in the tangent plane, |g_t| = g sin(beta)
         gt_norm = np.linalg.norm(g_t, axis=1)
@@ -292,13 +342,22 @@ class Tracer:
         acc = g_t - (mu * g * cosb)[:, None] * vhat
         a_par = np.einsum("ij,ij->i", acc, vhat)
         a_mag = np.linalg.norm(acc, axis=1)
-        length = self.s
-        dt = 2 * length / (speed + np.sqrt(speed * speed + 2 * a_mag * length))
+        dt = 2 * h / (speed + np.sqrt(speed * speed + 2 * a_mag * h))     # at most one cell of path
+        # the step ends on the first patch edge the horizontal path x(t) = x + v t + a t^2 / 2 reaches
+        xlo, ylo = ter.grid.x0 + h * px, ter.grid.y0 + h * py
+        edges = []
+        for axis, lo in ((0, xlo), (1, ylo)):
+            t_hi = first_crossing(acc[:, axis], v[:, axis], np.maximum(lo + h - p[:, axis], 0.0))
+            t_lo = first_crossing(-acc[:, axis], -v[:, axis], np.maximum(p[:, axis] - lo, 0.0))
+            edges.append((np.fmin(t_hi, t_lo), np.where(t_hi <= t_lo, lo + h, lo)))
+        (tx, ex), (ty, ey) = edges
         t_stop = np.where(a_par < 0, speed / -a_par, np.inf)
+        dt = np.fmin(np.fmin(dt, np.fmin(tx, ty)), t_stop)
         halt = t_stop <= dt
-        dt = np.minimum(dt, t_stop)
+        on_x, on_y = (tx <= dt) & ~halt, (ty <= dt) & ~halt & ~(tx <= dt)
         dt = np.where(np.isfinite(dt), dt, 0.0)     # flat ground at rest: nothing moves
         p1 = p + v * dt[:, None] + 0.5 * acc * (dt * dt)[:, None]
+        p1[on_x, 0], p1[on_y, 1] = ex[on_x], ey[on_y]    # exactly on the edge: the next step sees the patch ahead
         v1 = v + acc * dt[:, None]
         v1[halt] -= np.einsum("ij,ij->i", v1[halt], vhat[halt])[:, None] * vhat[halt]
         t1 = B.t[ids] + dt
@@ -309,8 +368,14 @@ class Tracer:
             self._stop(e, R_LEFT)
             self._record(e, t1[out], p[out], v1[out], 0.0, STOPPED, E_STOP)
         keep = ~out
-        ids, p1, v1, dt, t1 = ids[keep], p1[keep], v1[keep], dt[keep], t1[keep]
-        z1, n1 = ter.height_normal(p1[:, 0], p1[:, 1])
+        ids, p, p1, v1, dt, t1, on_x, on_y, acc = (a[keep] for a in (ids, p, p1, v1, dt, t1, on_x, on_y, acc))
+        moving = np.linalg.norm(v1, axis=1) > 0
+        z1, n1, _, _, ok = self._surface_ahead(p1, np.where(moving[:, None], v1, acc))
+        if not ok.all():                          # the patch ahead has a nodata corner: stop before it
+            e = ids[~ok]
+            self._stop(e, R_NODATA)
+            self._record(e, B.t[e], p[~ok], B.vel[e], 0.0, STOPPED, E_STOP)
+            ids, p1, v1, dt, t1, on_x, on_y, z1, n1 = (a[ok] for a in (ids, p1, v1, dt, t1, on_x, on_y, z1, n1))
         # lifting the point onto a concave surface costs kinetic energy, so energy never increases
         rise = np.maximum(z1 - p1[:, 2], 0.0)
         sp1 = np.linalg.norm(v1, axis=1)
@@ -318,7 +383,11 @@ class Tracer:
         v1 *= scale[:, None]
         p1[:, 2] = z1
         vn = np.einsum("ij,ij->i", v1, n1)
-        takeoff = vn > g * n1[:, 2] * dt             # the surface falls away faster than gravity pulls back
+        # time to cross the patch ahead (on an edge) or this step's time (inside a patch): the block leaves
+        # the surface when gravity cannot turn its velocity onto the surface ahead within that time
+        with np.errstate(divide="ignore"):
+            t_cross = np.where(on_x, h / np.abs(v1[:, 0]), np.where(on_y, h / np.abs(v1[:, 1]), dt))
+        takeoff = vn > g * n1[:, 2] * t_cross
         wall = vn < -mo.rolling_transition_velocity
         glide = ~(takeoff | wall)
         v1[glide] -= vn[glide, None] * n1[glide]
@@ -326,7 +395,7 @@ class Tracer:
         B.pos[ids], B.vel[ids] = p1, v1
         late = t1 > mo.max_time
         self._record(ids, t1, p1, v1, 0.0, np.where(late, STOPPED, ROLLING).astype(np.int8),
-                                  np.where(late, E_STOP, E_ROLL).astype(np.int8))
+                     np.where(late, E_STOP, E_ROLL).astype(np.int8))
         if late.any():
             self._stop(ids[late], R_MAXTIME)
         fly = takeoff & ~late
@@ -384,7 +453,8 @@ class Tracer:
                                ground_young=young, velocity=v, normal=n, cor_n=cor_n, cor_s=cor_t,
                                block_radius=B.radius[ids].copy(), block_mass=B.mass[ids].copy())
         try:
-            pred = self.model.predict(batch, clamp=fc.clamp)
+            extra = {"rng": self.frag_rng if fc.scatter else None} if self.model_takes_rng else {}
+            pred = self.model.predict(batch, clamp=fc.clamp, **extra)
         except ValueError as e:
             raise RockfallInputError(f"fragmentation model refused an impact: {e}. Set [fragmentation] "
                                      "clamp = true to clamp inputs to its training ranges, or raise "
@@ -414,32 +484,81 @@ class Tracer:
         return broken
 
     # ------------------------------------------------------------------ driver
-    def trace(self, starts: np.ndarray, rng: np.random.Generator, record: bool = True) -> BatchResult:
-        """Release one block from each start point (x, y): on the ground, horizontally along the steepest
-        descent at the start velocity; follow it and its fragments to rest."""
+    def trace(self, starts: np.ndarray, rng: np.random.Generator, record: bool = True,
+              progress: Callable[[int], None] | None = None) -> BatchResult:
+        """Release one block per row of `starts` (scene.SOURCE_COLUMNS: x, y, release height, azimuth in degrees
+        clockwise from north or NaN for the steepest descent, start speed): on the ground (height 0) it starts
+        rolling along the surface in that direction, above it flying horizontally. A start is not an impact."""
         bc, st, ter = self.cfg.block, self.cfg.stochastic, self.ter
+        starts = np.asarray(starts, dtype=float)
+        if starts.ndim != 2 or starts.shape[1] != 5:
+            raise RockfallInputError(f"trace: starts must have shape (n, 5) (x, y, release_height, azimuth_deg, "
+                                     f"start_velocity), got {starts.shape}")
+        x, y, lift, azimuth, speed0 = starts.T
         n0 = len(starts)
+        self._check_starts(np.column_stack([x, y, np.zeros(n0)]), np.zeros(n0, dtype=bool), ground=True)
         r = rng.normal(bc.radius_mean, bc.radius_sd, n0) if bc.radius_sd > 0 else np.full(n0, bc.radius_mean)
         radius = np.clip(r, bc.radius_min, bc.radius_max)
-        x, y = starts[:, 0].astype(float), starts[:, 1].astype(float)
         iy, ix = self.sc.grid.cell_index(x, y)
         gx, gy = self.node_grad[0][iy, ix], self.node_grad[1][iy, ix]
-        ang = np.arctan2(-gy, -gx)                       # steepest descent
-        flat = np.hypot(gx, gy) == 0
+        ang = np.where(np.isnan(azimuth), np.arctan2(-gy, -gx), np.radians(90.0 - np.nan_to_num(azimuth)))
+        flat = np.isnan(azimuth) & (np.hypot(gx, gy) == 0)
         ang = np.where(flat, rng.uniform(-np.pi, np.pi, n0), ang)
         if st.start_direction_sd_deg > 0:
             ang = ang + np.radians(st.start_direction_sd_deg) * rng.standard_normal(n0)
         self.rng = rng
-        speed = self._vary(np.full(n0, bc.start_velocity), st.start_velocity_sd)
-        v = np.stack([speed * np.cos(ang), speed * np.sin(ang), np.zeros(n0)], axis=1)
-        p = np.stack([x, y, ter.height(x, y)], axis=1)
-        return self.trace_states(p, v, radius, rng, record=record)
+        speed = self._vary(speed0, st.start_velocity_sd)
+        d = np.column_stack([np.cos(ang), np.sin(ang), np.zeros(n0)])
+        z, n, _, _, _ = self._surface_ahead(np.column_stack([x, y, np.zeros(n0)]), d)
+        on_ground = lift == 0
+        # on the ground: along the surface ahead, with the given horizontal direction
+        d[on_ground, 2] = -(d[on_ground, 0] * n[on_ground, 0] + d[on_ground, 1] * n[on_ground, 1]) / n[on_ground, 2]
+        v = speed[:, None] * d / np.linalg.norm(d, axis=1)[:, None]
+        p = np.column_stack([x, y, z + lift])
+        return self.trace_states(p, v, radius, rng, rolling=on_ground, record=record, progress=progress)
+
+    def _check_starts(self, p: np.ndarray, rolling: np.ndarray, ground: bool = False) -> None:
+        """Refuse starts outside the grid, on nodata, below the ground, or rolling off the ground."""
+        ter, gr = self.ter, self.ter.grid
+        x, y = p[:, 0], p[:, 1]
+        bad = ~ter.inside(x, y) | ~np.isfinite(p).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise RockfallInputError(f"start {i} at x = {x[i]:.3f}, y = {y[i]:.3f} m lies outside the grid "
+                                     f"(x in [{gr.x0:g}, {ter.xmax:g}] m, y in [{gr.y0:g}, {ter.ymax:g}] m)")
+        k, _, _ = ter.patch_of(x, y)
+        bad = ~ter.valid[k]
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise RockfallInputError(f"start {i} at x = {x[i]:.3f}, y = {y[i]:.3f} m lies on nodata of the DTM")
+        if ground:
+            return
+        dz = p[:, 2] - ter.height(x, y)
+        bad = (dz < -_START_TOL) | (rolling & (np.abs(dz) > _START_TOL))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            where = "below" if dz[i] < 0 else "above"
+            raise RockfallInputError(f"start {i} at x = {x[i]:.3f}, y = {y[i]:.3f} m: z = {p[i, 2]:.6g} m lies "
+                                     f"{abs(dz[i]):.3g} m {where} the ground; allowed: on the ground (within "
+                                     f"{_START_TOL:g} m){'' if rolling[i] else ' or above it'}")
 
     def trace_states(self, p: np.ndarray, v: np.ndarray, radius: np.ndarray, rng: np.random.Generator,
-                     rolling: bool = False, record: bool = True, max_iterations: int = 10_000_000) -> BatchResult:
-        """Follow blocks from given positions (n, 3) and velocities (n, 3) m/s, flying (on or above the
-        ground) or, with rolling=True, rolling on it."""
+                     rolling: bool | np.ndarray = False, record: bool = True, max_iterations: int = 10_000_000,
+                     progress: Callable[[int], None] | None = None) -> BatchResult:
+        """Follow blocks from given positions (n, 3) m and velocities (n, 3) m/s, flying (on or above the
+        ground) or, where `rolling` is true, rolling on it. Starts outside the grid, on nodata or below the
+        ground are refused. `progress(k)` is told, every second or so, how many released blocks have ended."""
+        p, v = np.asarray(p, dtype=float), np.asarray(v, dtype=float)
+        radius = np.broadcast_to(np.asarray(radius, dtype=float), (len(p),))
+        rolling = np.broadcast_to(np.asarray(rolling, dtype=bool), (len(p),))
+        if p.ndim != 2 or p.shape[1] != 3 or v.shape != p.shape:
+            raise RockfallInputError(f"trace_states: positions and velocities must have shape (n, 3), got "
+                                     f"{p.shape} and {v.shape}")
+        if not (np.isfinite(v).all() and (radius > 0).all()):
+            raise RockfallInputError("trace_states: velocities must be finite and radii > 0 m")
+        self._check_starts(p, rolling)
         self.rng = rng
+        self.frag_rng = np.random.default_rng(rng.integers(2 ** 63)) if self.model is not None else None
         self.rec = Recorder() if record else None
         self.n_impacts = self.n_fragmenting = 0
         n0 = len(p)
@@ -451,23 +570,22 @@ class Tracer:
         B.omega[ids] = self.cfg.block.start_spin
         B.sx0[ids], B.sy0[ids] = p[:, 0], p[:, 1]
         self._record(ids, B.t[ids], p, v, p[:, 2] - self.ter.height(p[:, 0], p[:, 1]),
-                                  ROLLING if rolling else FLYING, E_START)
-        if rolling:
-            B.state[ids], B.pos[ids], B.vel[ids] = ROLLING, p, v
-        else:
-            self._start_flight(ids, p, v)
-        it = 0
+                     np.where(rolling, ROLLING, FLYING).astype(np.int8), E_START)
+        r = ids[rolling]
+        B.state[r], B.pos[r], B.vel[r] = ROLLING, p[rolling], v[rolling]
+        if (~rolling).any():
+            self._start_flight(ids[~rolling], p[~rolling], v[~rolling])
         err = np.seterr(divide="ignore", invalid="ignore")   # inf/NaN are masked explicitly below
         try:
-            self._loop(max_iterations)
+            self._loop(max_iterations, n0, progress)
         finally:
             np.seterr(**err)
         points = self.rec.arrays() if record else {}
         return BatchResult(blocks=B.table(), points=points, n_impacts=self.n_impacts,
                            n_fragmenting=self.n_fragmenting, iterations=self.iterations)
 
-    def _loop(self, max_iterations: int) -> None:
-        B, it = self.B, 0
+    def _loop(self, max_iterations: int, n0: int, progress: Callable[[int], None] | None) -> None:
+        B, it, told, last = self.B, 0, 0, time.monotonic()
         while True:
             act = np.nonzero(B.state[: B.n] != STOPPED)[0]
             if act.size == 0:
@@ -475,6 +593,10 @@ class Tracer:
             it += 1
             if it > max_iterations:
                 raise RuntimeError(f"tracer did not finish within {max_iterations} iterations")
+            if progress is not None and time.monotonic() - last > PROGRESS_INTERVAL_S:
+                done = n0 - np.unique(B.root[act]).size      # released blocks with nothing of them moving
+                progress(done - told)
+                told, last = done, time.monotonic()
             st_act = B.state[act]
             fl, ro = act[st_act == FLYING], act[st_act == ROLLING]
             hits = [self._advance_flight(fl)] if fl.size else []
@@ -483,4 +605,6 @@ class Tracer:
             hits = [h for h in hits if len(h[0])]
             if hits:
                 self._impact(*(np.concatenate(parts) for parts in zip(*hits)))
+        if progress is not None:
+            progress(n0 - told)
         self.iterations = it

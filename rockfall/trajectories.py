@@ -6,6 +6,9 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import pandas as pd
+
+from rockfrag.validation import check_choice
 
 from .tracer import EVENTS, REASONS, STATE_NAMES
 
@@ -54,9 +57,21 @@ def write_trajectories(path: Path, points: dict[str, np.ndarray], blocks: dict[s
     tmp.replace(path)
 
 
-def read_trajectories(path: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict]:
+TABLES = ("points", "blocks")
+
+
+def read_trajectories(path: str | Path, table: str = "points") -> pd.DataFrame:
+    """One table of a run's trajectories.h5 as a pandas DataFrame: "points" (one row per trajectory point)
+    or "blocks" (one row per block or fragment). `df.attrs` holds the run's metadata (seed, config, code
+    version), the units and the names of the state, event and stop-reason codes.
+
+    >>> pts = read_trajectories("out/rockfall_demo/with_fragmentation/trajectories.h5")  # doctest: +SKIP
+    >>> pts.groupby("block")["kinetic_energy"].max()                                    # doctest: +SKIP
+    """
+    check_choice("table", table, TABLES)
     with h5py.File(path, "r") as f:
-        pts = {k: f["points"][k][()] for k in f["points"]}
-        blk = {k: f["blocks"][k][()] for k in f["blocks"]}
-        attrs = dict(f.attrs)
-    return pts, blk, attrs
+        g = f[table]
+        df = pd.DataFrame({k: g[k][()] for k in g})
+        df.attrs = {**{k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()},
+                    **{k: json.loads(v) for k, v in g.attrs.items()}}
+    return df

@@ -80,7 +80,7 @@ def make_scene(out_dir: Path, params: dict | None = None, **overrides: float) ->
     for frag in (False, True):
         name = "quarry_fragmentation" if frag else "quarry_intact"
         paths[name] = out_dir / f"{name}.toml"
-        paths[name].write_text(run_config_text(p["run"], name, frag, barrier, section))
+        paths[name].write_text(run_config_text(p["run"], p["sources"], name, frag, barrier, section))
     return paths
 
 
@@ -94,9 +94,11 @@ def _toml_value(v) -> str:
     return repr(v)
 
 
-def run_config_text(run: dict, name: str, fragmentation: bool, barrier, section) -> str:
+def run_config_text(run: dict, src: dict, name: str, fragmentation: bool, barrier, section) -> str:
     lines = [f"# written by rockfall.scenes.quarry", f'name = "{name}"', f"seed = {run['seed']}", "",
-             "[terrain]", 'dtm = "dtm.asc"', "", "[sources]", 'raster = "sources.asc"', "", "[ground]"]
+             "[terrain]", 'dtm = "dtm.asc"', "", "[sources]", 'raster = "sources.asc"',
+             f"release_height = {src['release_height']!r}", 'direction = "steepest"',
+             f"start_velocity = {src['start_velocity']!r}", "", "[ground]"]
     lines += [f'{k} = "{k}.asc"' for k in ("cor_n", "cor_t", "rolling_friction", "young")]
     for table in ("block", "motion", "stochastic"):
         lines += ["", f"[{table}]"] + [f"{k} = {_toml_value(v)}" for k, v in run[table].items()]

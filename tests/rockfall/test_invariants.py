@@ -10,8 +10,14 @@ from rockfall.config import load_config
 from rockfall.run import run
 from rockfall.scenes.quarry import make_scene
 from rockfall.terrain import Terrain, read_raster
-from rockfall.trajectories import read_trajectories
+from rockfall import read_trajectories
 from tests.rockfall.helpers import G, write_scene_files
+
+
+def load(path):
+    """Both tables of a trajectory file as dicts of numpy arrays, and the run metadata."""
+    pts, blocks = (read_trajectories(path, t) for t in ("points", "blocks"))
+    return {k: pts[k].to_numpy() for k in pts}, {k: blocks[k].to_numpy() for k in blocks}, pts.attrs
 
 BELOW_TOL = 1e-6   # m: trajectory points may lie at most this far below the bilinear terrain
 
@@ -28,7 +34,7 @@ def quarry_run(tmp_path_factory):
 
 def test_energy_never_increases(quarry_run):
     out, _ = quarry_run
-    pts, blocks, _ = read_trajectories(out / "trajectories.h5")
+    pts, blocks, _ = load(out / "trajectories.h5")
     e = 0.5 * (pts["vx"].astype(float) ** 2 + pts["vy"] ** 2 + pts["vz"] ** 2) + G * pts["z"]   # J/kg
     same = pts["block"][1:] == pts["block"][:-1]
     assert (np.diff(pts["time"])[same] >= 0).all()
@@ -41,7 +47,7 @@ def test_energy_never_increases(quarry_run):
 
 def test_no_point_below_terrain(quarry_run):
     out, paths = quarry_run
-    pts, _, _ = read_trajectories(out / "trajectories.h5")
+    pts, _, _ = load(out / "trajectories.h5")
     z, grid = read_raster(paths["dtm"], "dtm")
     ter = Terrain(z, grid)
     inside = ter.inside(pts["x"], pts["y"])
@@ -55,7 +61,7 @@ def test_passage_counts_match_points(quarry_run):
     """Each cell's passage count = number of distinct blocks with a trajectory point in that cell, and its
     point count = number of trajectory points there; cells located through the GeoTIFF's georeferencing."""
     out, _ = quarry_run
-    pts, _, _ = read_trajectories(out / "trajectories.h5")
+    pts, _, _ = load(out / "trajectories.h5")
     with rasterio.open(out / "rasters" / "passage_count.tif") as ds:
         count = ds.read(1)
         rows, cols = rasterio.transform.rowcol(ds.transform, pts["x"], pts["y"])
@@ -78,7 +84,7 @@ def test_passage_counts_match_points(quarry_run):
 
 
 def _h5_arrays(path):
-    pts, blocks, attrs = read_trajectories(path)
+    pts, blocks, attrs = load(path)
     return {**{f"p/{k}": v for k, v in pts.items()}, **{f"b/{k}": v for k, v in blocks.items()}}, attrs
 
 
