@@ -40,7 +40,7 @@ def _main(argv: list[str] | None) -> int:
     c.add_argument("outdir", type=Path)
     c.add_argument("--dtm", type=Path, help="DTM for the hillshade of the comparison map")
     b = sub.add_parser("bench", help="speed benchmarks (Markdown rows for docs/benchmarks/rockfall.md)", formatter_class=fmt)
-    b.add_argument("--case", choices=("accuracy", "default", "blocks", "grid"), required=True)
+    b.add_argument("--case", choices=("accuracy", "default", "target", "blocks", "grid"), required=True)
     b.add_argument("--repeats", type=int, default=3, help="timed runs per row (the median is reported)")
     b.add_argument("--work", type=Path, default=Path("out/rockfall_bench"), help="scene directory")
     b.add_argument("--model", type=Path, help="fragmentation model file for --case default/model (None: the test double)")

@@ -3,6 +3,7 @@ scene with and without fragmentation, and how the cost grows with block count an
 Resolution effect (the tracer's only discretisation error) is reported beside the speed."""
 from __future__ import annotations
 
+import inspect
 import time
 from pathlib import Path
 
@@ -25,7 +26,7 @@ def _scene(work: Path, **geo):
 
 def time_trace(paths: dict, n_blocks: int, fragmentation: bool, repeats: int, record: bool,
                batch: int = 10_000, seed: int = 0, model: Path | None = None) -> dict:
-    """Median wall time over repeats of tracing n_blocks source blocks drawn from the scene's sources;
+    """Median CPU time (this process) over repeats of tracing n_blocks source blocks drawn from the scene's sources;
     with fragmentation, the test double unless a model file is given."""
     cfg = load_config(paths["quarry_fragmentation" if fragmentation else "quarry_intact"])
     if fragmentation and model is not None:
@@ -33,17 +34,31 @@ def time_trace(paths: dict, n_blocks: int, fragmentation: bool, repeats: int, re
         fc.backend, fc.model, fc.clamp = "module", str(model), True
     sc = load_scene(cfg)
     model, batch_cls = load_fragmentation(cfg.fragmentation)
+    model_time = [0.0]
+    if model is not None:      # time spent inside the model's predict, for its share of the run time
+        predict = model.predict
+
+        def timed(*a, **k):
+            t = time.process_time()
+            try:
+                return predict(*a, **k)
+            finally:
+                model_time[0] += time.process_time() - t
+        model.predict = timed
     tracer = Tracer(sc, cfg, model, batch_cls)
+    tracer.model_takes_rng = model is not None and "rng" in inspect.signature(predict).parameters
     rng = np.random.default_rng(seed)
     starts = sc.sources[rng.integers(0, len(sc.sources), n_blocks)]
-    times, res = [], None
+    times, shares, res = [], [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        model_time[0] = 0.0
+        t0 = time.process_time()
         blocks = []
         for k in range(0, n_blocks, batch):
             res = tracer.trace(starts[k:k + batch], np.random.default_rng([seed, k]), record=record)
             blocks.append(res.blocks)
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
+        shares.append(model_time[0] / times[-1])
     b = {k: np.concatenate([x[k] for x in blocks]) for k in blocks[0]}
     rest = np.isin(b["reason"], (R_VELOCITY, R_PIT)) & (b["generation"] == 0)
     ro = runout(b)[rest]
@@ -51,18 +66,20 @@ def time_trace(paths: dict, n_blocks: int, fragmentation: bool, repeats: int, re
     return {"n": n_blocks, "time_s": t, "blocks_per_s": n_blocks / t, "trajectories": len(b["mass"]),
             "trajectories_per_s": len(b["mass"]) / t, "runout_p50": float(np.percentile(ro, 50)) if ro.size else np.nan,
             "runout_p95": float(np.percentile(ro, 95)) if ro.size else np.nan, "grid": sc.terrain.z.shape,
-            "cell": sc.grid.h}
+            "cell": sc.grid.h, "model_share": float(np.median(shares))}
 
 
 def row(cmd: str, label: str, r: dict) -> str:
     ny, nx = r["grid"]
+    share = f"{100 * r['model_share']:.0f} %" if r["model_share"] > 0 else "–"
     return (f"| {label} | {nx}×{ny}, {r['cell']:g} m | {r['n']:,} | {r['time_s']:.2f} | {r['blocks_per_s']:,.0f} | "
-            f"{r['trajectories']:,} | {r['trajectories_per_s']:,.0f} | {r['runout_p50']:.1f} / {r['runout_p95']:.1f} "
-            f"| `{cmd}` |")
+            f"{r['trajectories']:,} | {r['trajectories_per_s']:,.0f} | {share} | "
+            f"{r['runout_p50']:.1f} / {r['runout_p95']:.1f} | `{cmd}` |")
 
 
-HEADER = ("| case | grid | source blocks | time (s, median) | source blocks/s | trajectories (incl. fragments) "
-          "| trajectories/s | runout p50 / p95 of intact blocks (m) | command |\n|---|---|---|---|---|---|---|---|---|")
+HEADER = ("| case | grid | source blocks | CPU time (s, median of runs) | source blocks/s | trajectories (incl. "
+          "fragments) | trajectories/s | model's share of the time | runout p50 / p95 of intact blocks (m) | command |"
+          "\n|---|---|---|---|---|---|---|---|---|---|")
 
 
 def _plane(n: int, a: float, bx: float, by: float, mu: float) -> tuple[Scene, RunConfig]:
@@ -129,6 +146,11 @@ def run_case(case: str, work: Path, repeats: int, model: Path | None = None) -> 
                 r = time_trace(p, 2400, frag, repeats, rec, model=model)
                 label = (frag_name if frag else "intact") + (", recording points" if rec else "")
                 rows.append(row(cmd, f"default quarry, {label}", r))
+    elif case == "target":      # issue 10 item 6: every point recorded, 500 x 500 cells of 1 m
+        p = _scene(work, width=500.0, length=500.0)
+        for n in (1_000, 10_000):
+            r = time_trace(p, n, False, repeats, True)
+            rows.append(row(cmd, "intact, 500×500 m, recording points", r))
     elif case == "blocks":
         p = _scene(work, width=500.0, length=500.0)
         for n in (100, 1_000, 10_000, 100_000):
@@ -142,5 +164,5 @@ def run_case(case: str, work: Path, repeats: int, model: Path | None = None) -> 
         r = time_trace(p, 10_000, False, repeats, False)
         rows.append(row(cmd, "intact, 500×500 m quarry (target ≥ 1,000/s)", r))
     else:
-        raise ValueError(f"--case must be accuracy, default, blocks or grid, got {case!r}")
+        raise ValueError(f"--case must be accuracy, default, target, blocks or grid, got {case!r}")
     return rows
