@@ -99,10 +99,10 @@ class Recorder:
     def add(self, block, t, pos, vel, height, state, event) -> None:
         n = len(block)
         if n:
-            f = np.empty((n, 8))
-            f[:, 0], f[:, 1:4], f[:, 4:7], f[:, 7] = t, pos, vel, height
-            c = np.empty((n, 2), dtype=np.int8)
-            c[:, 0], c[:, 1] = state, event
+            f = np.empty((8, n))          # one row per quantity: the columns come out contiguous
+            f[0], f[1:4], f[4:7], f[7] = t, pos.T, vel.T, height
+            c = np.empty((2, n), dtype=np.int8)
+            c[0], c[1] = state, event
             self.rows.append(f)
             self.blocks.append(block)
             self.codes.append(c)
@@ -112,11 +112,11 @@ class Recorder:
             return {k: np.zeros(0) for k in ("block", *self.FLOATS, "state", "event")}
         blk = np.concatenate(self.blocks)
         order = np.argsort(blk, kind="stable")   # chronological within each block
-        f = np.concatenate(self.rows)[order]
-        c = np.concatenate(self.codes)[order]
+        f = np.concatenate(self.rows, axis=1)
+        c = np.concatenate(self.codes, axis=1)
         out = {"block": blk[order]}
-        out.update({k: np.ascontiguousarray(f[:, i]) for i, k in enumerate(self.FLOATS)})
-        out["state"], out["event"] = c[:, 0].copy(), c[:, 1].copy()
+        out.update({k: f[i][order] for i, k in enumerate(self.FLOATS)})
+        out["state"], out["event"] = c[0][order], c[1][order]
         return out
 
 
