@@ -23,6 +23,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from rockfrag.cli import IncompleteError
+
 from .config import RunConfig
 from .errors import RockfallInputError
 from .scene import Scene
@@ -306,11 +308,16 @@ class Tracer:
         B, ter, g, mo, h = self.B, self.ter, self.g, self.cfg.motion, self.ter.h
         p, v = B.pos[ids], B.vel[ids]
         speed = np.linalg.norm(v, axis=1)
-        _, n, px, py, _ = self._surface_ahead(p, v)
+        _, n, px, py, ok = self._surface_ahead(p, v)
         rest = speed == 0                      # at rest on an edge: the patch it will slide into
         if rest.any():
             down = np.column_stack([n[rest, 0], n[rest, 1], np.zeros(int(rest.sum()))])
-            _, n[rest], px[rest], py[rest], _ = self._surface_ahead(p[rest], down)
+            _, n[rest], px[rest], py[rest], ok[rest] = self._surface_ahead(p[rest], np.nan_to_num(down))
+        if not ok.all():                       # heading into a patch with a nodata corner: stop here
+            e = ids[~ok]
+            self._stop(e, R_NODATA)
+            self._record(e, B.t[e], p[~ok], v[~ok], 0.0, STOPPED, E_STOP)
+            ids, p, v, speed, n, px, py = (a[ok] for a in (ids, p, v, speed, n, px, py))
         iy, ix = self._cell(p)
         mu = np.maximum(self._vary(self.sc.rolling_friction[iy, ix], self.cfg.stochastic.friction_sd), 0.0)
         cosb = n[:, 2]
@@ -496,7 +503,7 @@ class Tracer:
                                      f"start_velocity), got {starts.shape}")
         x, y, lift, azimuth, speed0 = starts.T
         n0 = len(starts)
-        self._check_starts(np.column_stack([x, y, np.zeros(n0)]), np.zeros(n0, dtype=bool), ground=True)
+        self._check_starts(np.column_stack([x, y, np.zeros(n0)]), np.zeros(n0, dtype=bool), nodes=True)
         r = rng.normal(bc.radius_mean, bc.radius_sd, n0) if bc.radius_sd > 0 else np.full(n0, bc.radius_mean)
         radius = np.clip(r, bc.radius_min, bc.radius_max)
         iy, ix = self.sc.grid.cell_index(x, y)
@@ -509,16 +516,20 @@ class Tracer:
         self.rng = rng
         speed = self._vary(speed0, st.start_velocity_sd)
         d = np.column_stack([np.cos(ang), np.sin(ang), np.zeros(n0)])
-        z, n, _, _, _ = self._surface_ahead(np.column_stack([x, y, np.zeros(n0)]), d)
+        z, n, _, _, ok = self._surface_ahead(np.column_stack([x, y, np.zeros(n0)]), d)
+        # heading into nodata: start level at the node's height; the first step stops it ("nodata")
+        z = np.where(ok, z, self.ter.z[iy, ix])
+        n[~ok] = (0.0, 0.0, 1.0)
         on_ground = lift == 0
         # on the ground: along the surface ahead, with the given horizontal direction
         d[on_ground, 2] = -(d[on_ground, 0] * n[on_ground, 0] + d[on_ground, 1] * n[on_ground, 1]) / n[on_ground, 2]
         v = speed[:, None] * d / np.linalg.norm(d, axis=1)[:, None]
         p = np.column_stack([x, y, z + lift])
-        return self.trace_states(p, v, radius, rng, rolling=on_ground, record=record, progress=progress)
+        return self._trace(p, v, radius, rng, on_ground, record, 10_000_000, progress)
 
-    def _check_starts(self, p: np.ndarray, rolling: np.ndarray, ground: bool = False) -> None:
-        """Refuse starts outside the grid, on nodata, below the ground, or rolling off the ground."""
+    def _check_starts(self, p: np.ndarray, rolling: np.ndarray, nodes: bool = False) -> None:
+        """Refuse starts outside the grid, on nodata, below the ground, or rolling off the ground; with
+        nodes=True (source cell centres), only outside the grid or on a nodata node."""
         ter, gr = self.ter, self.ter.grid
         x, y = p[:, 0], p[:, 1]
         bad = ~ter.inside(x, y) | ~np.isfinite(p).all(axis=1)
@@ -526,12 +537,15 @@ class Tracer:
             i = int(np.flatnonzero(bad)[0])
             raise RockfallInputError(f"start {i} at x = {x[i]:.3f}, y = {y[i]:.3f} m lies outside the grid "
                                      f"(x in [{gr.x0:g}, {ter.xmax:g}] m, y in [{gr.y0:g}, {ter.ymax:g}] m)")
-        k, _, _ = ter.patch_of(x, y)
-        bad = ~ter.valid[k]
+        if nodes:
+            iy, ix = gr.cell_index(x, y)
+            bad = ~np.isfinite(ter.z[iy, ix])
+        else:
+            bad = ~ter.valid[ter.patch_of(x, y)[0]]
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise RockfallInputError(f"start {i} at x = {x[i]:.3f}, y = {y[i]:.3f} m lies on nodata of the DTM")
-        if ground:
+        if nodes:
             return
         dz = p[:, 2] - ter.height(x, y)
         bad = (dz < -_START_TOL) | (rolling & (np.abs(dz) > _START_TOL))
@@ -557,6 +571,11 @@ class Tracer:
         if not (np.isfinite(v).all() and (radius > 0).all()):
             raise RockfallInputError("trace_states: velocities must be finite and radii > 0 m")
         self._check_starts(p, rolling)
+        return self._trace(p, v, radius, rng, rolling, record, max_iterations, progress)
+
+    def _trace(self, p: np.ndarray, v: np.ndarray, radius: np.ndarray, rng: np.random.Generator,
+               rolling: np.ndarray, record: bool, max_iterations: int,
+               progress: Callable[[int], None] | None) -> BatchResult:
         self.rng = rng
         self.frag_rng = np.random.default_rng(rng.integers(2 ** 63)) if self.model is not None else None
         self.rec = Recorder() if record else None
@@ -592,7 +611,8 @@ class Tracer:
                 break
             it += 1
             if it > max_iterations:
-                raise RuntimeError(f"tracer did not finish within {max_iterations} iterations")
+                raise IncompleteError(f"tracer did not finish within {max_iterations} iterations "
+                                      f"({act.size} blocks still moving)")
             if progress is not None and time.monotonic() - last > PROGRESS_INTERVAL_S:
                 done = n0 - np.unique(B.root[act]).size      # released blocks with nothing of them moving
                 progress(done - told)

@@ -156,3 +156,20 @@ def test_progress_moves_within_a_batch(monkeypatch):
     told = []
     Tracer(sc, exact_config()).trace(starts, np.random.default_rng(0), record=False, progress=told.append)
     assert sum(told) == 50 and len(told) > 10 and 0 < np.cumsum(told)[len(told) // 2] < 50
+
+
+def test_source_beside_nodata_is_a_local_stop():
+    """A source node next to nodata, released towards it: that block stops ('nodata'), the others run on."""
+    from rockfall.terrain import Terrain
+    from rockfall.tracer import R_NODATA
+    sc = plane_scene(nx=100, ny=40, a=5.0)
+    sc.terrain.z[:, 61:] = np.nan
+    sc.terrain = Terrain(sc.terrain.z, sc.terrain.grid)
+    tr = Tracer(sc, exact_config(stop_velocity=1e-9))
+    starts = np.array([[60.0, 20.0, 0.0, 90.0, 5.0], [60.0, 20.0, 0.0, 270.0, 5.0], [50.0, 20.0, 2.0, 90.0, 30.0]])
+    res = tr.trace(starts, np.random.default_rng(0))
+    b = res.blocks
+    assert b["reason"][0] == R_NODATA and b["stop_pos"][0, 0] == 60.0
+    assert b["reason"][1] == R_VELOCITY
+    np.testing.assert_allclose(60.0 - b["stop_pos"][1, 0], 25.0 / (2 * 0.4 * G), rtol=1e-9)
+    assert b["reason"][2] == R_NODATA and 59.5 <= b["stop_pos"][2, 0] <= 60.0   # flying into it
