@@ -149,8 +149,9 @@ def run_case(case: str, work: Path, repeats: int, model: Path | None = None) -> 
     elif case == "target":      # issue 10 item 6: every point recorded, 500 x 500 cells of 1 m
         p = _scene(work, width=500.0, length=500.0)
         for n in (1_000, 10_000):
-            r = time_trace(p, n, False, repeats, True)
-            rows.append(row(cmd, "intact, 500×500 m, recording points", r))
+            for rec in (True, False):
+                r = time_trace(p, n, False, repeats, rec)
+                rows.append(row(cmd, "intact, 500×500 m" + (", recording every point" if rec else ""), r))
     elif case == "blocks":
         p = _scene(work, width=500.0, length=500.0)
         for n in (100, 1_000, 10_000, 100_000):
