@@ -17,6 +17,9 @@ from .terrain import Terrain, read_raster, write_raster  # noqa: E402
 
 def compare_runs(without: Path, with_frag: Path, out_dir: Path, dtm: Path | None = None) -> dict:
     """difference = invasion(with) - invasion(without): +1 reached only with fragmentation, -1 only without."""
+    for d in (without, with_frag):
+        if not (d / "summary.json").is_file():
+            raise RockfallInputError(f"compare: '{d}' is not a finished rockfall run directory (no summary.json)")
     a, ga = read_raster(without / "rasters" / "invasion.tif", "invasion (without fragmentation)")
     b, gb = read_raster(with_frag / "rasters" / "invasion.tif", "invasion (with fragmentation)")
     if not ga.same_as(gb):

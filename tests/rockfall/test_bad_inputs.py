@@ -187,3 +187,10 @@ def test_version_and_help_defaults():
     bad = subprocess.run([sys.executable, "-m", "rockfall", "bench", "--case", "default", "--repeats", "0"], cwd=ROOT,
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--repeats = 0: must be an integer in [1, 1000]" in bad.stderr
+
+
+def test_compare_of_a_missing_run_is_refused(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "rockfall", "compare", str(tmp_path / "a"), str(tmp_path / "b"),
+                        str(tmp_path / "c")], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 2 and "is not a finished rockfall run directory" in p.stderr
+    assert "Traceback" not in p.stderr
