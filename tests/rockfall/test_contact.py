@@ -173,3 +173,64 @@ def test_source_beside_nodata_is_a_local_stop():
     assert b["reason"][1] == R_VELOCITY
     np.testing.assert_allclose(60.0 - b["stop_pos"][1, 0], 25.0 / (2 * 0.4 * G), rtol=1e-9)
     assert b["reason"][2] == R_NODATA and 59.5 <= b["stop_pos"][2, 0] <= 60.0   # flying into it
+
+
+def flat_config_files(d, sources: str):
+    """A flat 100 x 100 m DTM (1 m cells), one source cell at (40, 40) and one at (60, 60), and a config."""
+    from rockfall.terrain import Grid, write_raster
+    grid = Grid(nx=100, ny=100, h=1.0, x0=0.0, y0=0.0)
+    d.mkdir(parents=True, exist_ok=True)
+    write_raster(d / "dtm.asc", np.full((100, 100), 5.0), grid)
+    for name, (iy, ix) in (("a", (40, 40)), ("b", (60, 60))):
+        src = np.zeros((100, 100))
+        src[iy, ix] = 1.0
+        write_raster(d / f"{name}.asc", src, grid)
+    (d / "run.toml").write_text(f'''name = "flat"
+[terrain]
+dtm = "dtm.asc"
+{sources}
+[ground]
+cor_n = 0.35
+cor_t = 0.7
+rolling_friction = 0.4
+young = 1e9
+[block]
+radius_sd = 0.0
+[motion]
+stop_velocity = 1e-9
+[stochastic]
+restitution_sd = 0.0
+friction_sd = 0.0
+start_velocity_sd = 0.0
+young_sd = 0.0
+[output]
+plots = false
+''')
+    return d / "run.toml"
+
+
+def test_config_run_flat_slide_and_per_source_release(tmp_path):
+    """Through the config: source a released on the ground at 10 m/s towards the east slides v^2/(2 mu g);
+    source b dropped from 3 m falls (one impact at t = sqrt(2 h / g))."""
+    from rockfall.config import load_config
+    from rockfall.run import run
+    from rockfall import read_trajectories
+    cfg_path = flat_config_files(tmp_path, '''[[sources]]
+raster = "a.asc"
+direction = 90
+start_velocity = 10.0
+[[sources]]
+raster = "b.asc"
+release_height = 3.0
+start_velocity = 0.0
+direction = 0''')
+    s = run(load_config(cfg_path), tmp_path / "out", progress=False)
+    blocks = read_trajectories(tmp_path / "out" / "trajectories.h5", "blocks")
+    a = blocks[blocks["source_x"] == 40.0].iloc[0]
+    np.testing.assert_allclose(a["stop_x"] - 40.0, 10.0 ** 2 / (2 * 0.4 * G), rtol=1e-6)
+    assert a["stop_y"] == 40.0 and a["n_impacts"] == 0
+    b = blocks[blocks["source_x"] == 60.0].iloc[0]
+    assert b["n_impacts"] >= 1 and s["totals"]["impacts"] == b["n_impacts"]
+    pts = read_trajectories(tmp_path / "out" / "trajectories.h5")
+    first = pts[(pts["block"] == b["id"]) & (pts["event"] == E_IMPACT)].iloc[0]
+    np.testing.assert_allclose(first["time"], np.sqrt(2 * 3.0 / G), rtol=1e-12)
