@@ -20,6 +20,15 @@ class Dataset:
     v_local: np.ndarray      # (n, 10, 3) their velocities in the local impact frame, m/s
     block_radius: float      # R_db, m
     content_sha256: str      # sha256 of the arrays above (identifies the training data)
+    ks_kn: np.ndarray | None = None   # (n,) K_s/K_n of each impact (an input when the store varies it)
+
+    def __post_init__(self) -> None:
+        if self.ks_kn is None:
+            self.ks_kn = np.full(len(self.X), np.nan)
+
+    @property
+    def varies_ks_kn(self) -> bool:
+        return bool(np.ptp(self.ks_kn) > 1e-12 * max(abs(self.ks_kn).max(), 1e-300))
 
     def fragmented(self, threshold: float = FRAGMENTED_THRESHOLD) -> np.ndarray:
         """Heavily fragmented: the largest fragment holds less than `threshold` of the block's mass."""
@@ -27,15 +36,28 @@ class Dataset:
 
     def subset(self, rows: np.ndarray) -> "Dataset":
         return _dataset(self.X[rows], self.n_fragments[rows], self.fractions[rows], self.v_local[rows],
-                        self.block_radius)
+                        self.block_radius, self.ks_kn[rows])
+
+    def concat(self, other: "Dataset") -> "Dataset":
+        if other.block_radius != self.block_radius:
+            raise ValueError(f"block radius differs: {self.block_radius} and {other.block_radius} m")
+        return _dataset(*(np.concatenate([a, b]) for a, b in
+                          ((self.X, other.X), (self.n_fragments, other.n_fragments),
+                           (self.fractions, other.fractions), (self.v_local, other.v_local))),
+                        self.block_radius, np.concatenate([self.ks_kn, other.ks_kn]))
 
 
 def _dataset(X: np.ndarray, n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray,
-             block_radius: float) -> Dataset:
+             block_radius: float, ks_kn: np.ndarray | None = None) -> Dataset:
+    ks_kn = np.full(len(X), np.nan) if ks_kn is None else np.asarray(ks_kn, dtype=float)
     h = hashlib.sha256()
     for a in (X, n_fragments, fractions, v_local, np.array([block_radius])):
         h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
-    return Dataset(X, n_fragments, fractions, v_local, block_radius, h.hexdigest())
+    ds = Dataset(X, n_fragments, fractions, v_local, block_radius, "", ks_kn)
+    if ds.varies_ks_kn:          # a constant K_s/K_n leaves the hash of the 7-input data as it was
+        h.update(np.ascontiguousarray(ks_kn, dtype=np.float64).tobytes())
+    ds.content_sha256 = h.hexdigest()
+    return ds
 
 
 def from_frame(df: pd.DataFrame) -> Dataset:
@@ -45,8 +67,9 @@ def from_frame(df: pd.DataFrame) -> Dataset:
     mass = ok[MASS_COLS].to_numpy(dtype=float)
     block_mass = ok["block_mass"].to_numpy(dtype=float)
     v = np.stack([ok[cols].to_numpy(dtype=float) for cols in VEL_COLS], axis=1)
+    ks_kn = ok["ks_kn"].to_numpy(dtype=float) if "ks_kn" in ok.columns else None
     return _dataset(X, ok["n_fragments"].to_numpy(dtype=float), mass / block_mass[:, None],
-                    v.reshape(len(ok), N_LARGEST, 3), database_block_radius(ok))
+                    v.reshape(len(ok), N_LARGEST, 3), database_block_radius(ok), ks_kn)
 
 
 def features(X: np.ndarray) -> np.ndarray:

@@ -1,4 +1,8 @@
-"""One interface for both methods (docs/INTERFACES.md §3): train, save, load (checked), predict."""
+"""One interface for every method (docs/INTERFACES.md §3): train, save, load (checked), predict.
+
+Methods: `resample` (the distributional model, fragmentation.distribution: rng=None gives its median
+prediction, a numpy Generator one independent sample per impact), and the reference's two, `nn` (two-stage
+network) and `interp` (multilinear interpolation), point predictors that ignore rng."""
 from __future__ import annotations
 
 import datetime as _dt
@@ -9,17 +13,22 @@ from pathlib import Path
 import joblib
 import numpy as np
 
+from rockfrag import code_version
+from rockfrag.validation import InputError
+
 from .dataset import Dataset, file_sha256
+from .distribution import ResamplingEstimator
 from .frames import local_frames, to_global
 from .interp import InterpolationEstimator
 from .nn import NeuralNetworkEstimator
-from .postprocess import intact_rebound, make_consistent, restitution, scale_to_block
-from .provenance import code_version, package_versions
+from .postprocess import intact_rebound, make_consistent, make_outcome_consistent, restitution, scale_to_block
+from .provenance import package_versions
 from .schema import FRAGMENTED_THRESHOLD, INPUTS, N_LARGEST, fmt_value
 
 FORMAT = "fragmentation-model"
 FORMAT_VERSION = 1
-_ESTIMATORS = {"nn": NeuralNetworkEstimator, "interp": InterpolationEstimator}
+_ESTIMATORS = {"nn": NeuralNetworkEstimator, "interp": InterpolationEstimator, "resample": ResamplingEstimator}
+KS_KN = "ks_kn"           # the 8th input, when the training store varies K_s/K_n
 _RANGE_RTOL = 1e-9       # round-off accepted at a range bound (e.g. θ = 90° computed from vectors)
 _INPUT_LABEL = {"velocity": "impact speed |velocity|", "incidence_deg": "incidence θ (from velocity and normal)"}
 
@@ -27,7 +36,9 @@ _INPUT_LABEL = {"velocity": "impact speed |velocity|", "incidence_deg": "inciden
 @dataclass
 class ImpactBatch:
     """n impacts. velocity, normal: (n, 3) global; every other field (n,) or a scalar for all impacts.
-    Moduli and strengths in Pa, angles in degrees, block_radius in m (equivalent radius), block_mass in kg."""
+    Moduli and strengths in Pa, angles in degrees, block_radius in m (equivalent radius), block_mass in kg.
+    normal points up (out of the ground, z > 0). ks_kn (K_s/K_n) is needed only by a model trained on a
+    store that varies it."""
     young_c: np.ndarray
     cohesion: np.ndarray
     friction_deg: np.ndarray
@@ -39,27 +50,34 @@ class ImpactBatch:
     cor_s: np.ndarray
     block_radius: np.ndarray
     block_mass: np.ndarray
+    ks_kn: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        self.velocity = np.atleast_2d(np.asarray(self.velocity, dtype=float))
-        self.normal = np.atleast_2d(np.asarray(self.normal, dtype=float))
+        self.velocity = np.atleast_2d(_numbers("velocity", self.velocity))
+        self.normal = np.atleast_2d(_numbers("normal", self.normal))
         n = len(self.velocity)
         for name in ("young_c", "cohesion", "friction_deg", "tensile", "ground_young", "cor_n", "cor_s",
-                     "block_radius", "block_mass"):
-            a = np.asarray(getattr(self, name), dtype=float)
+                     "block_radius", "block_mass", "ks_kn"):
+            if name == "ks_kn" and self.ks_kn is None:
+                continue
+            a = _numbers(name, getattr(self, name))
             if a.ndim > 1 or (a.ndim == 1 and len(a) != n):
-                raise ValueError(f"ImpactBatch.{name} must be a scalar or have shape ({n},), got {a.shape}")
+                raise InputError(f"ImpactBatch.{name} must be a scalar or have shape ({n},), got {a.shape}")
             a = np.broadcast_to(a, (n,)).copy()
             if not np.isfinite(a).all():
-                raise ValueError(f"ImpactBatch.{name} has non-finite values")
+                raise InputError(f"ImpactBatch.{name} has non-finite values")
             setattr(self, name, a)
         for name in ("cor_n", "cor_s"):
             a = getattr(self, name)
             if ((a < 0) | (a > 1)).any():
-                raise ValueError(f"ImpactBatch.{name} must lie in [0, 1]; got {a[(a < 0) | (a > 1)][:3]}")
-        for name in ("block_radius", "block_mass"):
+                raise InputError(f"ImpactBatch.{name} must lie in [0, 1]; got {a[(a < 0) | (a > 1)][:3]}")
+        for name in ("block_radius", "block_mass", "young_c", "ground_young"):
             if (getattr(self, name) <= 0).any():
-                raise ValueError(f"ImpactBatch.{name} must be > 0")
+                raise InputError(f"ImpactBatch.{name} must be > 0")
+        if self.normal.ndim == 2 and self.normal.shape[1] == 3 and (self.normal[:, 2] <= 0).any():
+            rows = np.flatnonzero(self.normal[:, 2] <= 0)
+            raise InputError(f"ImpactBatch.normal must point up, out of the ground (z component > 0); rows "
+                             f"{rows[:5].tolist()} have z = {self.normal[rows[:3], 2].tolist()}")
 
     def __len__(self) -> int:
         return len(self.velocity)
@@ -89,15 +107,25 @@ class LocalPrediction:
     clamped: np.ndarray          # bool (n,): an input was clamped to the training range
 
 
+def _numbers(name: str, value: object) -> np.ndarray:
+    """value as a float array; strings, booleans and objects refused (np.asarray would parse "27e9")."""
+    a = np.asarray(value)
+    if a.dtype.kind not in "iuf":
+        raise InputError(f"ImpactBatch.{name} = {value!r}: must be a number or an array of numbers "
+                         f"(got dtype {a.dtype})")
+    return a.astype(float)
+
+
 class FragmentationModel:
     """A trained method with its metadata; see train_model and load_model."""
 
     def __init__(self, estimator: NeuralNetworkEstimator | InterpolationEstimator, metadata: dict):
         self.estimator = estimator
         self.metadata = metadata
+        self.inputs: tuple[str, ...] = tuple(metadata.get("inputs", INPUTS))
         ranges = metadata["input_ranges"]
-        self.lo = np.array([ranges[k][0] for k in INPUTS])
-        self.hi = np.array([ranges[k][1] for k in INPUTS])
+        self.lo = np.array([ranges[k][0] for k in self.inputs])
+        self.hi = np.array([ranges[k][1] for k in self.inputs])
 
     @property
     def method(self) -> str:
@@ -109,45 +137,79 @@ class FragmentationModel:
         if outside.any() and not clamp:
             j = int(np.flatnonzero(outside.any(axis=0))[0])
             rows = np.flatnonzero(outside[:, j])
-            name = INPUTS[j]
-            raise ValueError(
+            name = self.inputs[j]
+            raise InputError(
                 f"{_INPUT_LABEL.get(name, name)} = {fmt_value(name, X[rows[0], j])} (impact {rows[0]}; "
                 f"{len(rows)} impacts in all) is outside the model's training range "
                 f"[{fmt_value(name, self.lo[j])}, {fmt_value(name, self.hi[j])}]; "
                 "pass clamp=True to clamp such inputs to the range (flagged in the prediction's `clamped`)")
         return np.clip(X, self.lo, self.hi), outside.any(axis=1)
 
-    def predict_local(self, X: np.ndarray, clamp: bool = False) -> LocalPrediction:
-        """Prediction for the 7 database inputs X (n, 7) (INPUTS order, SI units, degrees)."""
+    @property
+    def distributional(self) -> bool:
+        return self.method == "resample"
+
+    def predict_local(self, X: np.ndarray, clamp: bool = False,
+                      rng: np.random.Generator | None = None) -> LocalPrediction:
+        """Prediction for the model's inputs X (n, len(self.inputs)) (INPUTS order, then ks_kn if the model
+        has it; SI units, degrees). rng=None: the median (deterministic) prediction; a Generator: one
+        independent sample per impact (distributional model; the point methods ignore it).
+        Intact rows: the distributional model's carry the DEM-like outcome (chips, the block's velocity);
+        the point methods' are one fragment of fraction 1 at zero velocity."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
-        if X.shape[1] != len(INPUTS) or not np.isfinite(X).all():
-            raise ValueError(f"X must be finite with shape (n, {len(INPUTS)}) in the order {INPUTS}")
+        if X.shape[1] != len(self.inputs) or not np.isfinite(X).all():
+            raise InputError(f"X must be finite with shape (n, {len(self.inputs)}) in the order {self.inputs}")
+        if rng is not None and not isinstance(rng, np.random.Generator):
+            raise InputError(f"rng must be None or a numpy.random.Generator, got {type(rng).__name__}")
         Xc, clamped = self._in_range(X, clamp)
         if not len(Xc):
             return LocalPrediction(np.zeros(0, bool), np.zeros(0, np.int64), np.zeros((0, N_LARGEST)),
                                    np.zeros((0, N_LARGEST, 3)), clamped)
+        if self.distributional:
+            _, count, fractions, v = self.estimator.predict_raw(Xc, rng)
+            n, f, v = make_outcome_consistent(count, fractions, v, Xc[:, 5], self.metadata["min_fraction"])
+            return LocalPrediction(fragmented=f[:, 0] < self.metadata["fragmented_threshold"], n_fragments=n,
+                                   fractions=f, v_local=v, clamped=clamped)
         raw = self.estimator.predict_raw(Xc)
         n, f, v = make_consistent(*raw, min_fraction=self.metadata["min_fraction"])
         return LocalPrediction(fragmented=raw[0].astype(bool), n_fragments=n, fractions=f, v_local=v,
                                clamped=clamped)
 
-    def predict(self, batch: ImpactBatch, clamp: bool = False) -> FragmentPrediction:
+    def batch_inputs(self, batch: ImpactBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(frames, speed, model inputs X) of a batch."""
+        frames, speed, incidence = local_frames(batch.velocity, batch.normal)
+        X = np.column_stack([batch.young_c, batch.cohesion, batch.friction_deg, batch.tensile,
+                             batch.ground_young, speed, incidence])
+        if KS_KN in self.inputs:
+            if batch.ks_kn is None:
+                lo, hi = self.metadata["input_ranges"][KS_KN]
+                raise InputError(f"ImpactBatch.ks_kn is required by this model (an input, range [{lo:g}, {hi:g}])")
+            X = np.column_stack([X, batch.ks_kn])
+        return frames, speed, X
+
+    def predict(self, batch: ImpactBatch, clamp: bool = False,
+                rng: np.random.Generator | None = None) -> FragmentPrediction:
         """Fragments of each impact of the batch (docs/INTERFACES.md §3).
 
         Pre-processor → 7 inputs (refused outside the training ranges, or clamped and flagged); method →
         local prediction made consistent; post-processor: Eq. 5-6 restitution, M · v to the global frame,
         mass = fraction × block_mass, radius = fraction^(1/3) × block_radius (postprocess). Where the speed
         was clamped, local velocities are rescaled by V / V_clamped (they scale with V, Fig. 5-10).
+        rng=None: the median prediction; a numpy Generator: one independent sample per impact of the
+        distributional model (reproducible with a seeded Generator; point methods ignore it). An intact
+        block (not heavily fragmented) is one fragment of the block's mass with the caller's rebound.
         """
-        frames, speed, incidence = local_frames(batch.velocity, batch.normal)
-        X = np.column_stack([batch.young_c, batch.cohesion, batch.friction_deg, batch.tensile,
-                             batch.ground_young, speed, incidence])
+        frames, speed, X = self.batch_inputs(batch)
         Xc, clamped = self._in_range(X, clamp)
-        local = self.predict_local(Xc)
+        local = self.predict_local(Xc, rng=rng)
+        intact = ~local.fragmented
+        fractions = local.fractions.copy()
+        fractions[intact] = np.eye(1, N_LARGEST)
         v_local = local.v_local * (speed / Xc[:, 5])[:, None, None]
         v_local = restitution(v_local, batch.cor_n, batch.cor_s)
-        v_local[~local.fragmented, 0] = intact_rebound(speed, incidence, batch.cor_n, batch.cor_s)[~local.fragmented]
-        mass, radius = scale_to_block(local.fractions, batch.block_mass, batch.block_radius)
+        v_local[intact] = 0.0
+        v_local[intact, 0] = intact_rebound(speed, X[:, 6], batch.cor_n, batch.cor_s)[intact]
+        mass, radius = scale_to_block(fractions, batch.block_mass, batch.block_radius)
         return FragmentPrediction(fragmented=local.fragmented,
                                   n_fragments=np.where(local.fragmented, local.n_fragments, 1),
                                   mass=mass, radius=radius, velocity=to_global(frames, v_local), clamped=clamped)
@@ -170,13 +232,20 @@ def stored_options(options: dict) -> dict:
 
 def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = None,
                 threshold: float = FRAGMENTED_THRESHOLD, **options) -> FragmentationModel:
-    """Train `method` ('nn' or 'interp') on a dataset. options go to the estimator (nn: sizes, folds,
-    seed, max_iter; interp: scattered)."""
+    """Train `method` ('resample', 'nn' or 'interp') on a dataset. options go to the estimator (nn: sizes,
+    folds, seed, max_iter; interp: scattered; resample: k, shift, hidden, alpha, seed, max_iter).
+    The model's inputs are the 7 of Table 5-2, plus ks_kn for `resample` when the dataset varies it; their
+    training ranges are the model's input box (refused outside unless clamped)."""
     if method not in _ESTIMATORS:
-        raise ValueError(f"method must be one of {sorted(_ESTIMATORS)}, got {method!r}")
+        raise InputError(f"method must be one of {sorted(_ESTIMATORS)}, got {method!r}")
     if not 0.0 < threshold < 1.0:
-        raise ValueError(f"threshold must lie in (0, 1), got {threshold}")
+        raise InputError(f"threshold must lie in (0, 1), got {threshold}")
+    inputs = INPUTS
+    if method == "resample":
+        options = {"use_ks_kn": ds.varies_ks_kn, **options}
+        inputs = INPUTS + ((KS_KN,) if options["use_ks_kn"] else ())
     estimator = _ESTIMATORS[method](ds, threshold=threshold, **options)
+    X = np.column_stack([ds.X, ds.ks_kn]) if len(inputs) > len(INPUTS) else ds.X
     metadata = {
         "method": method, "description": estimator.description,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -185,7 +254,10 @@ def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = 
                      "file_sha256": file_sha256(database_file) if database_file else None,
                      "content_sha256": ds.content_sha256, "n_impacts": len(ds.X),
                      "block_radius": ds.block_radius},
-        "input_ranges": {k: [float(ds.X[:, j].min()), float(ds.X[:, j].max())] for j, k in enumerate(INPUTS)},
+        "inputs": list(inputs),
+        "input_ranges": {k: [float(X[:, j].min()), float(X[:, j].max())] for j, k in enumerate(inputs)},
+        "fixed_inputs": {} if KS_KN in inputs or not np.isfinite(ds.ks_kn).all()
+        else {KS_KN: float(np.median(ds.ks_kn))},
         "fragmented_threshold": threshold,
         "min_fraction": float(ds.fractions[ds.fractions > 0].min()),
         "options": stored_options(options),
@@ -197,13 +269,13 @@ def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = 
 def _check_metadata(md: dict, path: Path, check_versions: bool) -> None:
     for key in ("method", "packages", "database", "input_ranges", "fragmented_threshold", "min_fraction"):
         if key not in md:
-            raise ValueError(f"model file {path}: metadata lacks '{key}'")
+            raise InputError(f"model file {path}: metadata lacks '{key}'")
     if md["method"] not in _ESTIMATORS:
-        raise ValueError(f"model file {path}: unknown method {md['method']!r}")
-    for k in INPUTS:
+        raise InputError(f"model file {path}: unknown method {md['method']!r}")
+    for k in md.get("inputs", INPUTS):
         lo, hi = md["input_ranges"].get(k, (np.nan, np.nan))
         if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-            raise ValueError(f"model file {path}: input range of {k} is missing or invalid: {lo}, {hi}")
+            raise InputError(f"model file {path}: input range of {k} is missing or invalid: {lo}, {hi}")
     if check_versions:
         now = package_versions()
         # Pickled scikit-learn estimators are only safe with the version that wrote them; numpy arrays with
@@ -213,8 +285,28 @@ def _check_metadata(md: dict, path: Path, check_versions: bool) -> None:
         if md["packages"].get("numpy", "").split(".")[0] != now["numpy"].split(".")[0]:
             bad.append(f"numpy {md['packages'].get('numpy')} (running {now['numpy']})")
         if bad:
-            raise ValueError(f"model file {path} was written with {', '.join(bad)}; re-train it with "
+            raise InputError(f"model file {path} was written with {', '.join(bad)}; re-train it with "
                              "`python -m fragmentation train` or load with check_versions=False at your risk")
+
+
+_MAGIC = {b"\x89HDF\r\n\x1a\n": "an HDF5 file (a database store? train a model on it with "
+                                   "`python -m fragmentation train`)",
+          b"PK\x03\x04": "a zip archive", b"%PDF": "a PDF file", b"\x89PNG": "a PNG image"}
+
+
+def _foreign_kind(path: Path) -> str | None:
+    """What a file plainly is when it is not a joblib pickle (by its first bytes), else None."""
+    with open(path, "rb") as fh:
+        head = fh.read(16)
+    for magic, kind in _MAGIC.items():
+        if head.startswith(magic):
+            return kind
+    text = head.lstrip()
+    if text[:1] in (b"{", b"["):
+        return "a JSON text (the .json beside a model is only a readable copy of its metadata)"
+    if not head:
+        return "an empty file"
+    return None
 
 
 def load_model(path: str | Path, database: str | Path | None = None,
@@ -224,23 +316,28 @@ def load_model(path: str | Path, database: str | Path | None = None,
     Model files are pickles: load only files you trust (the ones this package wrote)."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"model file {path} does not exist")
+        raise InputError(f"model file {path}: no such file")
+    kind = _foreign_kind(path)
+    if kind:
+        raise InputError(f"model file {path} is not a readable fragmentation model: it is {kind}; a model "
+                         "is the .joblib file written by `python -m fragmentation train`")
     try:
         payload = joblib.load(path)
     except Exception as exc:  # joblib/pickle raise many types on a foreign or truncated file
-        raise ValueError(f"model file {path} is not a readable fragmentation model: {exc}") from exc
+        raise InputError(f"model file {path} is not a readable fragmentation model (truncated or foreign "
+                         f"file; the reader said {type(exc).__name__}: {exc})") from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"model file {path} is not a fragmentation model (format tag missing)")
+        raise InputError(f"model file {path} is not a fragmentation model (format tag missing)")
     if payload.get("format_version") != FORMAT_VERSION:
-        raise ValueError(f"model file {path} has format version {payload.get('format_version')}, "
+        raise InputError(f"model file {path} has format version {payload.get('format_version')}, "
                          f"this package reads {FORMAT_VERSION}")
     md = payload["metadata"]
     _check_metadata(md, path, check_versions)
     if not isinstance(payload["estimator"], _ESTIMATORS[md["method"]]):
-        raise ValueError(f"model file {path}: estimator does not match method {md['method']!r}")
+        raise InputError(f"model file {path}: estimator does not match method {md['method']!r}")
     if database is not None:
         digest = file_sha256(database)
         if digest != md["database"]["file_sha256"]:
-            raise ValueError(f"model file {path} was trained on a database with sha256 "
+            raise InputError(f"model file {path} was trained on a database with sha256 "
                              f"{md['database']['file_sha256']}, not on {database} ({digest})")
     return FragmentationModel(payload["estimator"], md)

@@ -46,6 +46,28 @@ def make_consistent(fragmented: np.ndarray, n_fragments: np.ndarray, fractions: 
     return n, f, v
 
 
+def make_outcome_consistent(n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray,
+                            speed: np.ndarray, min_fraction: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A sampled DEM-like outcome (intact blocks keep their chips and velocities) → one that obeys the
+    physics: integer count ≥ 1; listed fractions ≥ `min_fraction`, sorted largest first (velocities follow),
+    zero beyond min(count, 10), summing to 1 when all fragments are listed and to at most 1 otherwise;
+    the listed fragments' kinetic energy Σ m_i |v_i|² at most the impact's M V² (velocities scaled down
+    together where a sample would exceed it)."""
+    n = np.maximum(np.rint(np.nan_to_num(np.asarray(n_fragments, dtype=float), nan=1.0)), 1.0).astype(np.int64)
+    listed = np.arange(N_LARGEST)[None, :] < np.minimum(n, N_LARGEST)[:, None]
+    f = np.where(listed, np.clip(np.nan_to_num(np.asarray(fractions, dtype=float)), min_fraction, None), 0.0)
+    v = np.where(listed[:, :, None], np.nan_to_num(np.asarray(v_local, dtype=float)), 0.0)
+    order = np.argsort(-f, axis=1, kind="stable")
+    f = np.take_along_axis(f, order, axis=1)
+    v = np.take_along_axis(v, order[:, :, None], axis=1)
+    total = f.sum(axis=1)
+    scale = np.where((n <= N_LARGEST) | (total > 1.0), 1.0 / total, 1.0)
+    f = f * scale[:, None]
+    energy = (f[:, :, None] * v ** 2).sum(axis=(1, 2)) / np.asarray(speed, dtype=float) ** 2
+    v = v * np.sqrt(np.minimum(1.0, 1.0 / np.maximum(energy, 1e-300)))[:, None, None]
+    return n, f, v
+
+
 def restitution(v_local: np.ndarray, cor_n: np.ndarray, cor_s: np.ndarray) -> np.ndarray:
     """Eq. 5-6: V'_x = V_x COR_s, V'_y = V_y COR_s, V'_z = V_z COR_n, for v_local (n, k, 3)."""
     factors = np.stack([cor_s, cor_s, cor_n], axis=1)

@@ -8,6 +8,14 @@ before the DEM database exists. The numbers are made up, not DEM results; they o
   largest piece of at most 5 % of the block (Fig. 5-9); fragment count up to 2,000;
 - smooth local velocities (Fig. 5-10): rebound V_z from a ground-stiffness restitution, V_x from the
   tangential speed, small V_y; seeded Gaussian scatter of `noise` × V on velocities.
+- packing-seed scatter (`scatter` > 0; 1 is "realistic", of the size the DEM shows for seeds 1-3, issue
+  13): every impact draws its own packing strength (damage × e^(0.2 s z)), so impacts near the
+  shattering threshold break for some seeds and not for others; count × e^(0.25 s z); largest shattered
+  piece × e^(0.3 s z); velocities of the shattered pieces ± 0.12 s V (x, y) and ± 0.2 s V_n (z), of an
+  intact block ± 0.03 s V. The outcome is then a draw from a known distribution given the inputs: the
+  same inputs with other seeds give other draws, and `synthetic_frame(np.repeat(x, k), ...)` samples the
+  truth at x (the floor a model is judged against). Fragments' kinetic energy is capped at 0.95 of the
+  impact's, as the DEM's never exceeds it.
 """
 from __future__ import annotations
 
@@ -38,27 +46,45 @@ def offgrid_inputs(n: int, seed: int = 1) -> np.ndarray:
     return qmc.scale(qmc.LatinHypercube(d=len(INPUTS), seed=seed).random(n), lo, hi)
 
 
-def synthetic_frame(X: np.ndarray, seed: int = 0, noise: float = 0.01, failed: int = 0) -> pd.DataFrame:
-    """A §2 frame for the inputs X (n, 7); `failed` rows (chosen by the seed) get status 'failed'."""
+def space_filling_inputs(n: int, seed: int = 0, kind: str = "sobol") -> np.ndarray:
+    """n scrambled Sobol (or Latin-hypercube) inputs over Table 5-2's ranges, the moduli, strengths and speed
+    on a log scale (they act multiplicatively, dataset.features)."""
+    from .design import space_filling, table_5_2_box
+    return space_filling(table_5_2_box(), n, seed=seed, kind=kind)
+
+
+def heldout_frame(n_points: int, n_seeds: int = 5, seed: int = 7, scatter: float = 1.0) -> pd.DataFrame:
+    """A held-out set: n_points Latin-hypercube inputs (their own design seed), each impacted with n_seeds
+    packing seeds (rows point-major: the n_seeds repeats of a point are consecutive)."""
+    X = np.repeat(offgrid_inputs(n_points, seed=seed), n_seeds, axis=0)
+    return synthetic_frame(X, seed=seed, scatter=scatter)
+
+
+def synthetic_frame(X: np.ndarray, seed: int = 0, noise: float = 0.01, failed: int = 0,
+                    scatter: float = 0.0) -> pd.DataFrame:
+    """A §2 frame for the inputs X (n, 7); `failed` rows (chosen by the seed) get status 'failed'; `scatter`
+    the packing-seed scatter (module doc; 0: a deterministic function of the inputs, 1: realistic)."""
     X = np.asarray(X, dtype=float)
     rng = np.random.default_rng(seed)
     n_rows = len(X)
+    # the packing-seed draws come from their own stream: scatter = 0 leaves the other draws as they were
+    z = np.random.default_rng([seed, 13]).standard_normal((6, n_rows)) * scatter
     e_c, coh, phi, ten, e_g, vel, inc = X.T
     v_n, v_t = vel * np.sin(np.radians(inc)), vel * np.cos(np.radians(inc))
     e_star = 1.0 / (1.0 / e_c + 1.0 / e_g)
     p = (e_star ** 4 * DENSITY * (v_n ** 2 + 0.15 * v_t ** 2)) ** 0.2
     t_eff = (ten ** -4 + (coh / np.tan(np.radians(phi))) ** -4) ** -0.25
-    d = p / (23.0 * t_eff)
+    d = p / (23.0 * t_eff) * np.exp(0.2 * z[0])
     s = 1.0 / (1.0 + d ** -24)
 
     chips = np.minimum(np.rint(4.0 * d ** 2), N_LARGEST - 1)
-    count = np.rint(1.0 + chips * (1.0 - s) + s * np.minimum(2000.0, 50.0 + 250.0 * d))
+    count = np.rint(1.0 + chips * (1.0 - s) + s * np.minimum(2000.0, (50.0 + 250.0 * d) * np.exp(0.25 * z[1])))
     i = np.arange(1, N_LARGEST + 1)[None, :]
     chip_particles = np.array([0, 3, 3, 3, 2, 2, 2, 1, 1, 1], dtype=float)[None, :N_LARGEST]
     chip_sizes = np.where((i >= 2) & (i <= chips[:, None] + 1), chip_particles, 0.0) / N_PARTICLES
     f_intact = chip_sizes.copy()
     f_intact[:, 0] = 1.0 - chip_sizes.sum(axis=1)
-    f1_shattered = np.minimum(0.05, 0.05 / np.maximum(d, 1e-9))
+    f1_shattered = np.minimum(0.05, 0.05 / np.maximum(d, 1e-9) * np.exp(0.3 * z[2]))
     f_shattered = f1_shattered[:, None] * 0.65 ** (i - 1)
     fractions = (1.0 - s[:, None]) * f_intact + s[:, None] * f_shattered
     listed = i <= count[:, None]
@@ -74,8 +100,12 @@ def synthetic_frame(X: np.ndarray, seed: int = 0, noise: float = 0.01, failed: i
     v = np.stack([vx1[:, None] * (1.0 + 0.08 * k),
                   vy1[:, None] + (-1.0) ** i * 0.05 * vel[:, None] * (i / N_LARGEST) * (0.2 + s[:, None]),
                   vz1[:, None] * (1.0 + 0.12 * k)], axis=2)
-    v = v + noise * vel[:, None, None] * rng.standard_normal(v.shape)
+    seed_scatter = np.stack([(0.03 + 0.09 * s) * vel * z[3], (0.03 + 0.09 * s) * vel * z[4],
+                             (0.03 * vel + 0.2 * s * v_n) * z[5]], axis=1)
+    v = v + seed_scatter[:, None, :] + noise * vel[:, None, None] * rng.standard_normal(v.shape)
     v = np.where(listed[:, :, None], v, 0.0)
+    energy = (fractions[:, :, None] * v ** 2).sum(axis=(1, 2)) / vel ** 2
+    v *= np.sqrt(np.minimum(1.0, 0.95 / np.maximum(energy, 1e-300)))[:, None, None]
 
     df = pd.DataFrame(X, columns=list(INPUTS))
     df["ks_kn"], df["ground_poisson"], df["block_radius"] = 0.15, 0.3, DB_BLOCK_RADIUS

@@ -1,0 +1,140 @@
+"""Where to run the next DEM impacts: a space-filling design over the input box, then active-learning batches
+placed where the distributional model is most uncertain (issue 13 item 1, design code).
+
+Box: each input's [low, high] and scale; the moduli and strengths on a log scale (they span decades and act
+multiplicatively, dataset.features), the angles, the speed and K_s/K_n linear. Designs are drawn in the unit
+cube (scipy.stats.qmc, scrambled Sobol or Latin hypercube) and mapped to the box as database/spec.py does.
+
+Active learning (`propose_batch`): a pool of Sobol candidates in the box; each scored by
+    uncertainty(x) × distance(x) / median distance,
+uncertainty = the model's 10-90 % interval width of its moved neighbour outcomes (standardised, mean over the
+41 outputs; ResamplingEstimator.uncertainty), distance = to the nearest training or already chosen impact in
+the unit cube. The batch is chosen greedily, each pick shrinking the distances around it, so a batch spreads
+over the uncertain region instead of piling on its peak (weighted maximin). Where the DEM scatters most (near
+the shattering threshold) the interval is widest, so that region gets the impacts; far from data the
+distance term does.
+
+Specs (`write_batch_specs`): database/spec.py has no design of explicit points (grid, lhs, sobol only). A
+batch is written in the format it accepts today: one spec per point, a one-sample Latin hypercube in a box
+of ± 1e-9 of each input's span around the point (so the impact runs at the point within 1e-9 of the span),
+its own packing seed, the fixed values of a template spec; plus points.csv and a run script. The minimal
+database change that would make this one spec per batch is in docs/benchmarks/fragmentation.md.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.stats import qmc
+
+from .schema import INPUTS, TABLE_5_2
+
+LOG_INPUTS = ("young_c", "cohesion", "tensile", "ground_young")
+_POINT_HALF_WIDTH = 1e-9        # of the span: a one-point spec's box
+
+
+def table_5_2_box() -> dict[str, tuple[float, float, str]]:
+    """Table 5-2's seven ranges with their design scales."""
+    return {k: (*TABLE_5_2[k], "log" if k in LOG_INPUTS else "linear") for k in INPUTS}
+
+
+def box_of_model(metadata: dict) -> dict[str, tuple[float, float, str]]:
+    """The input box of a trained model (its training ranges), with the design scales."""
+    ranges = metadata["input_ranges"]
+    return {k: (float(ranges[k][0]), float(ranges[k][1]), "log" if k in LOG_INPUTS else "linear")
+            for k in metadata.get("inputs", INPUTS)}
+
+
+def to_unit(box: dict, X: np.ndarray) -> np.ndarray:
+    """Inputs (n, d) in the box's order → unit cube (log inputs on their log scale)."""
+    cols = []
+    for j, (lo, hi, scale) in enumerate(box.values()):
+        x = X[:, j]
+        cols.append((np.log(x / lo) / np.log(hi / lo)) if scale == "log" else (x - lo) / (hi - lo))
+    return np.column_stack(cols)
+
+
+def from_unit(box: dict, U: np.ndarray) -> np.ndarray:
+    cols = []
+    for j, (lo, hi, scale) in enumerate(box.values()):
+        u = U[:, j]
+        cols.append(lo * (hi / lo) ** u if scale == "log" else lo + u * (hi - lo))
+    return np.column_stack(cols)
+
+
+def space_filling(box: dict, n: int, seed: int = 0, kind: str = "sobol") -> np.ndarray:
+    """n inputs of a scrambled Sobol (n a power of 2, for its balance) or Latin-hypercube design."""
+    d = len(box)
+    if kind == "sobol":
+        m = int(round(np.log2(n)))
+        if n < 1 or 2 ** m != n:
+            raise ValueError(f"a Sobol design needs a power of 2 points (got {n}); use kind='lhs' otherwise")
+        U = qmc.Sobol(d, scramble=True, seed=seed).random_base2(m)
+    elif kind == "lhs":
+        U = qmc.LatinHypercube(d, seed=seed).random(n)
+    else:
+        raise ValueError(f"kind must be 'sobol' or 'lhs', got {kind!r}")
+    return from_unit(box, U)
+
+
+def propose_batch(model, n: int, X_train: np.ndarray, seed: int = 0, n_candidates: int = 8192
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(n new inputs, their scores) where `model` (a resample FragmentationModel) is most uncertain, spread
+    apart from each other and from the training inputs X_train (module doc)."""
+    if not getattr(model, "distributional", False):
+        raise ValueError("active learning needs the distributional model (method 'resample'): its interval "
+                         "width is the uncertainty")
+    box = box_of_model(model.metadata)
+    m = int(np.ceil(np.log2(max(n_candidates, 2 * n))))
+    cand = from_unit(box, qmc.Sobol(len(box), scramble=True, seed=seed).random_base2(m))
+    width = model.estimator.uncertainty(cand)
+    Uc, Ut = to_unit(box, cand), to_unit(box, np.asarray(X_train, dtype=float))
+    dist, _ = cKDTree(Ut).query(Uc)
+    scale = float(np.median(dist)) or 1.0
+    chosen, scores = [], []
+    for _ in range(n):
+        score = width * dist / scale
+        i = int(np.argmax(score))
+        chosen.append(i)
+        scores.append(float(score[i]))
+        dist = np.minimum(dist, np.linalg.norm(Uc - Uc[i], axis=1))
+    return cand[chosen], np.array(scores)
+
+
+def point_spec(name: str, values: dict[str, float], seed: int, fixed: dict, box: dict) -> dict:
+    """A database sweep spec (database/spec.py format) that runs one impact at `values` with packing seed
+    `seed`: a one-sample Latin hypercube in ± 1e-9 of each input's span around the point."""
+    varied = {}
+    for k, x in values.items():
+        lo, hi, _ = box[k]
+        h = _POINT_HALF_WIDTH * (hi - lo)
+        a, b = max(lo, x - h), min(hi, x + h)
+        if b <= a:
+            a, b = x - h, x + h
+        varied[k] = {"low": float(a), "high": float(b)}
+    return {"name": name, "description": f"active-learning point {name}",
+            "design": {"kind": "lhs", "n_samples": 1, "seed": int(seed)},
+            "seed": {"policy": "fixed", "value": int(seed)}, "fixed": dict(fixed), "varied": varied}
+
+
+def write_batch_specs(out: Path, X: np.ndarray, box: dict, fixed: dict, batch_name: str,
+                      first_seed: int) -> list[Path]:
+    """One JSON spec per point (point_spec), points.csv (inputs and seeds) and run_batch.sh in `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(box)
+    paths, lines = [], [",".join(["point", *names, "seed"])]
+    for i, x in enumerate(np.asarray(X, dtype=float)):
+        name = f"{batch_name}-{i:04d}"
+        spec = point_spec(name, dict(zip(names, x)), first_seed + i, fixed, box)
+        path = out / f"{name}.json"
+        path.write_text(json.dumps(spec, indent=1) + "\n")
+        paths.append(path)
+        lines.append(",".join([name, *(f"{v:.17g}" for v in x), str(first_seed + i)]))
+    (out / "points.csv").write_text("\n".join(lines) + "\n")
+    script = ["#!/bin/sh", "# Runs every point of this batch into its own store (each resumes when re-run).",
+              "set -e", 'PY=${PY:-.venv/bin/python}', f'OUT=${{OUT:-{out.as_posix()}/stores}}', 'mkdir -p "$OUT"']
+    script += [f'"$PY" -m database run {p.as_posix()} --out "$OUT/{p.stem}.h5"' for p in paths]
+    (out / "run_batch.sh").write_text("\n".join(script) + "\n")
+    return paths

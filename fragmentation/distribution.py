@@ -1,0 +1,206 @@
+"""The distributional method (issue 13 item 2): local residual resampling of whole DEM outcomes.
+
+A DEM impact is a random experiment: at fixed inputs the outcome scatters with the packing seed. This
+method predicts that distribution instead of one number per output.
+
+Outcome of an impact: z = (log n_fragments, (m_i/M)^(1/3) of the 10 largest, v_i/V of their 30 local
+velocity components) — 41 values in which the trends are smooth and the scatter roughly homogeneous.
+- A trend m(x): one small MLP (tanh, L-BFGS) of all 41 z on the standardised features (dataset.features,
+  plus K_s/K_n when the store varies it), fitted by least squares: the conditional mean.
+- The scatter is the DEM's own: a sample at x is the whole outcome z_j of one of the k training impacts
+  nearest to x (standardised features), drawn uniformly, moved by the trend between its inputs and x:
+  z = m(x) + (z_j − m₋(x_j)), m₋(x_j) the trend fitted without x_j's fold (5-fold cross-fitting, so the
+  residuals are as wide as on new data). (With `shift` off: z_j as it is — plain nearest-neighbour
+  resampling.) A moved outcome is clipped to the range of each output seen in training (no count above
+  the largest stored, no velocity ratio beyond the stored ones: the method does not extrapolate).
+- The median prediction (rng=None) is the componentwise median of those k moved outcomes.
+k ∈ K_CANDIDATES and shift on/off are chosen by leave-one-out CRPS on the training impacts.
+
+Why this method: (1) every sample is a real DEM outcome up to a small smooth correction, so the joint
+structure — masses against count, velocities against masses, the bimodal intact-or-shattered split near
+the threshold, heteroscedastic scatter — is kept without modelling it (a mixture or quantile model per
+output would have to re-couple 41 marginals); (2) it needs no distributional assumption and is exact in
+the limit of dense data; (3) it is cheap: a k-d tree query and one MLP evaluation per impact (measured in
+docs/benchmarks/fragmentation.md); (4) the trend shift removes the first-order bias of a neighbourhood that
+in 7-D is never small. Its limits: the predictive spread is the scatter among neighbours plus the trend
+error between them, so where data are sparse it widens (good) but also mixes in real input dependence the
+trend missed; it cannot produce outcomes unlike any stored one (it does not extrapolate). Every sample is
+then made physically consistent by postprocess.make_outcome_consistent.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy.spatial import cKDTree
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.model_selection import KFold
+from sklearn.neural_network import MLPRegressor
+
+from .dataset import Dataset, features
+from .schema import FRAGMENTED_THRESHOLD, N_LARGEST
+
+K_CANDIDATES = (3, 5, 10, 20, 40, 80)
+
+
+def model_features(X: np.ndarray) -> np.ndarray:
+    """dataset.features of the 7 Table 5-2 inputs, plus K_s/K_n as it is when X has an 8th column."""
+    F = features(X[:, :7])
+    return np.column_stack([F, X[:, 7]]) if X.shape[1] > 7 else F
+
+
+def to_z(n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """(n, 41) transformed outcomes: log count, cube roots of the mass fractions, velocities over V."""
+    v = v_local.reshape(len(speed), -1) / speed[:, None]
+    return np.column_stack([np.log(np.maximum(n_fragments, 1.0)), np.cbrt(np.clip(fractions, 0.0, None)), v])
+
+
+def from_z(z: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of to_z: (count, fractions, local velocities), not yet made consistent."""
+    count = np.exp(np.clip(z[..., 0], 0.0, 12.0))
+    fractions = np.clip(z[..., 1:N_LARGEST + 1], 0.0, None) ** 3
+    v = z[..., N_LARGEST + 1:] * speed.reshape(speed.shape + (1,) * (z.ndim - 1))
+    return count, fractions, v.reshape(z.shape[:-1] + (N_LARGEST, 3))
+
+
+def crps_ensemble(ens: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """CRPS of ensembles ens (..., k) against outcomes y (...): E|X − y| − ½ E|X − X'|, the second term from
+    the sorted members (Σ (2i − k − 1) x_(i) · 2 / k²), so the cost is O(k log k)."""
+    k = ens.shape[-1]
+    s = np.sort(ens, axis=-1)
+    w = (2.0 * np.arange(1, k + 1) - k - 1) / k ** 2
+    return np.abs(ens - y[..., None]).mean(axis=-1) - (s * w).sum(axis=-1)
+
+
+class ResamplingEstimator:
+    """Trend-shifted nearest-neighbour resampling of whole outcomes (module doc).
+
+    The neighbourhood of a query x is that of its nearest training impact i: the k training impacts nearest
+    to i (i included), a table made once at training. That keeps a prediction to one nearest-neighbour
+    query, one MLP evaluation and a table look-up — and since the trend shift m(x) is common to all
+    members, the median and quantiles are m(x) plus per-neighbourhood constants, also made once."""
+
+    def __init__(self, ds: Dataset, threshold: float = FRAGMENTED_THRESHOLD, use_ks_kn: bool = False,
+                 k: int | None = None, shift: bool | None = None, hidden: int = 32, alpha: float = 1e-3,
+                 seed: int = 0, max_iter: int = 3000, folds: int = 5):
+        self.threshold = threshold
+        self.use_ks_kn = use_ks_kn
+        X = np.column_stack([ds.X, ds.ks_kn]) if use_ks_kn else ds.X
+        if len(X) < 4:
+            raise ValueError(f"resample needs at least 4 training impacts, got {len(X)}")
+        F = model_features(X)
+        self.f_mean, self.f_std = F.mean(axis=0), _std(F)
+        U = (F - self.f_mean) / self.f_std
+        Z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5])
+        self.z_mean, self.z_std = Z.mean(axis=0), _std(Z)
+        self.Z = (Z - self.z_mean) / self.z_std
+        self.z_range = (self.Z.min(axis=0), self.Z.max(axis=0))     # a shifted sample stays inside it
+        def mlp() -> MLPRegressor:
+            return MLPRegressor(hidden_layer_sizes=(hidden,), activation="tanh", solver="lbfgs", alpha=alpha,
+                                max_iter=max_iter, random_state=seed)
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            self.trend = mlp().fit(U, self.Z)
+            # Residuals about the trend are taken out of fold (cross-fitted): in-sample residuals of a
+            # flexible fit are shrunk, which would make every interval too narrow.
+            self.M = np.empty_like(self.Z)
+            for fit_rows, held in KFold(min(folds, len(U)), shuffle=True, random_state=seed).split(U):
+                self.M[held] = mlp().fit(U[fit_rows], self.Z[fit_rows]).predict(U[held]).reshape(len(held), -1)
+        self.U = U
+        self._build()
+        self.selection = self._select(k, shift)
+        self.k = self.selection["k"]
+        self.shift = np.asarray(self.selection["shift"], dtype=float)     # (41,) 1: shifted by the trend
+        self.selection.update(hidden=hidden, alpha=alpha, seed=seed, folds=folds, n_train=len(X))
+        _, nb = self._tree.query(U, k=self.k)
+        self.neighbours = nb.reshape(len(U), self.k)
+        # residuals of each neighbourhood about the trend (shift) or the outcomes themselves: (n, k, 41)
+        R = self.Z[self.neighbours] - self.shift * self.M[self.neighbours]
+        self.R_quantiles = np.quantile(R, [0.1, 0.5, 0.9], axis=1)          # (3, n, 41)
+
+    def _build(self) -> None:
+        self._tree = cKDTree(self.U)
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_tree"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._build()
+
+    def _trend(self, U: np.ndarray) -> np.ndarray:
+        return self.trend.predict(U).reshape(len(U), -1)
+
+    def _select(self, k: int | None, shift: bool | None) -> dict:
+        """k and, per output, shift or not, of the best leave-one-out CRPS (standardised z, mean over the 41)
+        among the candidates, each impact predicted from the neighbourhood of its nearest other impact,
+        without itself. Shifting is chosen per output (the neighbour drawn is the same for all 41, so the
+        joint structure stays): a sharp, bimodal output (the mass fractions near the shattering threshold)
+        can be resampled better as it is than about a smooth trend that blurs the threshold."""
+        n = len(self.U)
+        ks = [k] if k is not None else [c for c in K_CANDIDATES if c < n - 1] or [n - 2]
+        shifts = [shift] if shift is not None else [True, False]
+        own = np.arange(n)
+        _, nb = self._tree.query(self.U, k=min(n, max(ks) + 2))
+        nearest = np.where(nb[:, 0] == own, nb[:, 1], nb[:, 0])          # nearest other impact
+        rows = nb[nearest]                                               # its neighbourhood
+        rows = np.take_along_axis(rows, np.argsort(rows == own[:, None], axis=1, kind="stable"), axis=1)
+        table = []
+        for kk in ks:
+            members = rows[:, :kk]
+            per = np.array([crps_ensemble(np.moveaxis(self.Z[members] + s * (self.M[:, None, :] - self.M[members]),
+                                                      1, 2), self.Z).mean(axis=0) for s in shifts])   # (2, 41)
+            best = per.argmin(axis=0)
+            table.append({"k": int(kk), "loo_crps": float(per.min(axis=0).mean()),
+                          "loo_crps_all_shifted": float(per[0].mean()) if shifts[0] else None,
+                          "shift": [bool(shifts[b]) for b in best]})
+        best = min(table, key=lambda r: r["loo_crps"])
+        return {"k": best["k"], "shift": best["shift"], "cv": table}
+
+    @property
+    def description(self) -> str:
+        return (f"trend-shifted resampling of whole DEM outcomes: k = {self.k} nearest impacts, "
+                f"{int(self.shift.sum())} of 41 outputs shifted by an MLP trend (chosen by leave-one-out "
+                "CRPS); samples are real outcomes made consistent")
+
+    def _locate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(nearest training impact, shift × trend m(x)) of each query."""
+        U = (model_features(X) - self.f_mean) / self.f_std
+        _, i = self._tree.query(U, k=1)
+        return i, (self.shift * self._trend(U) if self.shift.any() else np.zeros((len(X), len(self.shift))))
+
+    def _quantile_z(self, X: np.ndarray, q: int) -> np.ndarray:
+        i, trend = self._locate(X)
+        return np.clip(self.R_quantiles[q][i] + trend, *self.z_range) * self.z_std + self.z_mean
+
+    def ensemble(self, X: np.ndarray) -> np.ndarray:
+        """(n, k, 41) the k moved neighbour outcomes of each query, standardised z."""
+        i, trend = self._locate(X)
+        nb = self.neighbours[i]
+        return np.clip(self.Z[nb] - self.shift * self.M[nb] + trend[:, None, :], *self.z_range)
+
+    def sample_z(self, X: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """(n, 41) one draw per query, in z units."""
+        i, trend = self._locate(X)
+        j = self.neighbours[i, rng.integers(self.k, size=len(X))]
+        return np.clip(self.Z[j] - self.shift * self.M[j] + trend, *self.z_range) * self.z_std + self.z_mean
+
+    def median_z(self, X: np.ndarray) -> np.ndarray:
+        return self._quantile_z(X, 1)
+
+    def uncertainty(self, X: np.ndarray) -> np.ndarray:
+        """Width of the 10-90 % interval of the moved neighbours, standardised, mean over the 41 outputs."""
+        i, _ = self._locate(X)
+        return (self.R_quantiles[2][i] - self.R_quantiles[0][i]).mean(axis=1)
+
+    def predict_raw(self, X: np.ndarray, rng: np.random.Generator | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        z = self.median_z(X) if rng is None else self.sample_z(X, rng)
+        count, fractions, v = from_z(z, X[:, 5])
+        return fractions[:, 0] < self.threshold, count, fractions, v
+
+
+def _std(a: np.ndarray) -> np.ndarray:
+    s = a.std(axis=0)
+    return np.where(s > 1e-12 * np.maximum(np.abs(a).max(axis=0), 1e-300), s, 1.0)

@@ -1,0 +1,290 @@
+"""Judging predicted distributions on a held-out set with repeat seeds (issue 13, "Evaluation").
+
+Held-out impacts are grouped into points (equal inputs; the repeats differ by their packing seed). Judged
+outputs (OUTPUT_NAMES): the fragment count, the three largest mass fractions and the three local velocity
+components of the three largest fragments (DEM frame before Eq. 5-6; intact blocks included: a point
+method's intact row is fraction 1 at zero velocity).
+
+Per output, over all points and all their seeds' outcomes y:
+- CRPS: E|X − y| − ½ E|X − X'| over the method's samples X (a point forecast has CRPS = |x − y|);
+- coverage: the share of y inside the method's 10-90 % sample interval (ideal 0.8; a point forecast —);
+- median error: mean |median prediction − y|, beside the DEM's own seed scatter, the mean absolute
+  deviation of the seeds about their median (`seed MAD`, the floor no model beats); the ratio is the
+  issue's target (≤ 1.5);
+- stage 1: heavily fragmented or not by the majority of the seeds against the method's call (for samples:
+  the majority of its samples).
+Rows: the distributional model, the point methods given, the 1-nearest-neighbour (the nearest training
+impact in standardised features, its outcome), the training mean (its outputs' mean) and the training
+distribution (all training outcomes as the ensemble), and the floor — the DEM's own scatter: the other seeds
+of the same point as the ensemble (leave-one-seed-out; an overestimate of the floor with few seeds) or,
+when a `truth` sampler is given (synthetic database), samples of the true distribution.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Callable
+
+import matplotlib
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .dataset import Dataset
+from .distribution import crps_ensemble, model_features
+from .model import FragmentationModel
+from .schema import FRAGMENTED_THRESHOLD, N_LARGEST
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after choosing the Agg backend)
+
+OUTPUT_NAMES = (["n_fragments", "m1", "m2", "m3"] +
+                [f"v{i}{c}" for i in (1, 2, 3) for c in "xyz"])
+Sampler = Callable[[np.ndarray, int], np.ndarray]          # (points (p, d), S) → (S, p, 13)
+
+
+def outputs13(n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray) -> np.ndarray:
+    """(..., 13): count, m1..m3, v1x..v3z."""
+    lead = fractions.shape[:-1]
+    return np.concatenate([np.asarray(n_fragments, float)[..., None], fractions[..., :3],
+                           v_local[..., :3, :].reshape(lead + (9,))], axis=-1)
+
+
+def group_points(X: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """(unique inputs (p, d), row indices of each) of held-out impacts; equal inputs = one point."""
+    keys = [tuple(np.round(x, 9)) for x in np.asarray(X, float)]
+    first: dict[tuple, list[int]] = {}
+    for i, k in enumerate(keys):
+        first.setdefault(k, []).append(i)
+    rows = [np.array(v) for v in first.values()]
+    return np.asarray(X, float)[[r[0] for r in rows]], rows
+
+
+def model_inputs(ds: Dataset, model: FragmentationModel) -> np.ndarray:
+    return np.column_stack([ds.X, ds.ks_kn]) if len(model.inputs) > ds.X.shape[1] else ds.X
+
+
+def forecast_model(model: FragmentationModel, X: np.ndarray, n_samples: int, seed: int
+                   ) -> tuple[np.ndarray, np.ndarray | None, dict]:
+    """(median (p, 13), samples (S, p, 13) or None for a point method, extras) of a model at points X."""
+    med = model.predict_local(X, clamp=True)
+    median = outputs13(med.n_fragments, med.fractions, med.v_local)
+    extras = {"fragmented": med.fragmented}
+    if not model.distributional:
+        return median, None, extras
+    rng = np.random.default_rng(seed)
+    t0 = time.process_time()
+    s = model.predict_local(np.tile(X, (n_samples, 1)), clamp=True, rng=rng)
+    extras["cpu_s_per_sample"] = (time.process_time() - t0) / (n_samples * len(X))
+    samples = outputs13(s.n_fragments, s.fractions, s.v_local).reshape(n_samples, len(X), 13)
+    frag = s.fractions[:, 0].reshape(n_samples, len(X)) < model.metadata["fragmented_threshold"]
+    extras["fragmented"] = frag.mean(axis=0) > 0.5
+    extras["violations"] = consistency_violations(s.n_fragments, s.fractions, s.v_local, np.tile(X[:, 5], n_samples))
+    return median, samples, extras
+
+
+def consistency_violations(n: np.ndarray, f: np.ndarray, v: np.ndarray, speed: np.ndarray) -> dict:
+    """Counts of samples breaking the rules of item 2 (each should be 0)."""
+    listed = np.arange(N_LARGEST)[None, :] < np.minimum(n, N_LARGEST)[:, None]
+    energy = (f[:, :, None] * v ** 2).sum(axis=(1, 2)) / speed ** 2
+    return {"n_samples": int(len(n)),
+            "unsorted": int((np.diff(f, axis=1) > 1e-15).any(axis=1).sum()),
+            "sum_above_1": int((f.sum(axis=1) > 1 + 1e-12).sum()),
+            "negative": int((f < 0).any(axis=1).sum()),
+            "energy_above_impact": int((energy > 1 + 1e-9).sum()),
+            "nonzero_beyond_count": int(((f != 0) & ~listed).any(axis=1).sum()
+                                        + ((v != 0) & ~listed[:, :, None]).any(axis=(1, 2)).sum()),
+            "count_below_1": int((n < 1).sum())}
+
+
+def _score(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) -> dict:
+    """Per-output metrics of one method; Y[p] is (seeds, 13) of point p."""
+    crps, cover, err = [], [], []
+    for p, y in enumerate(Y):
+        err.append(np.abs(median[p] - y))
+        if samples is None:
+            crps.append(np.abs(median[p] - y))
+            continue
+        ens = samples[:, p, :].T                                   # (13, S)
+        crps.append(crps_ensemble(np.broadcast_to(ens, (len(y),) + ens.shape), y))
+        lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
+        cover.append((y >= lo) & (y <= hi))
+    out = {"crps": np.concatenate(crps).mean(axis=0), "median_mae": np.concatenate(err).mean(axis=0)}
+    out["coverage_10_90"] = np.concatenate(cover).mean(axis=0) if cover else np.full(13, np.nan)
+    return out
+
+
+def _floor(Y: list[np.ndarray], truth: np.ndarray | None) -> dict:
+    """The DEM's own scatter: seed MAD about the seeds' median, and the floor CRPS (truth samples when
+    known, else leave-one-seed-out ensembles of the other seeds)."""
+    mad = np.concatenate([np.abs(y - np.median(y, axis=0)) for y in Y]).mean(axis=0)
+    crps, cover = [], []
+    for p, y in enumerate(Y):
+        if truth is not None:
+            ens = truth[:, p, :].T
+            crps.append(crps_ensemble(np.broadcast_to(ens, (len(y),) + ens.shape), y))
+            lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
+            cover.append((y >= lo) & (y <= hi))
+        elif len(y) > 1:
+            for s in range(len(y)):
+                others = np.delete(y, s, axis=0).T
+                crps.append(crps_ensemble(others, y[s])[None, :])
+    out = {"seed_mad": mad,
+           "crps": np.concatenate(crps).mean(axis=0) if crps else np.full(13, np.nan),
+           "coverage_10_90": np.concatenate(cover).mean(axis=0) if cover else np.full(13, np.nan)}
+    return out
+
+
+def evaluate_heldout(models: dict[str, FragmentationModel], train: Dataset, test: Dataset,
+                     n_samples: int = 200, seed: int = 0, truth: Sampler | None = None,
+                     threshold: float = FRAGMENTED_THRESHOLD) -> dict:
+    """All rows of the module doc on the held-out set `test`; JSON-ready."""
+    Xp, rows = group_points(test.X)
+    Yall = outputs13(test.n_fragments, test.fractions, test.v_local)
+    Y = [Yall[r] for r in rows]
+    frag_dem = np.array([(test.fractions[r, 0] < threshold).mean() > 0.5 for r in rows])
+    ks = np.array([np.median(test.ks_kn[r]) for r in rows])
+    res: dict = {"n_points": len(rows), "n_impacts": int(len(test.X)),
+                 "seeds_per_point": sorted({len(r) for r in rows}), "outputs": OUTPUT_NAMES,
+                 "n_samples": n_samples, "methods": {}}
+    for name, model in models.items():
+        X = np.column_stack([Xp, ks]) if len(model.inputs) > Xp.shape[1] else Xp
+        median, samples, extras = forecast_model(model, X, n_samples, seed)
+        row = {k: v.tolist() for k, v in _score(median, samples, Y).items()}
+        row["stage1_accuracy"] = float((extras["fragmented"] == frag_dem).mean())
+        row["kind"] = "distribution" if samples is not None else "point"
+        row["description"] = model.metadata["description"]
+        for k in ("violations", "cpu_s_per_sample"):
+            if k in extras:
+                row[k] = extras[k]
+        res["methods"][name] = row
+    # baselines from the training data
+    Ytr = outputs13(train.n_fragments, train.fractions, train.v_local)
+    Ftr, Fte = model_features(train.X), model_features(Xp)
+    mu, sd = Ftr.mean(axis=0), np.where(Ftr.std(axis=0) > 0, Ftr.std(axis=0), 1.0)
+    _, nn1 = cKDTree((Ftr - mu) / sd).query((Fte - mu) / sd)
+    frag_tr = train.fractions[:, 0] < threshold
+    baselines = {"1-nearest-neighbour": (Ytr[nn1], None, frag_tr[nn1]),
+                 "training mean": (np.broadcast_to(Ytr.mean(axis=0), (len(Xp), 13)), None,
+                                   np.full(len(Xp), frag_tr.mean() > 0.5)),
+                 "training distribution": (np.broadcast_to(np.median(Ytr, axis=0), (len(Xp), 13)),
+                                           np.broadcast_to(Ytr[:, None, :], (len(Ytr), len(Xp), 13)),
+                                           np.full(len(Xp), frag_tr.mean() > 0.5))}
+    for name, (median, samples, frag) in baselines.items():
+        row = {k: v.tolist() for k, v in _score(median, samples, Y).items()}
+        row["stage1_accuracy"] = float((frag == frag_dem).mean())
+        row["kind"] = "distribution" if samples is not None else "point"
+        res["methods"][name] = row
+    floor = _floor(Y, truth(Xp, max(n_samples, 400)) if truth is not None else None)
+    res["floor"] = {k: v.tolist() for k, v in floor.items()}
+    res["floor"]["kind"] = "truth samples" if truth is not None else (
+        "leave-one-seed-out" if max(len(r) for r in rows) > 1 else "unavailable (one seed per point)")
+    mad = floor["seed_mad"]
+    for row in res["methods"].values():
+        ratio = np.asarray(row["median_mae"]) / np.where(mad > 0, mad, np.nan)
+        row["median_mae_over_seed_mad"] = ratio.tolist()
+    return res
+
+
+def targets(res: dict, name: str = "resample") -> dict:
+    """The issue's targets for method `name`, each True/False (None where it cannot be judged)."""
+    m = res["methods"].get(name)
+    if m is None:
+        return {}
+    crps = np.asarray(m["crps"])
+    ratio = np.asarray(m["median_mae_over_seed_mad"], dtype=float)
+    cover = np.asarray(m["coverage_10_90"])
+    nn1, mean = (np.asarray(res["methods"][k]["crps"]) for k in ("1-nearest-neighbour", "training mean"))
+    v = m.get("violations", {})
+    return {"stage1_accuracy_ge_0.95": m["stage1_accuracy"] >= 0.95,
+            "median_mae_le_1.5_seed_mad": None if not np.isfinite(ratio).all() else bool((ratio <= 1.5).all()),
+            "crps_better_than_1nn_and_mean": bool(((crps < nn1) & (crps < mean)).all()),
+            "coverage_75_85": None if not np.isfinite(cover).all() else bool(((cover >= 0.75) & (cover <= 0.85)).all()),
+            "no_consistency_violation": (sum(val for k, val in v.items() if k != "n_samples") == 0) if v else None}
+
+
+def _f(x: float, digits: int = 3) -> str:
+    return "—" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
+
+
+def markdown(res: dict, title: str) -> str:
+    names = list(res["methods"])
+    out = [f"# {title}", "",
+           f"{res['n_points']} held-out points, {res['n_impacts']} impacts (seeds per point: "
+           f"{res['seeds_per_point']}); {res['n_samples']} samples per point for the distributions. "
+           f"Floor: {res['floor']['kind']}.", ""]
+    for key, label in (("crps", "CRPS (lower is better; the floor is the DEM's own scatter)"),
+                       ("coverage_10_90", "coverage of the 10-90 % interval (ideal 0.80)"),
+                       ("median_mae", "mean absolute error of the median prediction"),
+                       ("median_mae_over_seed_mad", "median error / DEM seed MAD (target ≤ 1.5)")):
+        out += [f"## {label}", "", "| output | " + " | ".join(names) + " | floor |",
+                "|---|" + "---|" * (len(names) + 1)]
+        floor = res["floor"].get({"median_mae": "seed_mad", "median_mae_over_seed_mad": "_"}.get(key, key))
+        for j, o in enumerate(res["outputs"]):
+            vals = [res["methods"][n][key][j] for n in names]
+            fl = floor[j] if floor is not None else (1.0 if key == "median_mae_over_seed_mad" else np.nan)
+            out.append(f"| {o} | " + " | ".join(_f(v) for v in vals) + f" | {_f(fl)} |")
+        out.append("")
+    out += ["## stage 1 (heavily fragmented by the majority of the seeds)", "",
+            "| method | accuracy |", "|---|---|"]
+    out += [f"| {n} | {_f(res['methods'][n]['stage1_accuracy'])} |" for n in names]
+    for n in names:
+        v = res["methods"][n].get("violations")
+        if v:
+            out += ["", f"Consistency of {n}'s {v['n_samples']} samples (counts breaking each rule): " +
+                    ", ".join(f"{k} {val}" for k, val in v.items() if k != "n_samples")]
+        if "cpu_s_per_sample" in res["methods"][n]:
+            out.append(f"{n}: {res['methods'][n]['cpu_s_per_sample'] * 1e6:.2f} CPU µs per impact and sample "
+                       f"(batch of {res['n_points'] * res['n_samples']})")
+    return "\n".join(out) + "\n"
+
+
+def plot(res: dict, test: Dataset, models: dict[str, FragmentationModel], path: Path, seed: int = 0) -> None:
+    """Left: CRPS over the floor per output and method. Right: the 10-90 % intervals of the distributional
+    model at each held-out point beside the DEM's seed outcomes (m1 and v1z)."""
+    names = list(res["methods"])
+    floor = np.asarray(res["floor"]["crps"], float)
+    fig, axes = plt.subplots(1, 3, figsize=(17, 4.8))
+    x = np.arange(len(res["outputs"]))
+    width = 0.8 / len(names)
+    norm = np.where(np.isfinite(floor) & (floor > 0), floor, np.nan)
+    if not np.isfinite(norm).any():
+        norm = np.asarray(res["methods"]["training mean"]["crps"], float)
+    for i, n in enumerate(names):
+        axes[0].bar(x + i * width, np.asarray(res["methods"][n]["crps"]) / norm, width, label=n)
+    axes[0].axhline(1.0, color="k", lw=0.8)
+    axes[0].set_xticks(x + 0.4 - width / 2, res["outputs"], rotation=60, fontsize=8)
+    axes[0].set_yscale("log")
+    axes[0].set_ylabel("CRPS / floor" if np.isfinite(floor).any() else "CRPS / training mean's")
+    axes[0].legend(fontsize=7)
+    dist = [n for n in models if models[n].distributional]
+    Xp, rows = group_points(test.X)
+    for ax, j in zip(axes[1:], (1, 6)):
+        y = outputs13(test.n_fragments, test.fractions, test.v_local)
+        order = np.argsort([np.median(y[r, j]) for r in rows])
+        for rank, p in enumerate(order):
+            ax.plot(np.full(len(rows[p]), rank), y[rows[p], j], "k.", ms=3)
+        if dist:
+            m = models[dist[0]]
+            X = np.column_stack([Xp, np.median(test.ks_kn)]) if len(m.inputs) > Xp.shape[1] else Xp
+            _, samples, _ = forecast_model(m, X, 200, seed)
+            lo, med, hi = np.quantile(samples[:, order, j], [0.1, 0.5, 0.9], axis=0)
+            ax.fill_between(np.arange(len(order)), lo, hi, alpha=0.3, step="mid", label=f"{dist[0]} 10-90 %")
+            ax.plot(np.arange(len(order)), med, "-", lw=0.8, label=f"{dist[0]} median")
+        ax.set_xlabel("held-out point (sorted by the DEM seeds' median)")
+        ax.set_ylabel(res["outputs"][j] + (" (m/s, local)" if j >= 4 else " (fraction of block)"))
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_evaluation(res: dict, out: Path, title: str, notes: list[str], extra_md: str = "") -> None:
+    """evaluation.md and evaluation.json in `out` (the plot is written by `plot`)."""
+    res = {**res, "targets": targets(res), "notes": notes}
+    (out / "evaluation.json").write_text(json.dumps(res, indent=1, default=str, ensure_ascii=False) + "\n")
+    text = markdown(res, title)
+    text += "\n## targets of issue 13 (resample)\n\n" + "\n".join(
+        f"- {k}: {'n/a' if v is None else ('holds' if v else 'FAILS')}" for k, v in res["targets"].items())
+    text += "\n\n" + "\n".join(f"- NOTE: {n}" for n in notes) + "\n" + extra_md
+    (out / "evaluation.md").write_text(text)
