@@ -1,4 +1,8 @@
-"""Command line: `python -m fragmentation train|bench|synth ...` (see --help of each)."""
+"""Command line: `python -m fragmentation train|predict|info|evaluate|design|learning-curve|bench|synth ...`.
+
+Exit codes (rockfrag.cli): 0 done; 1 training failed or incomplete; 2 input refused (the message names the
+option or field and its allowed range).
+"""
 from __future__ import annotations
 
 import argparse
@@ -6,8 +10,16 @@ import logging
 import sys
 from pathlib import Path
 
+from rockfrag import version_text
+from rockfrag.cli import run_main
+from rockfrag.validation import InputError, check_integer
+
 from .nn import HIDDEN_SIZES
 from .schema import FRAGMENTED_THRESHOLD, INPUTS
+
+PROG = "python -m fragmentation"
+METHODS = ("resample", "nn", "interp")
+_FMT = argparse.ArgumentDefaultsHelpFormatter
 
 
 def _ints(text: str) -> list[int]:
@@ -20,26 +32,75 @@ def _ints(text: str) -> list[int]:
     return values
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m fragmentation", description=__doc__)
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__, formatter_class=_FMT)
+    ap.add_argument("--version", action="version", version=version_text(PROG))
     sub = ap.add_subparsers(dest="command", required=True)
 
-    t = sub.add_parser("train", help="train nn and interp models and write the evaluation report")
-    t.add_argument("--database", type=Path, required=True, help="training database (.h5 via database.store, or .csv)")
-    t.add_argument("--test-database", type=Path, required=True, help="off-grid test database (>= 40 impacts)")
+    t = sub.add_parser("train", formatter_class=_FMT,
+                       help="train the models and write the evaluation report on a held-out set")
+    t.add_argument("--database", type=Path, required=True, nargs="+",
+                   help="training database(s) (.h5 via database.store, or .csv); several are concatenated")
+    t.add_argument("--test-database", type=Path, required=True, help="held-out test database (>= 40 impacts)")
     t.add_argument("--out", type=Path, required=True, help="output directory for model files and report")
-    t.add_argument("--methods", default="nn,interp", help="comma-separated subset of nn,interp")
+    t.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {', '.join(METHODS)}")
     t.add_argument("--threshold", type=float, default=FRAGMENTED_THRESHOLD,
                    help="heavily fragmented: largest fragment below this fraction of the block mass")
-    t.add_argument("--hidden", type=_ints, default=list(HIDDEN_SIZES), help="hidden-size candidates for CV")
-    t.add_argument("--folds", type=int, default=5, help="cross-validation folds")
+    t.add_argument("--hidden", type=_ints, default=list(HIDDEN_SIZES), help="nn hidden-size candidates for CV")
+    t.add_argument("--folds", type=int, default=5, help="nn cross-validation folds")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--max-iter", type=int, default=2000, help="L-BFGS iterations per network")
+    t.add_argument("--max-iter", type=int, default=2000, help="L-BFGS iterations per network (nn)")
     t.add_argument("--interp-scattered", action="store_true",
                    help="data not on a full grid: use the LinearNDInterpolator fallback instead of refusing")
     t.add_argument("--force", action="store_true", help="re-train even if matching model files exist")
 
-    b = sub.add_parser("bench", help="prediction-time and learning-curve benchmarks")
+    p = sub.add_parser("predict", formatter_class=_FMT, help="samples of the outcome of each impact of a CSV",
+                       description=__import__("fragmentation.predict", fromlist=["x"]).__doc__)
+    p.add_argument("model", type=Path, metavar="MODEL")
+    p.add_argument("input", type=Path, metavar="INPUT.csv")
+    p.add_argument("output", type=Path, metavar="OUTPUT.csv")
+    p.add_argument("--samples", type=int, default=1, help="K: samples per input row (>= 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the samples (>= 0)")
+    p.add_argument("--clamp", action="store_true", help="clamp inputs to the training ranges instead of refusing")
+
+    i = sub.add_parser("info", formatter_class=_FMT, help="ranges, training store, code version and metrics")
+    i.add_argument("model", type=Path, metavar="MODEL")
+
+    e = sub.add_parser("evaluate", formatter_class=_FMT,
+                       help="evaluate model files on a held-out set with repeat seeds (evaluation.md/.json)")
+    e.add_argument("--models", type=Path, nargs="+", required=True, help="model files (.joblib)")
+    e.add_argument("--database", type=Path, nargs="+", required=True,
+                   help="the models' training database(s), for the 1-nearest-neighbour and mean baselines")
+    e.add_argument("--test-database", type=Path, required=True, help="held-out test database (>= 40 impacts)")
+    e.add_argument("--out", type=Path, required=True)
+    e.add_argument("--samples", type=int, default=200, help="samples per held-out point")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--title", default="Fragmentation module: evaluation on the held-out set")
+    e.add_argument("--note", action="append", default=[], help="a note for the report (repeatable)")
+
+    d = sub.add_parser("design", formatter_class=_FMT,
+                       help="a space-filling database spec, or the next active-learning batch")
+    d.add_argument("kind", choices=("space-filling", "next-batch"))
+    d.add_argument("--template", type=Path, required=True,
+                   help="a database spec (.toml/.json) whose [fixed] values (block, particles, ...) the design keeps")
+    d.add_argument("--out", type=Path, required=True, help="space-filling: the spec file; next-batch: a directory")
+    d.add_argument("--n", type=int, default=1024, help="impacts (space-filling Sobol: a power of 2)")
+    d.add_argument("--design", choices=("sobol", "lhs"), default="sobol", help="space-filling design")
+    d.add_argument("--seed", type=int, default=1, help="design seed; next-batch: first packing seed offset")
+    d.add_argument("--model", type=Path, help="next-batch: the current resample model")
+    d.add_argument("--database", type=Path, nargs="+", help="next-batch: the stores trained on so far")
+    d.add_argument("--name", default="batch", help="next-batch: name prefix of the point specs")
+
+    lc = sub.add_parser("learning-curve", formatter_class=_FMT,
+                        help="synthetic database: error against training impacts, space-filling vs adaptive")
+    lc.add_argument("--out", type=Path, required=True)
+    lc.add_argument("--start", type=int, default=256, help="space-filling impacts before the first batch")
+    lc.add_argument("--batch", type=int, default=256, help="impacts per active-learning batch")
+    lc.add_argument("--max", type=int, default=2048, help="largest training set")
+    lc.add_argument("--repeats", type=int, default=2, help="independent repeats (design seeds)")
+    lc.add_argument("--heldout-points", type=int, default=100)
+
+    b = sub.add_parser("bench", formatter_class=_FMT, help="prediction-time and learning-curve benchmarks")
     b.add_argument("--database", type=Path, help="training database (default: synthetic Table 5-2 grid)")
     b.add_argument("--test-database", type=Path, help="off-grid test database (required with --database)")
     b.add_argument("--models", type=Path, help="directory with nn.joblib/interp.joblib to time (else trained)")
@@ -50,41 +111,92 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--curve-seeds", type=int, default=3, help="seeds per learning-curve point (median)")
     b.add_argument("--seed", type=int, default=0)
 
-    s = sub.add_parser("synth", help="write a synthetic grid database and off-grid test set (CSV)")
+    s = sub.add_parser("synth", formatter_class=_FMT,
+                       help="write a synthetic training database and held-out set (CSV)")
     s.add_argument("--out", type=Path, required=True)
     s.add_argument("--levels", type=_ints, default=[3, 3, 3, 3, 5, 5, 5],
-                   help=f"levels of {', '.join(INPUTS)} over Table 5-2's ranges")
-    s.add_argument("--n-test", type=int, default=60)
+                   help=f"grid levels of {', '.join(INPUTS)} over Table 5-2's ranges")
+    s.add_argument("--sobol", type=int, default=0,
+                   help="if > 0: a Sobol design of this many impacts (power of 2) instead of the grid")
+    s.add_argument("--n-test", type=int, default=60, help="held-out points")
+    s.add_argument("--test-seeds", type=int, default=1, help="packing seeds per held-out point")
     s.add_argument("--noise", type=float, default=0.01, help="velocity scatter as a fraction of V")
+    s.add_argument("--scatter", type=float, default=0.0, help="packing-seed scatter (1: realistic, synthetic.py)")
     s.add_argument("--seed", type=int, default=0)
+    return ap
 
-    args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="[fragmentation] %(message)s", stream=sys.stderr)
+
+def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.command == "train":
         from .train import run_train
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-        bad = sorted(set(methods) - {"nn", "interp"})
+        bad = sorted(set(methods) - set(METHODS))
         if bad or not methods:
-            ap.error(f"--methods: unknown {bad}; choose from nn, interp")
+            raise InputError(f"--methods = {args.methods!r}: unknown {bad}; choose from {', '.join(METHODS)}")
+        check_integer("--folds", args.folds, 2)
+        check_integer("--max-iter", args.max_iter, 1)
         nn = {"sizes": tuple(args.hidden), "folds": args.folds, "seed": args.seed, "max_iter": args.max_iter}
         run_train(args.database, args.test_database, args.out, methods, args.threshold, nn,
-                  args.interp_scattered, args.force)
+                  args.interp_scattered, args.force, {"seed": args.seed})
+    elif args.command == "predict":
+        from .predict import run_predict
+        check_integer("--samples", args.samples, 1)
+        check_integer("--seed", args.seed, 0)
+        n = run_predict(args.model, args.input, args.output, args.samples, args.seed, args.clamp)
+        print(f"wrote {args.output} ({n} rows)")
+    elif args.command == "info":
+        from .predict import info_text
+        print(info_text(args.model))
+    elif args.command == "evaluate":
+        from .model import load_model
+        from .train import check_test_set, read_datasets, write_reports
+        check_integer("--samples", args.samples, 10)
+        models = {}
+        for path in args.models:
+            m = load_model(path)
+            name = m.method if m.method not in models else path.stem
+            models[name] = m
+        train = read_datasets(args.database, "--database")
+        test = read_datasets([args.test_database], "--test-database")
+        check_test_set(test)
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_reports(models, train, test, args.out, args.note, n_samples=args.samples, seed=args.seed,
+                      title=args.title)
+        print(f"wrote {args.out / 'evaluation.md'}, evaluation.json, distribution.png, parity.png")
+    elif args.command == "design":
+        from .design_cli import run_design
+        print(run_design(args))
+    elif args.command == "learning-curve":
+        from .learning import run_learning_curve, markdown
+        for opt in ("start", "batch", "max", "repeats", "heldout_points"):
+            check_integer(f"--{opt.replace('_', '-')}", getattr(args, opt), 1)
+        state = run_learning_curve(args.out, args.start, args.batch, args.max, args.repeats, args.heldout_points)
+        print(markdown(state))
     elif args.command == "bench":
         from .bench import markdown, run_bench
         state = run_bench(args.out, args.database, args.test_database, args.models, args.nn_sizes,
                           args.repeats, args.seed, args.curve_seeds)
         print(markdown(state))
     else:
-        from .synthetic import grid_inputs, offgrid_inputs, synthetic_frame
+        from .synthetic import grid_inputs, heldout_frame, space_filling_inputs, synthetic_frame
         if len(args.levels) != len(INPUTS):
-            ap.error(f"--levels needs {len(INPUTS)} integers ({', '.join(INPUTS)})")
+            raise InputError(f"--levels needs {len(INPUTS)} integers ({', '.join(INPUTS)})")
         args.out.mkdir(parents=True, exist_ok=True)
-        grid = grid_inputs(dict(zip(INPUTS, args.levels)))
-        synthetic_frame(grid, seed=args.seed, noise=args.noise).to_csv(args.out / "train.csv", index=False)
-        test = offgrid_inputs(args.n_test, seed=args.seed + 1)
-        synthetic_frame(test, seed=args.seed + 1, noise=args.noise).to_csv(args.out / "test.csv", index=False)
-        print(f"wrote {args.out / 'train.csv'} ({len(grid)} impacts) and {args.out / 'test.csv'} ({args.n_test})")
+        X = space_filling_inputs(args.sobol, seed=args.seed) if args.sobol else grid_inputs(dict(zip(INPUTS, args.levels)))
+        synthetic_frame(X, seed=args.seed, noise=args.noise, scatter=args.scatter).to_csv(args.out / "train.csv",
+                                                                                          index=False)
+        test = heldout_frame(args.n_test, args.test_seeds, seed=args.seed + 1, scatter=args.scatter)
+        test.to_csv(args.out / "test.csv", index=False)
+        print(f"wrote {args.out / 'train.csv'} ({len(X)} impacts) and {args.out / 'test.csv'} "
+              f"({args.n_test} points × {args.test_seeds} seeds)")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = _parser()
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="[fragmentation] %(message)s", stream=sys.stderr)
+    return run_main(lambda: _run(ap, args), PROG)
 
 
 if __name__ == "__main__":

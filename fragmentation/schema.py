@@ -11,7 +11,7 @@ INPUTS: tuple[str, ...] = (
 # Human-readable unit of each input, for error messages and reports.
 UNITS: dict[str, str] = {
     "young_c": "Pa", "cohesion": "Pa", "friction_deg": "deg", "tensile": "Pa",
-    "ground_young": "Pa", "velocity": "m/s", "incidence_deg": "deg"}
+    "ground_young": "Pa", "velocity": "m/s", "incidence_deg": "deg", "ks_kn": ""}
 
 # Table 5-2 bounds in SI units (E_c, c, phi, T, E_grd, V, theta).
 TABLE_5_2: dict[str, tuple[float, float]] = {
@@ -35,7 +35,7 @@ FRAGMENTED_THRESHOLD = 0.5
 
 def fmt_value(name: str, value: float) -> str:
     """A value in its SI unit, short (for messages)."""
-    return f"{value:.6g} {UNITS[name]}"
+    return f"{value:.6g} {UNITS.get(name, '')}".rstrip()
 
 
 def check_frame(df: pd.DataFrame) -> pd.DataFrame:

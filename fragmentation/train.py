@@ -1,7 +1,9 @@
-"""The training command: database → model files (nn, interp) + evaluation report on the off-grid set.
+"""The training command: database → model files (resample, nn, interp) + evaluation report on a held-out set.
 
 A model already in the output directory that was trained on the same data with the same options is
-reused, so a killed run resumes where it stopped (use --force to re-train).
+reused, so a killed run resumes where it stopped (use --force to re-train). A method that cannot be trained
+(too few impacts, data not on a grid for interp) is reported, the others are written, and the command ends
+with exit code 1 (rockfrag.cli.IncompleteError).
 """
 from __future__ import annotations
 
@@ -10,9 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
+from rockfrag.cli import IncompleteError
+from rockfrag.validation import InputError
+
 from .dataset import Dataset, from_frame, read_database
 from .evaluate import write_report
+from .heldout import evaluate_heldout, plot, write_evaluation
 from .model import FragmentationModel, load_model, stored_options, train_model
+
+MIN_TEST_IMPACTS = 40
 
 
 def _log(msg: str) -> None:
@@ -25,43 +33,92 @@ def _overlap(train: Dataset, test: Dataset) -> int:
     return sum(tuple(np.round(x, 9)) in a for x in test.X)
 
 
-def run_train(database: Path, test_database: Path, out: Path, methods: list[str], threshold: float,
-              nn_options: dict, scattered: bool, force: bool) -> dict:
+def read_datasets(paths: list[Path], option: str) -> Dataset:
+    """The usable impacts of one or more database files (several stores of one design, e.g. the batches of
+    an active-learning design), concatenated. Missing or unreadable files are refused naming `option`."""
+    ds = None
+    for path in paths:
+        if not Path(path).is_file():
+            raise InputError(f"{option} {path}: no such file")
+        try:
+            part = from_frame(read_database(path))
+        except (OSError, ValueError, KeyError, RuntimeError) as exc:
+            raise InputError(f"{option} {path}: not a usable impact database ({exc})") from None
+        ds = part if ds is None else ds.concat(part)
+    return ds
+
+
+def check_test_set(test: Dataset, option: str = "--test-database") -> None:
+    if len(test.X) < MIN_TEST_IMPACTS:
+        raise InputError(f"{option}: {len(test.X)} usable impacts; a held-out test set needs at least "
+                         f"{MIN_TEST_IMPACTS} (the issue: 40 points × 5 seeds for the new database)")
+
+
+def write_reports(models: dict[str, FragmentationModel], train: Dataset, test: Dataset, out: Path,
+                  notes: list[str], n_samples: int = 200, seed: int = 0, truth=None,
+                  title: str = "Fragmentation module: evaluation on the held-out set") -> dict:
+    """evaluation.md/.json, distribution.png (held-out distributional metrics) and parity.png (the
+    reference's point metrics, appended to the report)."""
+    point = write_report({k: m for k, m in models.items() if not m.distributional} or models, test, out, notes)
+    old_md = (out / "evaluation.md").read_text()
+    res = evaluate_heldout(models, train, test, n_samples=n_samples, seed=seed, truth=truth)
+    res["point_metrics"] = point["results"]
+    res["models"] = {n: {"description": m.metadata["description"], "database": m.metadata["database"],
+                         "selection": m.metadata["selection"], "code_version": m.metadata.get("code_version"),
+                         "inputs": m.metadata.get("inputs")} for n, m in models.items()}
+    plot(res, test, models, out / "distribution.png", seed=seed)
+    extra = "\n---\n\n" + old_md.replace("# Fragmentation module: evaluation on the off-grid test set",
+                                         "## The reference's point metrics (R², MAE; single outcomes)")
+    write_evaluation(res, out, title, notes, extra_md=extra)
+    return res
+
+
+def run_train(database: list[Path] | Path, test_database: Path, out: Path, methods: list[str], threshold: float,
+              nn_options: dict, scattered: bool, force: bool, resample_options: dict | None = None) -> dict:
+    databases = [database] if isinstance(database, (str, Path)) else list(database)
+    train = read_datasets(databases, "--database")
+    test = read_datasets([test_database], "--test-database")
+    check_test_set(test)
     out.mkdir(parents=True, exist_ok=True)
-    train = from_frame(read_database(database))
-    test = from_frame(read_database(test_database))
-    _log(f"training set {database.name}: {len(train.X)} usable impacts; test set {test_database.name}: "
-         f"{len(test.X)}")
+    _log(f"training set {', '.join(Path(d).name for d in databases)}: {len(train.X)} usable impacts; "
+         f"test set {Path(test_database).name}: {len(test.X)}")
     notes = []
-    if len(test.X) < 40:
-        notes.append(f"the test set has {len(test.X)} impacts; the issue asks for at least 40")
     shared = _overlap(train, test)
     if shared:
-        notes.append(f"{shared} test impacts coincide with training impacts (not off-grid)")
+        notes.append(f"{shared} test impacts coincide with training impacts (not held out)")
     models: dict[str, FragmentationModel] = {}
+    failed = []
     for method in methods:
         path = out / f"{method}.joblib"
-        options = dict(nn_options) if method == "nn" else {"scattered": scattered}
+        options = {"nn": dict(nn_options), "interp": {"scattered": scattered},
+                   "resample": dict(resample_options or {})}[method]
         if path.is_file() and not force:
             old = load_model(path)
             same = (old.metadata["database"]["content_sha256"] == train.content_sha256
                     and old.metadata["fragmented_threshold"] == threshold
-                    and old.metadata["options"] == stored_options(options))
+                    and {k: v for k, v in old.metadata["options"].items() if k != "use_ks_kn"}
+                    == stored_options(options))
             if same:
                 _log(f"{method}: reusing {path} (same data and options; --force re-trains)")
                 models[method] = old
                 continue
         _log(f"{method}: training ...")
         try:
-            model = train_model(train, method, database_file=database, threshold=threshold, **options)
+            model = train_model(train, method, database_file=databases[0] if len(databases) == 1 else None,
+                                threshold=threshold, **options)
         except ValueError as exc:
             notes.append(f"{method} not trained: {exc}")
+            failed.append(method)
             _log(f"{method} NOT trained: {exc}")
             continue
+        if len(databases) > 1:
+            model.metadata["database"]["files"] = [Path(d).name for d in databases]
         model.save(path)
         _log(f"{method}: {model.metadata['description']} → {path}")
         models[method] = model
-    report = write_report(models, test, out, notes)
-    _log(f"evaluation → {out / 'evaluation.md'}, {out / 'evaluation.json'}, {out / 'parity.png'}")
+    report = write_reports(models, train, test, out, notes) if models else {}
+    _log(f"evaluation → {out / 'evaluation.md'}, {out / 'evaluation.json'}")
+    if failed:
+        raise IncompleteError(f"{', '.join(failed)} not trained (see {out / 'evaluation.md'}): "
+                              + "; ".join(n for n in notes if "not trained" in n))
     return report
-

@@ -22,4 +22,5 @@ def test_ds():
 @pytest.fixture(scope="session")
 def models(grid_ds):
     return {"nn": train_model(grid_ds, "nn", sizes=(10,), seed=0),
-            "interp": train_model(grid_ds, "interp")}
+            "interp": train_model(grid_ds, "interp"),
+            "resample": train_model(grid_ds, "resample")}

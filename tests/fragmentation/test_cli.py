@@ -12,13 +12,13 @@ def test_synth_train_and_resume(tmp_path, capsys):
             "--out", str(out), "--hidden", "5,10", "--folds", "2"]
     assert main(args) == 0
     for name in ("nn.joblib", "nn.json", "interp.joblib", "interp.json", "evaluation.md", "evaluation.json",
-                 "parity.png"):
+                 "parity.png", "resample.joblib", "distribution.png"):
         assert (out / name).is_file(), name
     report = json.loads((out / "evaluation.json").read_text())
-    assert set(report["results"]) == {"nn", "interp"}
-    assert report["results"]["nn"]["n_test"] == 40
+    assert set(report["point_metrics"]) == {"nn", "interp"} and "resample" in report["methods"]
+    assert report["point_metrics"]["nn"]["n_test"] == 40 and report["n_points"] == 40
     assert report["models"]["nn"]["selection"]["stage2"]["hidden"] in (5, 10)
     assert "| stage-1 accuracy |" in (out / "evaluation.md").read_text()
     capsys.readouterr()
     assert main(args) == 0                          # a second run reuses the finished models
-    assert capsys.readouterr().err.count("reusing") == 2
+    assert capsys.readouterr().err.count("reusing") == 3

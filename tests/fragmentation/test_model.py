@@ -13,7 +13,7 @@ from fragmentation.dataset import from_frame, read_database
 from fragmentation.schema import N_LARGEST
 from fragmentation.synthetic import grid_inputs, synthetic_frame
 
-METHODS = ("nn", "interp")
+METHODS = ("nn", "interp", "resample")
 
 
 @pytest.mark.parametrize("method", METHODS)

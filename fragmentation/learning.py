@@ -1,0 +1,159 @@
+"""Learning curve on the synthetic database with seed scatter: error against the number of training impacts,
+a space-filling (scrambled Sobol) design against an adaptive one (the same first impacts, then batches
+proposed by design.propose_batch), judged on a held-out set of points × 5 seeds against the known truth.
+
+Error = mean over the 13 judged outputs (heldout.OUTPUT_NAMES) of CRPS / the truth's CRPS (1 is the floor);
+also the median error over the seed MAD and the 10-90 % coverage. Results go to OUT/learning_curve.json as
+they are made (a killed run resumes), the plot to OUT/learning_curve.png.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from scipy.stats import qmc
+
+from rockfrag import code_version
+
+from .dataset import from_frame
+from .design import from_unit, propose_batch, table_5_2_box
+from .heldout import evaluate_heldout, outputs13
+from .model import train_model
+from .synthetic import heldout_frame, synthetic_frame
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+SCATTER = 1.0
+
+
+def _log(msg: str) -> None:
+    print(f"[fragmentation learning-curve] {msg}", file=sys.stderr, flush=True)
+
+
+def truth_sampler(X: np.ndarray, n: int) -> np.ndarray:
+    """(n, p, 13) samples of the synthetic database's true outcome distribution at points X."""
+    d = from_frame(synthetic_frame(np.tile(X, (n, 1)), seed=424242, scatter=SCATTER))
+    return outputs13(d.n_fragments, d.fractions, d.v_local).reshape(n, len(X), 13)
+
+
+def summary(res: dict) -> dict:
+    m, f = res["methods"]["resample"], res["floor"]
+    return {"crps_over_floor": float(np.mean(np.asarray(m["crps"]) / np.asarray(f["crps"]))),
+            "median_mae_over_seed_mad": float(np.mean(m["median_mae_over_seed_mad"])),
+            "max_median_mae_over_seed_mad": float(np.max(m["median_mae_over_seed_mad"])),
+            "coverage_mean": float(np.mean(m["coverage_10_90"])),
+            "stage1_accuracy": m["stage1_accuracy"],
+            "crps_over_1nn": float(np.mean(np.asarray(m["crps"]) /
+                                           np.asarray(res["methods"]["1-nearest-neighbour"]["crps"])))}
+
+
+def run_learning_curve(out: Path, start: int, batch: int, largest: int, repeats: int,
+                       heldout_points: int) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "learning_curve.json"
+    config = {"start": start, "batch": batch, "max": largest, "repeats": repeats, "heldout_points": heldout_points,
+              "scatter": SCATTER}
+    state = json.loads(path.read_text()) if path.is_file() else {}
+    if state.get("config") != config:
+        state = {"config": config, "rows": {}}
+    state["code_version"] = code_version()
+    test = from_frame(heldout_frame(heldout_points, 5, seed=7, scatter=SCATTER))
+    box = table_5_2_box()
+    sizes = list(range(start, largest + 1, batch))
+
+    def record(key: str, design: str, r: int, ds, t0: float):
+        model = train_model(ds, "resample", seed=r)
+        res = evaluate_heldout({"resample": model}, ds, test, n_samples=100, seed=r, truth=truth_sampler)
+        state["rows"][key] = {"design": design, "repeat": r, "n_train": len(ds.X), **summary(res),
+                              "k": model.estimator.k, "cpu_s": time.process_time() - t0}
+        path.write_text(json.dumps(state, indent=1) + "\n")
+        _log(f"{key}: CRPS/floor {state['rows'][key]['crps_over_floor']:.3f}")
+        return model
+
+    for r in range(repeats):
+        m = int(np.ceil(np.log2(largest)))
+        X_all = from_unit(box, qmc.Sobol(len(box), scramble=True, seed=100 + r).random_base2(m))[:largest]
+        pool = from_frame(synthetic_frame(X_all, seed=1000 + r, scatter=SCATTER))
+        for n in sizes:
+            key = f"space-filling/{r}/{n}"
+            if key not in state["rows"]:
+                record(key, "space-filling", r, pool.subset(np.arange(n)), time.process_time())
+        ds, model = pool.subset(np.arange(start)), None
+        for step, n in enumerate(sizes):
+            key = f"adaptive/{r}/{n}"
+            if step:      # grow by one batch proposed by the model trained on the impacts so far
+                model = model or train_model(ds, "resample", seed=r)
+                new, _ = propose_batch(model, batch, ds.X, seed=10_000 * (r + 1) + step)
+                ds = ds.concat(from_frame(synthetic_frame(new, seed=2000 + 100 * r + step, scatter=SCATTER)))
+                model = None
+            if key not in state["rows"]:
+                model = record(key, "adaptive", r, ds, time.process_time())
+    state["reach"] = reach(state)
+    path.write_text(json.dumps(state, indent=1) + "\n")
+    _plot(state, out / "learning_curve.png")
+    return state
+
+
+def medians(state: dict) -> dict[str, list[dict]]:
+    groups: dict[tuple, list] = {}
+    for row in state["rows"].values():
+        groups.setdefault((row["design"], row["n_train"]), []).append(row)
+    out: dict[str, list[dict]] = {}
+    for (design, n), rows in sorted(groups.items()):
+        keys = [k for k in rows[0] if isinstance(rows[0][k], float) and k != "cpu_s"]
+        out.setdefault(design, []).append({"n_train": n, "runs": len(rows),
+                                           **{k: float(np.median([r[k] for r in rows])) for k in keys}})
+    return out
+
+
+def reach(state: dict, key: str = "crps_over_floor") -> dict:
+    """Impacts the adaptive design needs to reach the space-filling design's final error (median curves)."""
+    med = medians(state)
+    sf, ad = med.get("space-filling", []), med.get("adaptive", [])
+    if not sf or not ad:
+        return {}
+    target = sf[-1][key]
+    hit = [r["n_train"] for r in ad if r[key] <= target]
+    return {"metric": key, "space_filling_final": target, "space_filling_n": sf[-1]["n_train"],
+            "adaptive_n": hit[0] if hit else None,
+            "fraction": (hit[0] / sf[-1]["n_train"]) if hit else None}
+
+
+def _plot(state: dict, path: Path) -> None:
+    med = medians(state)
+    panels = [("crps_over_floor", "CRPS / floor (mean of 13 outputs)"),
+              ("median_mae_over_seed_mad", "median error / seed MAD (mean)"),
+              ("coverage_mean", "10-90 % coverage (mean)"), ("stage1_accuracy", "stage-1 accuracy")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.3 * len(panels), 3.8))
+    for ax, (key, label) in zip(axes, panels):
+        for design, rows in med.items():
+            ax.plot([r["n_train"] for r in rows], [r[key] for r in rows], "o-", label=design)
+        ax.set_xlabel("training impacts")
+        ax.set_ylabel(label)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("synthetic database with seed scatter, resample model; medians over repeats", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def markdown(state: dict) -> str:
+    lines = ["| design | training impacts | runs | CRPS / floor | median err / seed MAD (mean, max) | "
+             "coverage | stage-1 acc. | CRPS / 1-NN's |", "|---|---|---|---|---|---|---|---|"]
+    for design, rows in medians(state).items():
+        for r in rows:
+            lines.append(f"| {design} | {r['n_train']} | {r['runs']} | {r['crps_over_floor']:.3f} | "
+                         f"{r['median_mae_over_seed_mad']:.2f}, {r['max_median_mae_over_seed_mad']:.2f} | "
+                         f"{r['coverage_mean']:.3f} | {r['stage1_accuracy']:.3f} | {r['crps_over_1nn']:.3f} |")
+    rc = state.get("reach") or reach(state)
+    if rc:
+        lines += ["", f"Space-filling final CRPS/floor {rc['space_filling_final']:.3f} at {rc['space_filling_n']} "
+                      f"impacts; adaptive reaches it at "
+                      + (f"{rc['adaptive_n']} impacts ({rc['fraction']:.0%})" if rc["adaptive_n"] else
+                         "no size measured")]
+    return "\n".join(lines)

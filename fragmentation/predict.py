@@ -1,0 +1,131 @@
+"""The `predict` and `info` commands: the module's command-line contract (issue 13 item 4).
+
+INPUT.csv: a header and the columns young_c, cohesion, friction_deg, tensile, ground_young, velocity,
+incidence_deg (Pa, Pa, deg, Pa, Pa, m/s, deg), plus ks_kn when the model has it as an input; other columns
+are ignored. OUTPUT.csv: a header and K rows per input row: row, sample, n_fragments, m1..m10, v1x, v1y,
+v1z, …, v10x, v10y, v10z — m as the fraction of the block's mass, v in m/s in the local impact frame as the
+DEM stores it (before Eq. 5-6), zeros beyond the count. Samples are independent draws of the distributional
+model, reproducible with --seed; a point method (nn, interp) gives K equal rows. Inputs outside the model's
+training ranges are refused naming the input, the row and the range, unless --clamp (then the speed's
+clamping rescales the velocities by V / V_clamped, as FragmentationModel.predict does).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from rockfrag.validation import InputError
+
+from .model import FragmentationModel, load_model
+from .schema import N_LARGEST, UNITS
+
+OUTPUT_COLUMNS = (["row", "sample", "n_fragments"] + [f"m{i}" for i in range(1, N_LARGEST + 1)] +
+                  [f"v{i}{c}" for i in range(1, N_LARGEST + 1) for c in "xyz"])
+
+
+def read_inputs(path: Path, model: FragmentationModel) -> np.ndarray:
+    """(n, len(model.inputs)) inputs of INPUT.csv, checked for columns and numbers."""
+    if not path.is_file():
+        raise InputError(f"INPUT {path}: no such file")
+    try:
+        df = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise InputError(f"INPUT {path}: not a CSV table with a header ({exc})") from None
+    missing = [c for c in model.inputs if c not in df.columns]
+    if missing:
+        raise InputError(f"INPUT {path}: missing column(s) {', '.join(missing)}; the model needs "
+                         f"{', '.join(model.inputs)}")
+    cols = []
+    for c in model.inputs:
+        v = pd.to_numeric(df[c], errors="coerce").to_numpy(dtype=float)
+        bad = np.flatnonzero(~np.isfinite(v))
+        if len(bad):
+            raise InputError(f"INPUT {path}: column {c} row {int(bad[0])} = {df[c].iloc[bad[0]]!r}: must be a "
+                             f"finite number ({UNITS.get(c, '')})".replace(" ()", ""))
+        cols.append(v)
+    if not len(df):
+        raise InputError(f"INPUT {path}: no rows")
+    return np.column_stack(cols)
+
+
+def check_ranges(X: np.ndarray, model: FragmentationModel, path: Path) -> None:
+    tol = 1e-9 * np.maximum(np.abs(model.lo), np.abs(model.hi))
+    outside = (X < model.lo - tol) | (X > model.hi + tol)
+    if outside.any():
+        j = int(np.flatnonzero(outside.any(axis=0))[0])
+        r = int(np.flatnonzero(outside[:, j])[0])
+        name = model.inputs[j]
+        unit = UNITS.get(name, "")
+        raise InputError(f"INPUT {path}: row {r}: {name} = {X[r, j]:g} {unit} is outside the model's training "
+                         f"range [{model.lo[j]:g}, {model.hi[j]:g}] {unit} ({int(outside[:, j].sum())} rows in "
+                         "all); --clamp clamps inputs to the range".replace("  ", " "))
+
+
+def run_predict(model_path: Path, input_path: Path, output_path: Path, samples: int, seed: int,
+                clamp: bool) -> int:
+    """Write OUTPUT.csv; returns the number of rows written."""
+    model = load_model(model_path)
+    X = read_inputs(input_path, model)
+    if not clamp:
+        check_ranges(X, model, input_path)
+    Xk = np.repeat(X, samples, axis=0)
+    Xc = np.clip(Xk, model.lo, model.hi)
+    pred = model.predict_local(Xc, clamp=True, rng=np.random.default_rng(seed))
+    v = pred.v_local * (Xk[:, 5] / Xc[:, 5])[:, None, None]
+    table = np.column_stack([np.repeat(np.arange(len(X)), samples), np.tile(np.arange(samples), len(X)),
+                             pred.n_fragments, pred.fractions, v.reshape(len(Xk), -1)])
+    df = pd.DataFrame(table, columns=OUTPUT_COLUMNS)
+    for c in ("row", "sample", "n_fragments"):
+        df[c] = df[c].astype(np.int64)
+    output_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = output_path.with_name(output_path.name + ".part")
+    df.to_csv(tmp, index=False, float_format="%.9g")
+    tmp.replace(output_path)
+    return len(df)
+
+
+def info_text(model_path: Path) -> str:
+    """What `info` prints: method, inputs and ranges, training store, code version, metrics."""
+    model = load_model(model_path)
+    md = model.metadata
+    db = md["database"]
+    lines = [f"model       {model_path}", f"method      {md['method']}: {md['description']}",
+             f"created     {md.get('created_utc')}", f"code        {md.get('code_version')}",
+             f"packages    {', '.join(f'{k} {v}' for k, v in md['packages'].items())}",
+             f"trained on  {db.get('files') or db.get('file')} ({db['n_impacts']} impacts, sha256 "
+             f"{(db.get('file_sha256') or '—')[:16]}…, content {db['content_sha256'][:16]}…), "
+             f"block radius {db['block_radius']} m",
+             "inputs (training ranges = the model's input box; refused outside unless clamped):"]
+    for k in model.inputs:
+        lo, hi = md["input_ranges"][k]
+        lines.append(f"  {k:14s} [{lo:g}, {hi:g}] {UNITS.get(k, '')}")
+    for k, v in (md.get("fixed_inputs") or {}).items():
+        lines.append(f"  {k:14s} fixed at {v:g} in the training data (not an input)")
+    lines.append(f"heavily fragmented: largest fragment < {md['fragmented_threshold']} of the block")
+    sel = md.get("selection") or {}
+    if md["method"] == "resample":
+        lines.append(f"selection   k = {sel.get('k')}, leave-one-out CRPS "
+                     + ", ".join(f"k={r['k']}: {r['loo_crps']:.4f}" for r in sel.get("cv", [])))
+    ev = model_path.parent / "evaluation.json"
+    if ev.is_file():
+        try:
+            rep = json.loads(ev.read_text())
+        except json.JSONDecodeError:
+            rep = {}
+        row = rep.get("methods", {}).get(md["method"])
+        if row and rep.get("models", {}).get(md["method"], {}).get("database", {}).get("content_sha256") \
+                == db["content_sha256"]:
+            lines.append(f"metrics     on {rep['n_points']} held-out points × {rep['seeds_per_point']} seeds "
+                         f"({ev.name}): stage-1 accuracy {row['stage1_accuracy']:.3f}")
+            for j, o in enumerate(rep["outputs"]):
+                cov = row["coverage_10_90"][j]
+                lines.append(f"  {o:12s} CRPS {row['crps'][j]:.4g}  median MAE {row['median_mae'][j]:.4g}"
+                             + (f"  10-90 % coverage {cov:.2f}" if cov is not None and np.isfinite(cov) else ""))
+        else:
+            lines.append(f"metrics     {ev} does not describe this model file")
+    else:
+        lines.append("metrics     none beside the model (run `python -m fragmentation evaluate`)")
+    return "\n".join(lines)

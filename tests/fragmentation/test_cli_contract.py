@@ -1,0 +1,127 @@
+"""The command-line contract (issue 13 item 4) and the fragmentation items of issue 11: exit codes 0/1/2,
+clear refusals, --version, defaults in the help."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fragmentation.__main__ import main
+from fragmentation.predict import OUTPUT_COLUMNS
+from fragmentation.schema import INPUTS
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory, models):
+    path = tmp_path_factory.mktemp("m") / "resample.joblib"
+    models["resample"].save(path)
+    return path
+
+
+def _inputs(path, rows, extra=True):
+    df = pd.DataFrame(rows, columns=list(INPUTS))
+    if extra:
+        df["comment"] = "ignored"
+    df.to_csv(path, index=False)
+    return path
+
+
+GOOD = [[27e9, 385e6, 60.0, 110e6, 20e9, 40.0, 70.0], [100e9, 100e6, 45.0, 50e6, 5e9, 10.0, 30.0],
+        [150e9, 400e6, 75.0, 20e6, 40e9, 59.0, 88.0]]
+
+
+def test_predict_writes_k_consistent_rows_per_input(model_file, tmp_path, capsys):
+    inp = _inputs(tmp_path / "in.csv", GOOD)
+    out = tmp_path / "out.csv"
+    assert main(["predict", str(model_file), str(inp), str(out), "--samples", "50", "--seed", "3"]) == 0
+    df = pd.read_csv(out)
+    assert list(df.columns) == OUTPUT_COLUMNS and len(OUTPUT_COLUMNS) == 3 + 10 + 30
+    assert len(df) == 150
+    np.testing.assert_array_equal(df["row"], np.repeat([0, 1, 2], 50))
+    np.testing.assert_array_equal(df["sample"], np.tile(np.arange(50), 3))
+    m = df[[f"m{i}" for i in range(1, 11)]].to_numpy()
+    v = df[[c for c in OUTPUT_COLUMNS if c.startswith("v")]].to_numpy().reshape(-1, 10, 3)
+    n = df["n_fragments"].to_numpy()
+    listed = np.arange(10)[None, :] < np.minimum(n, 10)[:, None]
+    assert (np.diff(m, axis=1) <= 1e-9).all() and (m.sum(axis=1) <= 1 + 1e-8).all() and (n >= 1).all()
+    assert (m[~listed] == 0).all() and (v[~listed] == 0).all()
+    speed = np.repeat(np.array(GOOD)[:, 5], 50)
+    assert ((m[:, :, None] * v ** 2).sum(axis=(1, 2)) <= speed ** 2 * (1 + 1e-6)).all()
+    again = tmp_path / "again.csv"
+    main(["predict", str(model_file), str(inp), str(again), "--samples", "50", "--seed", "3"])
+    assert again.read_text() == out.read_text()                       # seeded: reproducible
+    other = tmp_path / "other.csv"
+    main(["predict", str(model_file), str(inp), str(other), "--samples", "50", "--seed", "4"])
+    assert other.read_text() != out.read_text()
+
+
+def test_predict_refuses_out_of_range_unless_clamped(model_file, tmp_path, capsys):
+    inp = _inputs(tmp_path / "in.csv", GOOD + [[27e9, 385e6, 60.0, 110e6, 20e9, 80.0, 70.0]])
+    out = tmp_path / "out.csv"
+    assert main(["predict", str(model_file), str(inp), str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "row 3: velocity = 80 m/s is outside the model's training range [1, 60] m/s" in err and "--clamp" in err
+    assert not out.exists()
+    assert main(["predict", str(model_file), str(inp), str(out), "--clamp", "--samples", "2"]) == 0
+    assert len(pd.read_csv(out)) == 8
+    bad = tmp_path / "bad.csv"
+    pd.DataFrame([GOOD[0][:6]], columns=list(INPUTS[:6])).to_csv(bad, index=False)
+    assert main(["predict", str(model_file), str(bad), str(out)]) == 2
+    assert "missing column(s) incidence_deg" in capsys.readouterr().err
+    assert main(["predict", str(model_file), str(inp), str(out), "--samples", "0"]) == 2
+    assert "--samples = 0: must be an integer in [1, inf]" in capsys.readouterr().err
+
+
+def test_info_shows_ranges_store_version_and_metrics(model_file, capsys):
+    assert main(["info", str(model_file)]) == 0
+    text = capsys.readouterr().out
+    assert "method      resample" in text and "velocity       [1, 60] m/s" in text
+    assert "code        " in text and "trained on" in text and "ks_kn          fixed at 0.15" in text
+
+
+def test_foreign_files_as_models_are_named(tmp_path, capsys):
+    (tmp_path / "m.json").write_text(json.dumps({"method": "nn"}))
+    (tmp_path / "m.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(100))
+    for name, kind in (("m.json", "a JSON text"), ("m.h5", "an HDF5 file")):
+        assert main(["info", str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err
+        assert f"is not a readable fragmentation model: it is {kind}" in err and "123" not in err
+    assert main(["info", str(tmp_path / "none.joblib")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_train_exit_codes(tmp_path, capsys):
+    data = tmp_path / "data"
+    assert main(["synth", "--out", str(data), "--levels", "2,2,2,2,2,3,3", "--n-test", "40"]) == 0
+    train, test = data / "train.csv", data / "test.csv"
+    # a missing training store: a message, exit 2 (was a traceback)
+    assert main(["train", "--database", str(tmp_path / "none.h5"), "--test-database", str(test),
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "--database " in capsys.readouterr().err
+    # a 6-impact test set is refused (the help asks for >= 40)
+    pd.read_csv(test).head(6).to_csv(tmp_path / "six.csv", index=False)
+    assert main(["train", "--database", str(train), "--test-database", str(tmp_path / "six.csv"),
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "6 usable impacts; a held-out test set needs at least 40" in capsys.readouterr().err
+    # a store too small for the network's cross-validation: the others are written, exit 1 (was 0)
+    pd.read_csv(train).head(12).to_csv(tmp_path / "small.csv", index=False)
+    code = main(["train", "--database", str(tmp_path / "small.csv"), "--test-database", str(test),
+                 "--out", str(tmp_path / "small"), "--methods", "nn,resample", "--hidden", "5,10"])
+    assert code == 1
+    assert "nn not trained" in capsys.readouterr().err
+    assert (tmp_path / "small" / "resample.joblib").is_file() and (tmp_path / "small" / "evaluation.md").is_file()
+
+
+def test_version_and_defaults_in_help():
+    run = [sys.executable, "-m", "fragmentation"]
+    out = subprocess.run(run + ["--version"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.startswith("python -m fragmentation (rockfrag ") and " code " in out.stdout
+    out = subprocess.run(run + ["predict", "--help"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "(default: 1)" in out.stdout and "OUTPUT.csv" in out.stdout
+    out = subprocess.run(run + ["train", "--help"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert "(default: resample,nn,interp)" in out.stdout

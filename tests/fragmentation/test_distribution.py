@@ -1,0 +1,132 @@
+"""The distributional model (issue 13 item 2) on the synthetic database with known seed scatter."""
+import numpy as np
+import pytest
+
+from fragmentation import ImpactBatch, train_model
+from fragmentation.bench import random_batch
+from fragmentation.dataset import from_frame
+from fragmentation.distribution import crps_ensemble
+from fragmentation.heldout import consistency_violations, evaluate_heldout, targets
+from fragmentation.learning import truth_sampler
+from fragmentation.schema import N_LARGEST
+from fragmentation.synthetic import heldout_frame, space_filling_inputs, synthetic_frame
+from rockfrag.validation import InputError
+
+
+@pytest.fixture(scope="module")
+def scatter_train():
+    return from_frame(synthetic_frame(space_filling_inputs(1024, seed=0), seed=0, scatter=1.0))
+
+
+@pytest.fixture(scope="module")
+def heldout():
+    return from_frame(heldout_frame(40, 5, seed=7))
+
+
+@pytest.fixture(scope="module")
+def resample(scatter_train):
+    return train_model(scatter_train, "resample")
+
+
+@pytest.fixture(scope="module")
+def report(resample, scatter_train, heldout):
+    return evaluate_heldout({"resample": resample}, scatter_train, heldout, n_samples=200, seed=1,
+                            truth=truth_sampler)
+
+
+def test_crps_of_a_normal_ensemble_matches_the_closed_form():
+    # CRPS(N(0, 1), y) = y (2Φ(y) − 1) + 2 φ(y) − 1/√π; at y = 0: (√2 − 1)/√π = 0.23370
+    ens = np.random.default_rng(0).standard_normal(20000)
+    assert crps_ensemble(ens, np.array(0.0)) == pytest.approx((np.sqrt(2) - 1) / np.sqrt(np.pi), abs=4e-3)
+    assert crps_ensemble(np.full(7, 2.0), np.array(0.5)) == pytest.approx(1.5, abs=1e-12)   # point: |x − y|
+
+
+def test_synthetic_seed_scatter_is_a_known_distribution():
+    X = np.repeat(space_filling_inputs(4, seed=3), 400, axis=0)
+    a, b = (from_frame(synthetic_frame(X, seed=s, scatter=1.0)) for s in (1, 2))
+    assert not np.array_equal(a.n_fragments, b.n_fragments)           # other seeds, other outcomes
+    for d in (a, b):                                                      # the DEM never gains energy
+        assert consistency_violations(d.n_fragments, d.fractions, d.v_local, d.X[:, 5])["energy_above_impact"] == 0
+    # same distribution: medians of the log count agree within the sampling error of 400 draws
+    for p in range(4):
+        rows = slice(400 * p, 400 * (p + 1))
+        ma, mb = np.median(np.log(a.n_fragments[rows])), np.median(np.log(b.n_fragments[rows]))
+        assert abs(ma - mb) < 0.15 * max(1.0, abs(ma))
+    scatter0 = from_frame(synthetic_frame(X[:10], seed=1, scatter=0.0))
+    again = from_frame(synthetic_frame(X[:10], seed=2, scatter=0.0))
+    np.testing.assert_array_equal(scatter0.fractions, again.fractions)   # no scatter: a function of inputs
+
+
+def test_samples_obey_the_physics_rules(resample):
+    batch = random_batch(resample, 20000, seed=4)
+    rng = np.random.default_rng(5)
+    local = resample.predict_local(resample.batch_inputs(batch)[2], rng=rng)
+    v = consistency_violations(local.n_fragments, local.fractions, local.v_local, np.linalg.norm(batch.velocity, axis=1))
+    assert v["n_samples"] == 20000 and sum(x for k, x in v.items() if k != "n_samples") == 0, v
+    assert 0.1 < local.fragmented.mean() < 0.9
+    pred = resample.predict(batch, rng=np.random.default_rng(5))
+    m = pred.mass / batch.block_mass[:, None]
+    assert (np.diff(m, axis=1) <= 1e-15).all() and (m.sum(axis=1) <= 1 + 1e-12).all()
+    energy = (pred.mass[:, :, None] * pred.velocity ** 2).sum(axis=(1, 2))
+    assert (energy <= batch.block_mass * np.linalg.norm(batch.velocity, axis=1) ** 2 * (1 + 1e-9)).all()
+    listed = np.arange(N_LARGEST)[None, :] < np.minimum(pred.n_fragments, N_LARGEST)[:, None]
+    assert (pred.mass[~listed] == 0).all() and (pred.velocity[~listed] == 0).all()
+
+
+def test_rng_contract(resample):
+    batch = random_batch(resample, 500, seed=6)
+    a, b = resample.predict(batch), resample.predict(batch)
+    np.testing.assert_array_equal(a.mass, b.mass)                      # rng=None: deterministic median
+    s1, s2 = (resample.predict(batch, rng=np.random.default_rng(9)) for _ in range(2))
+    np.testing.assert_array_equal(s1.velocity, s2.velocity)            # seeded: reproducible
+    s3 = resample.predict(batch, rng=np.random.default_rng(10))
+    assert (s3.n_fragments != s1.n_fragments).mean() > 0.3             # independent draws differ
+    with pytest.raises(InputError, match="rng must be None or a numpy.random.Generator"):
+        resample.predict(batch, rng=3)
+
+
+def test_heldout_targets_on_the_synthetic_database(report):
+    """Measured (1,024 Sobol training impacts, 40 points × 5 seeds): CRPS below the 1-NN's and the mean's
+    for every output, coverage 0.63-0.85, stage 1 0.925, median error up to ~4.2 × the seed MAD (count)."""
+    m, floor = report["methods"]["resample"], report["floor"]
+    crps = np.array(m["crps"])
+    for base in ("1-nearest-neighbour", "training mean"):
+        assert (crps < np.array(report["methods"][base]["crps"])).all(), base
+    assert (crps >= 0.95 * np.array(floor["crps"])).all()               # nothing beats the truth
+    cover = np.array(m["coverage_10_90"])
+    assert 0.70 <= cover.mean() <= 0.85 and cover.min() >= 0.55
+    assert 0.74 <= np.mean(floor["coverage_10_90"]) <= 0.86             # the truth's own intervals: 0.8
+    assert m["stage1_accuracy"] >= 0.85
+    assert np.median(m["median_mae_over_seed_mad"]) < 2.0
+    t = targets(report)
+    assert t["no_consistency_violation"] and t["crps_better_than_1nn_and_mean"]
+
+
+def test_ks_kn_becomes_an_input_when_the_store_varies_it(tmp_path):
+    df = synthetic_frame(space_filling_inputs(128, seed=1), seed=1)
+    df["ks_kn"] = np.linspace(0.1, 0.4, len(df))
+    model = train_model(from_frame(df), "resample", k=5)
+    assert model.inputs[-1] == "ks_kn" and model.metadata["input_ranges"]["ks_kn"] == [0.1, 0.4]
+    batch = random_batch(model, 3, seed=1)
+    with pytest.raises(InputError, match=r"ks_kn is required by this model .*\[0.1, 0.4\]"):
+        model.predict(batch)
+    batch.ks_kn = np.array([0.2, 0.3, 0.5])
+    with pytest.raises(InputError, match=r"ks_kn = 0.5 \(impact 2.*outside the model's training range \[0.1, 0.4\]"):
+        model.predict(batch)
+    batch.ks_kn[2] = 0.25
+    assert model.predict(batch).mass.shape == (3, N_LARGEST)
+    fixed = train_model(from_frame(synthetic_frame(space_filling_inputs(64, seed=1), seed=1)), "resample", k=5)
+    assert "ks_kn" not in fixed.inputs and fixed.metadata["fixed_inputs"] == {"ks_kn": 0.15}
+
+
+def test_impact_batch_refuses_strings_and_downward_normals():
+    good = dict(young_c=27e9, cohesion=385e6, friction_deg=60.0, tensile=110e6, ground_young=20e9,
+                velocity=[[0.0, 0.0, -40.0]], normal=[[0.0, 0.0, 1.0]], cor_n=0.5, cor_s=0.8,
+                block_radius=0.3, block_mass=290.0)
+    ImpactBatch(**good)
+    with pytest.raises(InputError, match=r"ImpactBatch.young_c = '27e9': must be a number"):
+        ImpactBatch(**{**good, "young_c": "27e9"})
+    with pytest.raises(InputError, match=r"ImpactBatch.normal must point up.*rows \[0\]"):
+        ImpactBatch(**{**good, "normal": [[0.0, 0.0, -1.0]], "velocity": [[0.0, 0.0, 40.0]]})
+    with pytest.raises(InputError, match="ImpactBatch.cor_n = True"):
+        ImpactBatch(**{**good, "cor_n": True})
