@@ -6,10 +6,12 @@ YADE  := $(PY) /usr/bin/yade -n -j1 -x
 STAMP := $(VENV)/.setup-done
 APT_PACKAGES := yade python3-venv python3-numpy python3-scipy python3-matplotlib python3-h5py \
 	python3-sklearn python3-pandas python3-networkx python3-dask python3-distributed \
-	python3-rasterio python3-tqdm python3-pytest python3-optuna
+	python3-rasterio python3-tqdm python3-pytest python3-optuna \
+	python3-nbclient python3-nbformat python3-ipykernel
 
 .PHONY: setup test demo rockfall-demo impact-demo db-reduced db-offgrid fragmentation-models validation \
-	calibrate-granite clean-cache
+	calibrate-granite clean-cache materials calibrations database models maps pipeline-status \
+	case-california case-rossing case-argyle cases
 
 setup: $(STAMP)
 
@@ -59,3 +61,85 @@ validation: setup
 
 clean-cache:
 	rm -rf .cache
+
+# ---------------------------------------------------------------------------------------------------------
+# Pipeline with file targets (README "Pipeline"): lab data -> calibration at the database's block resolution
+# -> impact database -> fragmentation models -> rockfall rasters and maps. make rebuilds only what is stale;
+# every result has a <target>.provenance.json (input sha256, code and simulator versions, command).
+# Data dependencies only: a code change re-runs nothing by itself (the recorded versions tell what made what).
+PIPE         := out/pipeline
+DB_SPEC      := database/specs/v2_train.toml
+DB_TEST_SPEC := database/specs/v2_test.toml
+STORE        := $(PIPE)/db/v2_train.h5
+TEST_STORE   := $(PIPE)/db/v2_test.h5
+DB_JOBS      := 2
+MODELS       := $(PIPE)/models
+CAL_RESULTS  := calibration/results
+CAL_RUNS     := out/calibration
+CAL_OPTS     := --workers 1 --optimiser optuna-tpe --max-evaluations 30 --local-evaluations 10
+MATERIALS    := $(basename $(notdir $(wildcard calibration/materials/*.toml)))
+MAP_MATERIAL := sandstone
+SCENE        := $(PIPE)/scene/quarry
+MAPS         := $(PIPE)/maps
+PIPELINE     := $(PY) -m pipeline
+# in a dry run these show as commands; for real, a missing input stops make with the reason
+MISSING       = echo "$@ is missing: $(1)" >&2; exit 2
+
+$(DB_SPEC) $(DB_TEST_SPEC):
+	@$(call MISSING,the database v2 sweep specs are to be written in database/ (Table 5-2 box, block at the calibrations' resolution; CASE_STUDIES.md "Still to run"))
+
+# 1. the lab-data input at the database's resolution. The resolution (spheres per block, [fixed] n_particles of
+# the training spec) is in the path, so a spec edit that keeps it re-runs no calibration and a new one re-runs all.
+DB_PARTICLES := $(or $(shell sed -n -E 's/^n_particles *= *([0-9]+).*/\1/p' $(DB_SPEC) 2>/dev/null | head -1),unknown)
+MATERIAL_AT  := $(PIPE)/materials/$(DB_PARTICLES)
+$(MATERIAL_AT)/%.toml: calibration/materials/%.toml | $(STAMP) $(DB_SPEC)
+	$(PIPELINE) material $< --spec $(DB_SPEC) --out $@
+
+# 2. calibration (resumable: its cache is in $(CAL_RUNS)/<material>/cache); result.json is committed
+$(CAL_RESULTS)/%/result.json: $(MATERIAL_AT)/%.toml | $(STAMP)
+	$(PY) -m calibration run $< --out $(CAL_RUNS)/$(DB_PARTICLES)/$* $(CAL_OPTS)
+	$(PIPELINE) calibration-result $(CAL_RUNS)/$(DB_PARTICLES)/$* --material $< --source calibration/materials/$*.toml --out $@
+
+# 3. impact databases (a sweep resumes; its provenance is written once it is complete)
+$(STORE).provenance.json: $(DB_SPEC) | $(STAMP)
+	$(PIPELINE) store $(DB_SPEC) --out $(STORE) -j $(DB_JOBS)
+$(TEST_STORE).provenance.json: $(DB_TEST_SPEC) | $(STAMP)
+	$(PIPELINE) store $(DB_TEST_SPEC) --out $(TEST_STORE) -j $(DB_JOBS)
+
+# 4. fragmentation models (fragmentation train reuses a model trained on the same data)
+$(MODELS)/nn.joblib.provenance.json: $(STORE).provenance.json $(TEST_STORE).provenance.json | $(STAMP)
+	$(PY) -m fragmentation train --database $(STORE) --test-database $(TEST_STORE) --out $(MODELS)
+	$(PIPELINE) stamp $(MODELS)/nn.joblib --inputs $(STORE) $(TEST_STORE) --command "fragmentation train"
+
+# 5. the quarry scene, run configurations with the calibrated material, rockfall runs and the comparison
+$(SCENE)/quarry_intact.toml $(SCENE)/quarry_fragmentation.toml &: rockfall/scenes/quarry.toml | $(STAMP)
+	$(PY) -m rockfall scene $(SCENE)
+
+$(MAPS)/quarry_with.toml: $(SCENE)/quarry_fragmentation.toml $(CAL_RESULTS)/$(MAP_MATERIAL)/result.json \
+		$(MODELS)/nn.joblib.provenance.json | $(STAMP)
+	$(PIPELINE) map-config --scene-config $< --calibration $(CAL_RESULTS)/$(MAP_MATERIAL)/result.json \
+		--model $(MODELS)/nn.joblib --spec $(DB_SPEC) --out $@
+
+$(MAPS)/%/summary.json: $(MAPS)/%.toml | $(STAMP)
+	$(PY) -m rockfall run $< --out $(@D)
+	$(PIPELINE) stamp $@ --inputs $< --command "rockfall run $<"
+
+$(MAPS)/quarry_without/summary.json: $(SCENE)/quarry_intact.toml | $(STAMP)
+	$(PY) -m rockfall run $< --out $(@D)
+	$(PIPELINE) stamp $@ --inputs $< --command "rockfall run $<"
+
+$(MAPS)/comparison/comparison.json: $(MAPS)/quarry_without/summary.json $(MAPS)/quarry_with/summary.json \
+		| $(STAMP)
+	$(PY) -m rockfall compare $(MAPS)/quarry_without $(MAPS)/quarry_with $(@D) --dtm $(SCENE)/dtm.asc
+	$(PIPELINE) stamp $@ --inputs $^ --command "rockfall compare"
+
+# named here, so make keeps them (they are not intermediate files)
+materials: $(MATERIALS:%=$(MATERIAL_AT)/%.toml)
+calibrations: $(MATERIALS:%=$(CAL_RESULTS)/%/result.json)
+database: $(STORE).provenance.json $(TEST_STORE).provenance.json
+models: $(MODELS)/nn.joblib.provenance.json
+maps: $(MAPS)/comparison/comparison.json
+
+# What a `make maps` would run now, without running it.
+pipeline-status:
+	@$(MAKE) --no-print-directory -n maps | grep -E "python|yade|is missing" || echo "maps: up to date"

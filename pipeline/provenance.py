@@ -1,0 +1,55 @@
+"""What a pipeline result was made from: input hashes, command and code version, in `<target>.provenance.json`."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Iterable
+
+from rockfrag.version import __version__, code_version, source_version
+
+SUFFIX = ".provenance.json"
+
+
+def sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def sidecar(target: str | Path) -> Path:
+    target = Path(target)
+    return target.with_name(target.name + SUFFIX)
+
+
+def record(inputs: Iterable[str | Path], command: str = "", **extra) -> dict:
+    """Hashes of the input files (paths as given, relative to the repository) and the versions."""
+    files = {str(p): sha256(p) for p in inputs if Path(p).is_file()}
+    return {"inputs": files, "command": command or " ".join(sys.argv), "rockfrag": __version__,
+            "code_version": code_version(), "simulator_version": source_version(),
+            "made_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), **extra}
+
+
+def write_json_atomic(path: str | Path, data: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=False) + "\n")
+    os.replace(tmp, path)
+
+
+def write_if_changed(path: str | Path, text: str) -> bool:
+    """Write text unless the file already holds it, so that make sees no change downstream."""
+    path = Path(path)
+    if path.is_file() and path.read_text() == text:
+        return False
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return True

@@ -1,0 +1,180 @@
+"""The pipeline's steps between the packages' own commands (each called by one Makefile rule)."""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+from rockfrag.cli import IncompleteError
+from rockfrag.validation import InputError
+
+from .provenance import record, sidecar, write_if_changed, write_json_atomic
+from .tomlout import dumps
+
+MATERIAL_KEYS = ("young_c", "cohesion", "friction_deg", "tensile")     # the fragmentation module's material inputs
+
+
+def _toml(path: str | Path, what: str) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{what}: file '{path}' not found")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{what}: '{path}' is not valid TOML: {exc}") from None
+
+
+def database_resolution(spec_path: str | Path) -> int:
+    """Spheres per block of a sweep spec (`[fixed] n_particles`): the resolution every material must share."""
+    spec = _toml(spec_path, "--spec")
+    n = spec.get("fixed", {}).get("n_particles")
+    if not isinstance(n, int) or n < 1:
+        raise InputError(f"--spec {spec_path}: [fixed] n_particles must be one positive integer (the block "
+                         f"resolution the calibrations are run at); found {n!r}")
+    return n
+
+
+def material_at_resolution(source: Path, spec: Path, out: Path) -> bool:
+    """Copy of a material input file with `[specimen] particles` set to the database's resolution.
+
+    Written only when its text changes, so that a sweep spec edit that keeps n_particles re-runs no calibration.
+    """
+    n = database_resolution(spec)
+    text = source.read_text()
+    m = re.search(r"(?ms)^\[specimen\]\s*$(.*?)(?=^\[|\Z)", text)
+    if m is None or not re.search(r"(?m)^particles\s*=", m.group(1)):
+        raise InputError(f"{source}: no [specimen] particles entry to set to the database's resolution ({n})")
+    body = re.sub(r"(?m)^particles\s*=\s*\d+[^\n]*", f"particles = {n}              # the database's block "
+                  f"resolution ({spec.as_posix()}; set by the pipeline)", m.group(1), count=1)
+    derived = (f"# made by `python -m pipeline material` from {source.as_posix()}: do not edit\n"
+               + text[:m.start(1)] + body + text[m.end(1):])
+    changed = write_if_changed(out, derived)
+    if changed:
+        write_json_atomic(sidecar(out), record([source, spec], particles=n))
+    return changed
+
+
+def calibration_result(run_dir: Path, material: Path, source: Path, out: Path) -> dict:
+    """The finished calibration of run_dir as `result.json` (with its provenance) and its plots beside it."""
+    results = sorted(run_dir.glob("result_*.json"), key=lambda p: p.stat().st_mtime)
+    if not results:
+        raise IncompleteError(f"{run_dir}: no result_*.json (the calibration did not finish; run again to resume)")
+    res = json.loads(results[-1].read_text())
+    want = _toml(material, "--material")["specimen"]["particles"]
+    got = res.get("scene", {}).get("particles")
+    if got != want:
+        raise IncompleteError(f"{results[-1]}: calibrated at {got} particles, the database needs {want}")
+    res["pipeline"] = record([source, material, results[-1]], run_dir=run_dir.as_posix())
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for png in run_dir.glob("*.png"):
+        shutil.copy2(png, out.parent / png.name)
+    write_json_atomic(out, res)
+    if not res.get("converged", False):
+        print(f"{out}: calibration did NOT converge (f = {res.get('f')}); recorded as is", file=sys.stderr)
+    return res
+
+
+def store(spec: Path, out: Path, jobs: int, extra: list[str]) -> dict:
+    """Run (or resume) a sweep; a store of another spec is moved aside, never deleted. Writes the store's
+    provenance only once it is complete, so that make runs the sweep again (resuming) until then."""
+    from database import load_spec
+    from database.store import StoreError, check_store
+    sp = load_spec(spec)
+    if out.exists():
+        try:
+            check_store(out, sp)
+        except StoreError as exc:
+            aside = out.with_name(f"{out.name}.other-{_stored_hash(out)}")
+            print(f"{out}: {exc}\n  -> moved to {aside}; starting the sweep of {spec} anew", file=sys.stderr)
+            out.rename(aside)
+    cmd = [sys.executable, "-m", "database", "run", str(spec), "--out", str(out), "-j", str(jobs), *extra]
+    code = subprocess.call(cmd)
+    if code != 0:
+        raise IncompleteError(f"{' '.join(cmd)} exited with {code}")
+    info = check_store(out, sp)
+    if not info.complete:
+        raise IncompleteError(f"{out}: {info.n_stored}/{info.n_points_total} points stored; run again to resume")
+    prov = record([spec], command=" ".join(cmd), spec_hash=sp.hash, n_points=info.n_points_total,
+                  n_ok=info.n_ok, n_failed=info.n_failed)
+    write_json_atomic(sidecar(out), prov)
+    return prov
+
+
+def _stored_hash(path: Path) -> str:
+    try:
+        import h5py
+        with h5py.File(path, "r") as f:
+            return str(f.attrs.get("spec_hash", "unknown"))[:12]
+    except OSError:
+        return "unreadable"
+
+
+def check_material(result: dict, model_meta: dict, spec: dict, name: str, ks_kn_rtol: float) -> dict:
+    """Refuse a calibrated material the fragmentation module cannot be asked about: micro-parameters outside
+    the model's training ranges, K_s/K_n or resolution other than the database's."""
+    mp = result["micro_parameters"]
+    ranges = model_meta["input_ranges"]
+    problems = [f"{k} = {mp[k]:g} outside the model's training range [{ranges[k][0]:g}, {ranges[k][1]:g}]"
+                for k in MATERIAL_KEYS if not ranges[k][0] <= mp[k] <= ranges[k][1]]
+    fixed, varied = spec.get("fixed", {}), spec.get("varied", {})
+    if "ks_kn" in varied:
+        lo, hi = varied["ks_kn"].get("low"), varied["ks_kn"].get("high")
+        if lo is not None and not lo <= mp["ks_kn"] <= hi:
+            problems.append(f"ks_kn = {mp['ks_kn']:g} outside the database's [{lo:g}, {hi:g}]")
+    elif "ks_kn" in fixed and abs(mp["ks_kn"] / fixed["ks_kn"] - 1.0) > ks_kn_rtol:
+        problems.append(f"ks_kn = {mp['ks_kn']:g} differs from the database's {fixed['ks_kn']:g} by more "
+                        f"than {ks_kn_rtol:.0%}")
+    if result.get("scene", {}).get("particles") != fixed.get("n_particles"):
+        problems.append(f"calibrated at {result.get('scene', {}).get('particles')} particles, the database's "
+                        f"block has {fixed.get('n_particles')}")
+    if problems:
+        raise InputError(f"material {name!r} cannot be given to this fragmentation model: " + "; ".join(problems))
+    return {k: float(mp[k]) for k in MATERIAL_KEYS}
+
+
+def map_config(scene_config: Path, calibration: Path, model: Path, spec: Path, out: Path,
+               fragmentation: bool, ks_kn_rtol: float = 0.05) -> Path:
+    """A rockfall run configuration of a scene with the calibrated material and the trained model."""
+    raw = _toml(scene_config, "--scene-config")
+    res = json.loads(calibration.read_text())
+    meta_path = model.with_suffix(".json")
+    meta = json.loads(meta_path.read_text())
+    material = check_material(res, meta, _toml(spec, "--spec"), res.get("material", calibration.parent.name),
+                              ks_kn_rtol)
+    base = scene_config.parent.resolve()
+    for table, keys in (("terrain", ("dtm",)), ("sources", ("raster",)),
+                        ("ground", ("cor_n", "cor_t", "rolling_friction", "young"))):
+        for k in keys:
+            v = raw[table][k]
+            if isinstance(v, str):
+                raw[table][k] = _relative(base / v, out.parent)
+    raw["name"] = out.stem
+    frag = raw.setdefault("fragmentation", {})
+    frag.update(enabled=fragmentation, **material)
+    if fragmentation:
+        frag.update(backend="module", model=_relative(model.resolve(), out.parent), clamp=True)
+    header = (f"made by `python -m pipeline map-config` from {scene_config.as_posix()}, {calibration.as_posix()}"
+              f" and {model.as_posix()}: do not edit\nclamp = true clamps the impact conditions only (speed, "
+              f"angle, ground); the material was checked inside the model's ranges")
+    write_if_changed(out, dumps(raw, header))
+    write_json_atomic(sidecar(out), record([scene_config, calibration, model, meta_path, spec],
+                                           material=res.get("material"), micro_parameters=material))
+    return out
+
+
+def _relative(path: Path, start: Path) -> str:
+    import os
+    return os.path.relpath(path.resolve(), start.resolve())
+
+
+def stamp(target: Path, inputs: list[Path], command: str) -> dict:
+    """Provenance of a target made by a package's own command (trained model, rockfall run)."""
+    if not target.exists():
+        raise IncompleteError(f"{target} was not made")
+    prov = record(inputs, command=command)
+    write_json_atomic(sidecar(target), prov)
+    return prov

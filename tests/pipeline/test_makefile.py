@@ -1,0 +1,113 @@
+"""Staleness of the Makefile pipeline, by dry runs (`make -n`) in a sandbox holding the Makefile and stand-in
+inputs: every target is first brought up to date with `make -t` (touch, no recipe runs), then one input is
+made newer and the dry run must list exactly its dependants."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SPEC = """name = "v2-train-standin"
+[fixed]
+ks_kn = 0.15
+n_particles = {n}
+"""
+
+
+def _make(box: Path, *args: str) -> list[str]:
+    out = subprocess.run(["make", "--no-print-directory", "-C", str(box), *args], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    return [line for line in out.stdout.splitlines() if line.strip()]
+
+
+def _newer(path: Path) -> None:
+    """Make a file newer than everything `make -t` touched."""
+    t = time.time() + 10.0
+    os.utime(path, (t, t))
+
+
+def _runs(lines: list[str]) -> list[str]:
+    """The commands of a dry run, without the pipeline's provenance stamps."""
+    return [line for line in lines if "python" in line and " stamp " not in line]
+
+
+@pytest.fixture()
+def box(tmp_path: Path) -> Path:
+    if shutil.which("make") is None:
+        pytest.skip("GNU make not installed")
+    for name in ("Makefile", "requirements.txt", "constraints.txt"):
+        shutil.copy2(ROOT / name, tmp_path / name)
+    for name in ("granite", "sandstone"):
+        (tmp_path / "calibration/materials").mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / f"calibration/materials/{name}.toml", tmp_path / f"calibration/materials/{name}.toml")
+    (tmp_path / "rockfall/scenes").mkdir(parents=True)
+    shutil.copy2(ROOT / "rockfall/scenes/quarry.toml", tmp_path / "rockfall/scenes/quarry.toml")
+    (tmp_path / "database/specs").mkdir(parents=True)
+    for name in ("v2_train", "v2_test"):
+        (tmp_path / f"database/specs/{name}.toml").write_text(SPEC.format(n=250))
+    (tmp_path / ".venv").mkdir()
+    (tmp_path / ".venv/.setup-done").touch()
+    for d in ("out/pipeline/materials/250", "out/pipeline/db", "out/pipeline/models", "out/pipeline/scene/quarry",
+              "out/pipeline/maps/quarry_with", "out/pipeline/maps/quarry_without", "out/pipeline/maps/comparison",
+              "calibration/results/granite", "calibration/results/sandstone"):
+        (tmp_path / d).mkdir(parents=True, exist_ok=True)
+    _make(tmp_path, "-t", "maps", "calibrations")
+    return tmp_path
+
+
+def test_fresh_clone_dry_run_shows_the_whole_chain() -> None:
+    lines = _make(ROOT, "-n", "-W", "calibration/materials/sandstone.toml", "maps")
+    text = "\n".join(lines)
+    order = ["pipeline material calibration/materials/sandstone.toml", "calibration run",
+             "calibration-result", "pipeline store database/specs/v2_train.toml", "fragmentation train",
+             "pipeline map-config", "rockfall run out/pipeline/maps/quarry_with.toml", "rockfall compare"]
+    positions = [text.find(step) for step in order]
+    assert -1 not in positions, [s for s, p in zip(order, positions) if p < 0]
+    assert positions == sorted(positions)
+
+
+def test_up_to_date_pipeline_runs_nothing(box: Path) -> None:
+    assert _runs(_make(box, "-n", "maps", "calibrations")) == []
+
+
+def test_touched_material_reruns_only_its_dependants(box: Path) -> None:
+    _newer(box / "calibration/materials/granite.toml")
+    runs = _runs(_make(box, "-n", "maps", "calibrations"))
+    assert len(runs) == 3, runs          # derived input, calibration, result.json: granite is not on the map
+    assert all("granite" in r for r in runs) and not any("sandstone" in r for r in runs)
+
+    _newer(box / "calibration/materials/sandstone.toml")
+    runs = _runs(_make(box, "-n", "maps"))
+    steps = [r.split(" -m ")[1].split()[0:2] for r in runs]
+    assert steps == [["pipeline", "material"], ["calibration", "run"], ["pipeline", "calibration-result"],
+                     ["pipeline", "map-config"], ["rockfall", "run"], ["rockfall", "compare"]], runs
+    assert "quarry_with" in runs[4] and not any("quarry_without" in r.split("compare")[0] for r in runs[:5])
+
+
+def test_changed_sweep_spec_resumes_it_and_retrains_without_recalibrating(box: Path) -> None:
+    _newer(box / "database/specs/v2_train.toml")
+    runs = _runs(_make(box, "-n", "maps", "calibrations"))
+    steps = [" ".join(r.split(" -m ")[1].split()[0:2]) for r in runs]
+    assert steps == ["pipeline store", "fragmentation train", "pipeline map-config", "rockfall run",
+                     "rockfall compare"], runs
+    assert "v2_train.toml" in runs[0]
+
+
+def test_new_resolution_recalibrates_every_material(box: Path) -> None:
+    (box / "database/specs/v2_train.toml").write_text(SPEC.format(n=600))
+    _newer(box / "database/specs/v2_train.toml")
+    runs = _runs(_make(box, "-n", "calibrations"))
+    assert sorted(r.split()[4] for r in runs if " calibration run " in r) == [
+        "out/pipeline/materials/600/granite.toml", "out/pipeline/materials/600/sandstone.toml"]
+
+
+def test_changed_store_retrains(box: Path) -> None:
+    _newer(box / "out/pipeline/db/v2_test.h5.provenance.json")
+    steps = [" ".join(r.split(" -m ")[1].split()[0:2]) for r in _runs(_make(box, "-n", "maps"))]
+    assert steps == ["fragmentation train", "pipeline map-config", "rockfall run", "rockfall compare"]
