@@ -143,3 +143,13 @@ maps: $(MAPS)/comparison/comparison.json
 # What a `make maps` would run now, without running it.
 pipeline-status:
 	@$(MAKE) --no-print-directory -n maps | grep -E "python|yade|is missing" || echo "maps: up to date"
+
+# ---------------------------------------------------------------------------------------------------------
+# The reference's case studies (CASE_STUDIES.md); parameters in cases/<case>.toml, results in out/cases/<case>/.
+# Finished impacts are kept, so a killed case resumes. Materials: the calibration results when they exist at the
+# case's resolution, otherwise the reference's micro-parameters, flagged as not calibrated in every output.
+CASES_OUT := out/cases
+case-california case-rossing case-argyle: case-%: setup
+	$(PY) -m cases $* cases/$*.toml --out $(CASES_OUT)/$*
+
+cases: case-california case-rossing case-argyle

@@ -1,0 +1,110 @@
+"""What the case scripts share: parameter files, materials (calibrated or stated as not), DEM impacts over
+packing seeds (one YADE process each, resumable), medians and ranges, the results table."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.provenance import record, write_json_atomic
+from rockfrag.validation import InputError, check_integer, check_number
+
+ROOT = Path(__file__).resolve().parents[1]
+MICRO = ("young_c", "ks_kn", "cohesion", "friction_deg", "tensile")
+OPTION = {"young_c": "--young-c", "ks_kn": "--ks-kn", "cohesion": "--cohesion", "friction_deg": "--friction",
+          "tensile": "--tensile", "density": "--density", "interaction_range": "--interaction-range"}
+
+
+def load_case(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"case file '{path}' not found")
+    try:
+        case = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"case file '{path}': {exc}") from None
+    case["_path"] = path
+    return case
+
+
+def material(case: dict, name: str) -> dict:
+    """Micro-parameters of a material: the pipeline's calibration result when it is there and at the case's
+    resolution, otherwise the case file's stand-in values, flagged as such (never silently)."""
+    spec = case["materials"][name]
+    res_path = ROOT / spec.get("calibration", f"calibration/results/{name}/result.json")
+    particles = case["dem"]["particles"]
+    if res_path.is_file():
+        res = json.loads(res_path.read_text())
+        at = res.get("scene", {}).get("particles")
+        if at == particles:
+            mp = res["micro_parameters"]
+            return {"name": name, "source": res_path.relative_to(ROOT).as_posix(), "calibrated": True,
+                    **{k: float(mp[k]) for k in MICRO if k in mp},
+                    **({"density": float(mp["density"])} if "density" in mp else {})}
+        print(f"{name}: {res_path} is at {at} particles, the case runs {particles}: not used", file=sys.stderr)
+    stand_in = spec.get("stand_in")
+    if stand_in is None:
+        raise InputError(f"materials.{name}: no calibration result at {particles} particles "
+                         f"({res_path.relative_to(ROOT)}) and no stand_in values")
+    return {"name": name, "source": spec.get("stand_in_source", "case file"), "calibrated": False, **stand_in}
+
+
+def impact_command(out: Path, mat: dict, dem: dict, seed: int, **scene: float) -> list[str]:
+    yade = shutil.which("yade") or "yade"
+    cmd = [sys.executable, yade, "-n", "-j1", "-x", str(ROOT / "yade_scripts/impact.py")]
+    cmd += [f"{OPTION[k]}={v}" for k, v in mat.items() if k in OPTION]
+    cmd += [f"--particles={dem['particles']}", f"--seed={seed}"]
+    cmd += [f"--{k.replace('_', '-')}={v}" for k, v in {**dem.get("options", {}), **scene}.items()]
+    return cmd + ["--out", str(out)]
+
+
+def run_impacts(out_dir: Path, tag: str, mat: dict, dem: dict, **scene: float) -> list[dict]:
+    """One impact per packing seed; a finished JSON is kept, so a killed run resumes where it stopped."""
+    seeds = dem["seeds"]
+    check_integer("dem.particles", dem["particles"], 50, 20000)
+    if len(seeds) < 1:
+        raise InputError("dem.seeds: give at least one packing seed (the issue asks for 5 or more)")
+    results = []
+    for i, seed in enumerate(seeds):
+        out = out_dir / "impacts" / f"{tag}_seed{seed}.json"
+        if not out.is_file():
+            out.parent.mkdir(parents=True, exist_ok=True)
+            cmd = impact_command(out.with_suffix(".part.json"), mat, dem, seed, **scene)
+            print(f"[{tag}] seed {seed} ({i + 1}/{len(seeds)}) ...", file=sys.stderr, flush=True)
+            log = out.with_suffix(".log")
+            with open(log, "w") as fh:
+                code = subprocess.call(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT,
+                                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+            if code != 0:
+                raise RuntimeError(f"[{tag}] seed {seed}: impact exited with {code}; see {log}")
+            os.replace(out.with_suffix(".part.json"), out)
+        results.append(json.loads(out.read_text()))
+    return results
+
+
+def median_range(values) -> dict:
+    v = np.asarray(list(values), dtype=float)
+    return {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max()), "n": int(len(v))}
+
+
+def fmt(mr: dict, digits: int = 0, scale: float = 1.0) -> str:
+    f = f"{{:.{digits}f}}"
+    return f"{f.format(mr['median'] * scale)} ({f.format(mr['min'] * scale)}–{f.format(mr['max'] * scale)})"
+
+
+def write_outputs(out_dir: Path, case: dict, summary: dict, table: list[str]) -> None:
+    summary["provenance"] = record([case["_path"]], command=" ".join(sys.argv))
+    write_json_atomic(out_dir / "summary.json", summary)
+    (out_dir / "results.md").write_text("\n".join(table) + "\n")
+    print("\n".join(table))
+    print(f"results in {out_dir}")
+
+
+def positive(name: str, value: float) -> float:
+    return check_number(name, value, 0.0, float("inf"), lo_open=True)

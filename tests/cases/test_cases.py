@@ -1,0 +1,79 @@
+"""Case-study scaffolding: the Argyle site's DTM is the described geometry; the tracer follows given fragments
+from the impact point and its height at the fence is the closed-form parabola; the agreement rule."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cases.argyle import follow
+from cases.argyle_terrain import build
+from cases.common import load_case, material
+from cases.outcomes import agreement
+from rockfall.terrain import read_raster
+from rockfrag.validation import InputError
+
+ROOT = Path(__file__).resolve().parents[2]
+CASE = load_case(ROOT / "cases/argyle.toml")
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> dict:
+    return build(CASE["terrain"], tmp_path_factory.mktemp("argyle"))
+
+
+def test_dtm_has_the_37_degree_dump_the_235_m_toe_and_the_facility(site: dict) -> None:
+    t = CASE["terrain"]
+    z, grid = read_raster(site["dtm"], "dtm")
+    xs, _ = grid.node_xy()
+    row = z[grid.ny // 2]
+    on_slope = (xs > site["crest_x"] + 1) & (xs < site["toe_x"] - 1)
+    slope = -np.gradient(row, grid.h)[on_slope]
+    assert np.degrees(np.arctan(slope)) == pytest.approx(np.full(slope.size, 37.0), abs=0.01)   # ASCII grid rounding
+    assert row[0] == pytest.approx(280.0) and row[xs >= site["toe_x"] + grid.h][0] == pytest.approx(235.0)
+    assert site["toe_x"] - site["crest_x"] == pytest.approx(45.0 / math.tan(math.radians(37.0)))
+    mcc = (xs >= site["facility_x"]) & (xs <= site["facility_end_x"])
+    assert np.all(row[mcc] == pytest.approx(235.0 + t["facility_height"]))
+    assert np.all(row[(xs > site["toe_x"] + grid.h) & (xs < site["facility_x"])] == pytest.approx(235.0))
+
+
+def test_table_6_4_fragments_height_at_the_fence_is_the_parabola(site: dict, tmp_path: Path) -> None:
+    ref = CASE["reference_fragments"]
+    v = np.array(ref["velocity"])
+    traced = follow(CASE, site, tmp_path, v, np.array(ref["radius"]))
+    d = CASE["terrain"]["fence_distance"]
+    for (vx, vy, vz), t in zip(v, traced):
+        t_f = d / vx
+        z = vz * t_f - 0.5 * 9.81 * t_f ** 2          # level ground between impact point and fence
+        if z > 0 and vz * vx > 0 and 2 * vz / 9.81 > t_f:
+            assert t["height_at_fence"] == pytest.approx(z, abs=0.02)
+    assert [t["clears_fence"] for t in traced] == ref["clears_fence"]     # yes, no, yes, yes, no
+
+
+def test_fence_beyond_the_band_changes_the_answer(site: dict, tmp_path: Path) -> None:
+    far = {**CASE, "terrain": {**CASE["terrain"], "fence_distance": 9.0}}
+    far_site = build(far["terrain"], tmp_path / "far")
+    ref = CASE["reference_fragments"]
+    traced = follow(far, far_site, tmp_path, np.array(ref["velocity"]), np.array(ref["radius"]))
+    assert [t["clears_fence"] for t in traced] == [True, False, False, True, False]   # fragment 3 lands first
+
+
+def test_material_without_calibration_is_the_flagged_stand_in() -> None:
+    m = material(CASE, "quartzite_mass")
+    if not m["calibrated"]:
+        assert "NOT calibrated" in m["source"] and m["young_c"] == 125e9
+
+
+def test_missing_material_values_are_refused() -> None:
+    case = {**CASE, "materials": {"x": {"calibration": "calibration/results/none/result.json"}}}
+    with pytest.raises(InputError, match="materials.x"):
+        material(case, "x")
+
+
+def test_agreement_names_each_miss() -> None:
+    stats = {"n_fragments": {"median": 120.0}, "largest_fraction": {"median": 0.5}}
+    assert agreement(stats, {"n_fragments": [60, 240]})[0]
+    ok, why = agreement(stats, {"n_fragments": [60, 240], "largest_fraction": [0.8, 1.0]})
+    assert not ok and why == "largest_fraction median 0.5 outside [0.8, 1]"
