@@ -20,8 +20,8 @@ from .outcomes import agreement, summarise
 
 def tracer_for(case: dict, site: dict, out_dir: Path) -> tuple[Tracer, object]:
     fence_y = [site["grid"].y0, site["grid"].y0 + (site["grid"].ny - 1) * site["grid"].h]
-    raw = {"name": "argyle", "seed": 0, "terrain": {"dtm": str(site["dtm"])},
-           "sources": {"raster": str(site["sources"])}, "ground": dict(case["ground"]),
+    raw = {"name": "argyle", "seed": 0, "terrain": {"dtm": str(site["dtm"].resolve())},
+           "sources": {"raster": str(site["sources"].resolve())}, "ground": dict(case["ground"]),
            "block": {"density": case["scene"]["density"]},
            "stochastic": {"restitution_sd": 0.0, "friction_sd": 0.0, "start_velocity_sd": 0.0, "young_sd": 0.0},
            "barrier": {"points": [[site["fence_x"], fence_y[0]], [site["fence_x"], fence_y[1]]]}}

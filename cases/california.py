@@ -74,8 +74,9 @@ def run(case_path: Path, out_dir: Path) -> dict:
     df = pd.DataFrame(rows)
     df.to_csv(out_dir / "seeds.csv", index=False)
     stats = {c: median_range(df[c].dropna()) for c in df.columns if c != "seed" and df[c].notna().any()}
-    faster = bool((df["small_fragment_speed"] > df["large_fragment_speed"]).all())
-    higher = bool((df["small_fragment_height"] > df["large_fragment_height"]).all())
+    n_faster = int((df["small_fragment_speed"] > df["large_fragment_speed"]).sum())
+    n_higher = int((df["small_fragment_height"] > df["large_fragment_height"]).sum())
+    faster, higher = n_faster == len(df), n_higher == len(df)      # agrees only when it holds for every seed
     q = case["barrier"]["design_percentile"]
     flag = "" if mat["calibrated"] else " — material is a stand-in, NOT calibrated"
     table = [f"| quantity | this package: median (min–max) over seeds {case['seeds']} | reference | agrees? | reason |",
@@ -88,9 +89,9 @@ def run(case_path: Path, out_dir: Path) -> dict:
              f"| barrier bounce height, {q:g}th percentile, without / with (m) | {fmt(stats['barrier_height_without_m'], 2)} / "
              f"{fmt(stats['barrier_height_with_m'], 2)} | — | — | design value of this scene |",
              f"| small fragments faster at the barrier than large ones (m/s) | small {fmt(stats['small_fragment_speed'], 1)}, "
-             f"large {fmt(stats['large_fragment_speed'], 1)} | yes | {'yes' if faster else 'no'} | every seed: {faster} |",
+             f"large {fmt(stats['large_fragment_speed'], 1)} | yes | {'yes' if faster else 'no'} | small faster in {n_faster} of {len(df)} seeds |",
              f"| small fragments higher at the barrier than large ones (m) | small {fmt(stats['small_fragment_height'], 2)}, "
-             f"large {fmt(stats['large_fragment_height'], 2)} | yes | {'yes' if higher else 'no'} | every seed: {higher} |",
+             f"large {fmt(stats['large_fragment_height'], 2)} | yes | {'yes' if higher else 'no'} | small higher in {n_higher} of {len(df)} seeds |",
              f"\nmaterial: {mat['name']} from {mat['source']}{flag}; model {case['model']['path']}; "
              f"{case['scene']['blocks_per_cell']} block(s) per source cell; small/large = fragments crossing the barrier "
              f"below/above their median mass."]

@@ -25,7 +25,8 @@ def summarise(records: list[dict]) -> dict[str, dict]:
 
 def agreement(stats: dict[str, dict], rule: dict[str, list[float]]) -> tuple[bool, str]:
     """(agrees, reason) of the medians against the rule's bands."""
+    tol = 1e-9      # a mass fraction of 1 may sum to 1 + 1e-16
     misses = [f"{k} median {stats[k]['median']:.3g} outside [{lo:g}, {hi:g}]" for k, (lo, hi) in rule.items()
-              if not lo <= stats[k]["median"] <= hi]
+              if not lo - tol <= stats[k]["median"] <= hi + tol]
     return (not misses, "; ".join(misses) if misses else "all medians inside the bands: " +
             ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in rule.items()))

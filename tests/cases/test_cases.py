@@ -77,3 +77,20 @@ def test_agreement_names_each_miss() -> None:
     assert agreement(stats, {"n_fragments": [60, 240]})[0]
     ok, why = agreement(stats, {"n_fragments": [60, 240], "largest_fraction": [0.8, 1.0]})
     assert not ok and why == "largest_fraction median 0.5 outside [0.8, 1]"
+
+
+def test_rossing_case_runs_end_to_end_at_small_resolution(tmp_path: Path) -> None:
+    """One scenario, one seed, 60 spheres: the case script runs a DEM impact, summarises and writes its table."""
+    text = (ROOT / "cases/rossing.toml").read_text()
+    text = text.replace("particles = 250", "particles = 60").replace("seeds = [1, 2, 3, 4, 5]", "seeds = [1]")
+    head, scenarios = text.split("[[scenarios]]", 1)
+    text = head + "[[scenarios]]" + scenarios.split("[[scenarios]]")[0]          # the first scenario only
+    case = tmp_path / "rossing_small.toml"
+    case.write_text(text)
+    from cases.rossing import run
+    summary = run(case, tmp_path / "out")
+    (key, sc), = summary["scenarios"].items()
+    assert key == "marble_high/scree" and sc["stats"]["n_fragments"]["n"] == 1
+    assert sc["stats"]["balance_error"]["median"] <= 0.02
+    assert "| marble_high" in (tmp_path / "out/results.md").read_text()
+    assert (tmp_path / "out/summary.json").is_file()
