@@ -112,10 +112,13 @@ $(MODELS)/nn.joblib.provenance.json: $(STORE).provenance.json $(TEST_STORE).prov
 	$(PIPELINE) stamp $(MODELS)/nn.joblib --inputs $(STORE) $(TEST_STORE) --command "fragmentation train"
 
 # 5. the quarry scene, run configurations with the calibrated material, rockfall runs and the comparison
-$(SCENE)/quarry_intact.toml $(SCENE)/quarry_fragmentation.toml &: rockfall/scenes/quarry.toml | $(STAMP)
+# `rockfall scene` writes the rasters, quarry_intact.toml, then quarry_fragmentation.toml: the last one stands
+# for the whole scene (one target, so that dry runs show its dependants too)
+SCENE_MADE := $(SCENE)/quarry_fragmentation.toml
+$(SCENE_MADE): rockfall/scenes/quarry.toml | $(STAMP)
 	$(PY) -m rockfall scene $(SCENE)
 
-$(MAPS)/quarry_with.toml: $(SCENE)/quarry_fragmentation.toml $(CAL_RESULTS)/$(MAP_MATERIAL)/result.json \
+$(MAPS)/quarry_with.toml: $(SCENE_MADE) $(CAL_RESULTS)/$(MAP_MATERIAL)/result.json \
 		$(MODELS)/nn.joblib.provenance.json | $(STAMP)
 	$(PIPELINE) map-config --scene-config $< --calibration $(CAL_RESULTS)/$(MAP_MATERIAL)/result.json \
 		--model $(MODELS)/nn.joblib --spec $(DB_SPEC) --out $@
@@ -124,9 +127,9 @@ $(MAPS)/%/summary.json: $(MAPS)/%.toml | $(STAMP)
 	$(PY) -m rockfall run $< --out $(@D)
 	$(PIPELINE) stamp $@ --inputs $< --command "rockfall run $<"
 
-$(MAPS)/quarry_without/summary.json: $(SCENE)/quarry_intact.toml | $(STAMP)
-	$(PY) -m rockfall run $< --out $(@D)
-	$(PIPELINE) stamp $@ --inputs $< --command "rockfall run $<"
+$(MAPS)/quarry_without/summary.json: $(SCENE_MADE) | $(STAMP)
+	$(PY) -m rockfall run $(SCENE)/quarry_intact.toml --out $(@D)
+	$(PIPELINE) stamp $@ --inputs $(SCENE)/quarry_intact.toml --command "rockfall run $(SCENE)/quarry_intact.toml"
 
 $(MAPS)/comparison/comparison.json: $(MAPS)/quarry_without/summary.json $(MAPS)/quarry_with/summary.json \
 		| $(STAMP)

@@ -99,7 +99,7 @@ def fmt(mr: dict, digits: int = 0, scale: float = 1.0) -> str:
 
 
 def write_outputs(out_dir: Path, case: dict, summary: dict, table: list[str]) -> None:
-    summary["provenance"] = record([case["_path"]], command=" ".join(sys.argv))
+    summary["provenance"] = record([case["_path"]])
     write_json_atomic(out_dir / "summary.json", summary)
     (out_dir / "results.md").write_text("\n".join(table) + "\n")
     print("\n".join(table))

@@ -27,10 +27,17 @@ def sidecar(target: str | Path) -> Path:
     return target.with_name(target.name + SUFFIX)
 
 
+def _this_command() -> str:
+    """The running command without the machine's paths: `python -m pipeline material ...`."""
+    prog = Path(sys.argv[0])
+    name = f"python -m {prog.parent.name}" if prog.name == "__main__.py" else prog.name
+    return " ".join([name, *sys.argv[1:]])
+
+
 def record(inputs: Iterable[str | Path], command: str = "", **extra) -> dict:
     """Hashes of the input files (paths as given, relative to the repository) and the versions."""
     files = {str(p): sha256(p) for p in inputs if Path(p).is_file()}
-    return {"inputs": files, "command": command or " ".join(sys.argv), "rockfrag": __version__,
+    return {"inputs": files, "command": command or _this_command(), "rockfrag": __version__,
             "code_version": code_version(), "simulator_version": source_version(),
             "made_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), **extra}
 

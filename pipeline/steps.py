@@ -45,7 +45,7 @@ def material_at_resolution(source: Path, spec: Path, out: Path) -> bool:
     """
     n = database_resolution(spec)
     text = source.read_text()
-    m = re.search(r"(?ms)^\[specimen\]\s*$(.*?)(?=^\[|\Z)", text)
+    m = re.search(r"(?ms)^\[specimen\][^\n]*\n(.*?)(?=^\[|\Z)", text)     # the table's body, to the next one
     if m is None or not re.search(r"(?m)^particles\s*=", m.group(1)):
         raise InputError(f"{source}: no [specimen] particles entry to set to the database's resolution ({n})")
     body = re.sub(r"(?m)^particles\s*=\s*\d+[^\n]*", f"particles = {n}              # the database's block "

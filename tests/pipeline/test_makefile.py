@@ -111,3 +111,9 @@ def test_changed_store_retrains(box: Path) -> None:
     _newer(box / "out/pipeline/db/v2_test.h5.provenance.json")
     steps = [" ".join(r.split(" -m ")[1].split()[0:2]) for r in _runs(_make(box, "-n", "maps"))]
     assert steps == ["fragmentation train", "pipeline map-config", "rockfall run", "rockfall compare"]
+
+
+def test_changed_scene_reruns_both_maps_only(box: Path) -> None:
+    _newer(box / "rockfall/scenes/quarry.toml")
+    steps = [" ".join(r.split(" -m ")[1].split()[0:2]) for r in _runs(_make(box, "-n", "maps", "calibrations"))]
+    assert steps == ["rockfall scene", "rockfall run", "pipeline map-config", "rockfall run", "rockfall compare"]

@@ -17,10 +17,11 @@ MODEL_META = json.loads((ROOT / "fragmentation/models/nn.json").read_text())
 SPEC = {"fixed": {"ks_kn": 0.15, "n_particles": 250}}
 
 
-def test_material_is_set_to_the_database_resolution_and_records_its_source(tmp_path: Path) -> None:
+@pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "calibration/materials").glob("*.toml")))
+def test_material_is_set_to_the_database_resolution_and_records_its_source(tmp_path: Path, name: str) -> None:
     spec = tmp_path / "spec.toml"
     spec.write_text("[fixed]\nn_particles = 250\n")
-    src, out = ROOT / "calibration/materials/sandstone.toml", tmp_path / "250/sandstone.toml"
+    src, out = ROOT / f"calibration/materials/{name}.toml", tmp_path / f"250/{name}.toml"
     assert steps.material_at_resolution(src, spec, out)
     derived, original = tomllib.loads(out.read_text()), tomllib.loads(src.read_text())
     assert derived["specimen"]["particles"] == 250
