@@ -14,7 +14,7 @@ from rockfall.scene import load_scene
 from rockfall.tracer import Tracer
 
 from .argyle_terrain import build
-from .common import fmt, load_case, material, positive, run_impacts, write_outputs
+from .common import fmt, load_case, material, median_range, positive, run_impacts, write_outputs
 from .outcomes import agreement, summarise
 
 
@@ -79,7 +79,8 @@ def run(case_path: Path, out_dir: Path) -> dict:
                      f"{'yes' if t['clears_fence'] == want else 'no'} |")
     table += ["", "### DEM impacts", "",
               "| material | DEM: fragments | largest fraction | rebound speed of the largest (m/s) | "
-              "five largest clearing the fence | reference | agrees? | reason |", "|---|---|---|---|---|---|---|---|"]
+              "five largest clearing the fence | five largest reaching the MCC | reference | agrees? | reason |",
+              "|---|---|---|---|---|---|---|---|---|"]
     summary["scenarios"] = {}
     for s in case["scenarios"]:
         mat = material(case, s["material"])
@@ -87,15 +88,15 @@ def run(case_path: Path, out_dir: Path) -> dict:
                            block_radius=radius, ground_young=sc["ground_young"])
         stats = summarise(recs)
         traced = [follow(case, site, out_dir, *five_largest(r, radius)) for r in recs]
-        clears = [sum(t["clears_fence"] for t in tr) for tr in traced]
-        from .common import median_range
-        stats["clearing_fence"] = median_range(clears)
+        stats["clearing_fence"] = median_range(sum(t["clears_fence"] for t in tr) for tr in traced)
+        stats["reaching_facility"] = median_range(sum(t["reaches_facility"] for t in tr) for tr in traced)
         ok, why = agreement(stats, s["agrees"])
         summary["scenarios"][s["material"]] = {"material": mat, "stats": stats, "traced": traced,
                                                "reference": s["reference"], "agrees": ok, "reason": why}
         flag = "" if mat["calibrated"] else " (stand-in, not calibrated)"
         table.append(f"| {s['material']}{flag} | {fmt(stats['n_fragments'])} | {fmt(stats['largest_fraction'], 2)} | "
-                     f"{fmt(stats['largest_speed'], 1)} | {fmt(stats['clearing_fence'])} | {s['reference']} | "
+                     f"{fmt(stats['largest_speed'], 1)} | {fmt(stats['clearing_fence'])} | {fmt(stats['reaching_facility'])} | "
+                     f"{s['reference']} | "
                      f"{'yes' if ok else 'no'} | {why} |")
     table.append(f"\nmedian (min–max) over packing seeds {case['dem']['seeds']}, {case['dem']['particles']}-sphere "
                  f"block (the reference: 2,500). Fence {case['terrain']['fence_distance']:g} m beyond the impact "
