@@ -95,7 +95,7 @@ MATERIAL_AT  := $(PIPE)/materials/$(DB_PARTICLES)
 $(MATERIAL_AT)/%.toml: calibration/materials/%.toml | $(STAMP) $(DB_SPEC)
 	$(PIPELINE) material $< --spec $(DB_SPEC) --out $@
 
-# 2. calibration (resumable: its cache is in $(CAL_RUNS)/<material>/cache); result.json is committed
+# 2. calibration (resumable: its cache is in $(CAL_RUNS)/<N>/<material>/cache); result.json is committed
 $(CAL_RESULTS)/%/result.json: $(MATERIAL_AT)/%.toml | $(STAMP)
 	$(PY) -m calibration run $< --out $(CAL_RUNS)/$(DB_PARTICLES)/$* $(CAL_OPTS)
 	$(PIPELINE) calibration-result $(CAL_RUNS)/$(DB_PARTICLES)/$* --material $< --source calibration/materials/$*.toml --out $@

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -160,14 +161,17 @@ def map_config(scene_config: Path, calibration: Path, model: Path, spec: Path, o
     header = (f"made by `python -m pipeline map-config` from {scene_config.as_posix()}, {calibration.as_posix()}"
               f" and {model.as_posix()}: do not edit\nclamp = true clamps the impact conditions only (speed, "
               f"angle, ground); the material was checked inside the model's ranges")
-    write_if_changed(out, dumps(raw, header))
+    # always rewritten: the runs must follow a new model or calibration even when the config text is the same
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(dumps(raw, header))
+    os.replace(tmp, out)
     write_json_atomic(sidecar(out), record([scene_config, calibration, model, meta_path, spec],
                                            material=res.get("material"), micro_parameters=material))
     return out
 
 
 def _relative(path: Path, start: Path) -> str:
-    import os
     return os.path.relpath(path.resolve(), start.resolve())
 
 

@@ -55,3 +55,44 @@ def test_material_inside_the_box_passes() -> None:
                                 "tensile": 26.2e6}, "scene": {"particles": 250}}
     assert steps.check_material(res, MODEL_META, SPEC, "sandstone", 0.05) == {
         "young_c": 59e9, "cohesion": 108.5e6, "friction_deg": 57.0, "tensile": 26.2e6}
+
+
+def _calibrated(tmp_path: Path, particles: int = 250) -> Path:
+    res = {"material": "sandstone", "micro_parameters": {"young_c": 59e9, "ks_kn": 0.15, "cohesion": 108.5e6,
+           "friction_deg": 57.0, "tensile": 26.2e6}, "scene": {"particles": particles}, "converged": True}
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "result_optuna-tpe.json").write_text(json.dumps(res))
+    return run
+
+
+def test_calibration_result_records_its_inputs_and_refuses_another_resolution(tmp_path: Path) -> None:
+    spec = tmp_path / "spec.toml"
+    spec.write_text("[fixed]\nn_particles = 250\n")
+    src = ROOT / "calibration/materials/sandstone.toml"
+    steps.material_at_resolution(src, spec, tmp_path / "m.toml")
+    out = tmp_path / "results/sandstone/result.json"
+    res = steps.calibration_result(_calibrated(tmp_path), tmp_path / "m.toml", src, out)
+    assert json.loads(out.read_text())["pipeline"]["inputs"][str(src)] == sha256(src)
+    assert res["pipeline"]["code_version"]
+    from rockfrag.cli import IncompleteError
+    other = tmp_path / "other"
+    other.mkdir()
+    with pytest.raises(IncompleteError, match="calibrated at 300 particles, the database needs 250"):
+        steps.calibration_result(_calibrated(other, 300), tmp_path / "m.toml", src, tmp_path / "r.json")
+
+
+def test_map_config_gives_rockfall_the_calibrated_material_and_the_model(tmp_path: Path) -> None:
+    from rockfall.config import load_config
+    from rockfall.scenes.quarry import make_scene
+    paths = make_scene(tmp_path / "scene")
+    res = tmp_path / "result.json"
+    res.write_text((_calibrated(tmp_path) / "result_optuna-tpe.json").read_text())
+    out = steps.map_config(paths["quarry_fragmentation"], res, ROOT / "fragmentation/models/nn.joblib",
+                           ROOT / "database/specs/reduced_grid_250.toml", tmp_path / "maps/quarry_with.toml", True)
+    cfg = load_config(out)
+    fc = cfg.fragmentation
+    assert fc.enabled and fc.backend == "module" and fc.clamp
+    assert Path(fc.model) == (ROOT / "fragmentation/models/nn.joblib").resolve()
+    assert (fc.young_c, fc.cohesion, fc.friction_deg, fc.tensile) == (59e9, 108.5e6, 57.0, 26.2e6)
+    assert Path(cfg.dtm).resolve() == (tmp_path / "scene/dtm.asc").resolve()
