@@ -1,5 +1,7 @@
-"""On-disk cache of simulations keyed by (parameters, packing, seed, scene): one JSON file per evaluation,
-written atomically, so a killed calibration resumes without repeating finished work."""
+"""On-disk cache of simulations keyed by (parameters, packing, seed, scene) and by what simulates them (the
+simulator and its source version, `calibration.simulator.scene_version`): one JSON file per evaluation,
+written atomically, so a killed calibration resumes without repeating finished work, and a changed bond
+law or another simulator never answers from results it did not make."""
 from __future__ import annotations
 
 import hashlib
@@ -23,21 +25,25 @@ def _canonical(obj: Any) -> Any:
     return obj
 
 
-def cache_key(spec: dict) -> str:
-    return hashlib.sha256(json.dumps(_canonical(spec), sort_keys=True).encode()).hexdigest()
+def cache_key(spec: dict, made_by: dict | None = None) -> str:
+    """Hash of a simulation's inputs, and of `made_by` (simulator, source version) when given."""
+    obj = _canonical(spec) if made_by is None else {"spec": _canonical(spec), "made_by": _canonical(made_by)}
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
 
 
 class EvaluationCache:
-    """Maps a spec dict (all inputs of one simulation) to its result dict."""
+    """Maps a spec dict (all inputs of one simulation) to its result dict; `made_by` (e.g.
+    scene_version('yade')) is part of every key and stored with every entry."""
 
-    def __init__(self, directory: str | os.PathLike):
+    def __init__(self, directory: str | os.PathLike, made_by: dict | None = None):
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
+        self.made_by = None if made_by is None else dict(made_by)
         self.hits = 0
         self.misses = 0
 
     def path(self, spec: dict) -> Path:
-        key = cache_key(spec)
+        key = cache_key(spec, self.made_by)
         return self.dir / key[:2] / f"{key}.json"
 
     def get(self, spec: dict) -> dict | None:
@@ -52,7 +58,7 @@ class EvaluationCache:
         p.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=p.parent, suffix=".tmp")
         with os.fdopen(fd, "w") as fh:
-            json.dump({"spec": _canonical(spec), "result": result}, fh)
+            json.dump({"spec": _canonical(spec), "made_by": self.made_by, "result": result}, fh)
         os.replace(tmp, p)                   # atomic: a kill never leaves a half-written entry
 
     def get_or_run(self, spec: dict, run: Callable[[dict], dict]) -> dict:

@@ -37,12 +37,19 @@ class DeformabilityFit:
         """Macro Poisson's ratio nu predicted by Eq. 3-8."""
         return _rational(np.asarray(ks_kn, float), *self.q)
 
-    def solve(self, young: float, poisson: float) -> tuple[float, float]:
-        """(E_c, K_s/K_n) giving the target E (Pa) and nu: Eq. 3-8 solved for r, then Eq. 3-7 for E_c."""
+    def solve(self, young: float, poisson: float,
+              r_range: tuple[float, float] | None = None) -> tuple[float, float]:
+        """(E_c, K_s/K_n) giving the target E (Pa) and nu: Eq. 3-8 solved for r, then Eq. 3-7 for E_c.
+        With `r_range` (K_s/K_n held in [lo, hi], e.g. fixed by a database): the r in it whose nu is nearest
+        the target (nu is then missed by what the range costs), and E_c for the target E at that r."""
         q0, q1, q2 = self.q
         denom = poisson * q2 - q1
         r = (q0 - poisson) / denom if denom != 0 else np.nan
         lo, hi = self.r_range
+        if r_range is not None:
+            grid = np.linspace(r_range[0], r_range[1], 2001)
+            r = float(grid[np.argmin(np.abs(self.poisson(grid) - poisson))])
+            return float(young / _rational(r, *self.p)), r
         nu_lo, nu_hi = sorted(float(self.poisson(x)) for x in (lo, hi))
         if not np.isfinite(r) or not (lo <= r <= hi):
             raise ValueError(f"target Poisson's ratio {poisson} is outside what the sweep reaches: "
@@ -75,7 +82,7 @@ def fit_deformability(young_c: np.ndarray, ks_kn: np.ndarray, young: np.ndarray,
 
 
 def refine_deformability(fit: DeformabilityFit, observations: list[dict], young: float,
-                         poisson: float) -> tuple[float, float]:
+                         poisson: float, r_range: tuple[float, float] | None = None) -> tuple[float, float]:
     """(E_c, K_s/K_n) for the target E (Pa) and nu from failing runs, observations = [{young_c, ks_kn,
     young, poisson}] (the lowest-confinement run of envelopes that meet the strength targets).
 
@@ -83,7 +90,8 @@ def refine_deformability(fit: DeformabilityFit, observations: list[dict], young:
     non-failing sweep's. Model: nu_fail(r) = nu_fit(r) + d(r), d linear in r through the observations
     (the latest one's offset while they span less than 10 % in r, or when the linear model has no root:
     nu depends on the strengths too, so observations can disagree), and E_fail = kappa E_fit, kappa their
-    mean ratio; solved for the targets, the root nearest the last observation's r."""
+    mean ratio; solved for the targets, the root nearest the last observation's r. With `r_range` (K_s/K_n
+    held in [lo, hi]) and no root in it: the r of the range whose corrected nu is nearest the target."""
     if not observations:
         raise ValueError("refine_deformability needs at least one observation")
     r_obs = np.array([o["ks_kn"] for o in observations], float)
@@ -91,16 +99,19 @@ def refine_deformability(fit: DeformabilityFit, observations: list[dict], young:
     models = [(0.0, float(d[-1]))]                     # fallback: the latest observation's offset
     if np.ptp(r_obs) > 0.1 * r_obs.mean():
         models.insert(0, tuple(np.polyfit(r_obs, d, 1)))
-    lo, hi = fit.r_range
+    lo, hi = fit.r_range if r_range is None else r_range
     grid = np.linspace(lo, hi, 4001)
-    for slope, icpt in models:
+    for slope, icpt in ([] if lo == hi else models):
         g = fit.poisson(grid) + slope * grid + icpt - poisson
         roots = [brentq(lambda x: float(fit.poisson(x) + slope * x + icpt - poisson), a, b)
                  for a, b, ga, gb in zip(grid[:-1], grid[1:], g[:-1], g[1:]) if ga * gb <= 0]
         if roots:
             break
     else:
-        raise ValueError(f"no K_s/K_n in [{lo}, {hi}] gives nu = {poisson} with the observed corrections")
+        if r_range is None:
+            raise ValueError(f"no K_s/K_n in [{lo}, {hi}] gives nu = {poisson} with the observed corrections")
+        slope, icpt = models[0]
+        roots = [float(grid[np.argmin(np.abs(fit.poisson(grid) + slope * grid + icpt - poisson))])]
     r = min(roots, key=lambda x: abs(x - r_obs[-1]))
     kappa = float(np.mean([o["young"] / fit.young(o["young_c"], o["ks_kn"]) for o in observations]))
     return float(young / (kappa * _rational(r, *fit.p))), float(r)

@@ -4,13 +4,113 @@ from __future__ import annotations
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from rockfrag.validation import Field, InputError, check_keys, check_number, check_section
 
 from . import hoek_brown
 
 MATERIALS_DIR = Path(__file__).resolve().parent / "materials"
 SECTIONS = ("targets", "specimen", "scene", "deformability", "strength")
+TOP_LEVEL = ("name", "source", "reference") + SECTIONS
+
+_POS = {"lo": 0.0, "lo_open": True}
+#: scalar fields of each section (the list-valued ones are checked by LISTS, [targets] by resolve_targets)
+FIELDS: dict[str, dict[str, Field]] = {
+    "specimen": {"radius": Field("number", 0, 10, lo_open=True, unit="m", required=True),
+                 "height": Field("number", 0, 10, lo_open=True, unit="m", required=True),
+                 "particles": Field("integer", 10, 100000, unit="particles", required=True),
+                 "seed": Field("integer", 0, 2 ** 31 - 1),
+                 "density": Field("number", 100, 20000, unit="kg/m3", required=True),
+                 "interaction_range": Field("number", 1.0, 2.0)},
+    "scene": {"damping": Field("number", 0, 1, hi_open=True),
+              "strain_rate": Field("number", 0, 1000, lo_open=True, unit="1/s"),
+              "dt_safety": Field("number", 0, 1, lo_open=True),
+              "mode": Field("choice", choices=("velocity", "incremental")),
+              "boundary": Field("choice", choices=("membrane", "rigid")),
+              "interval": Field("integer", 1, 100000, unit="steps")},
+    "deformability": {"strain_rate": Field("number", 0, 1000, lo_open=True, unit="1/s"),
+                      "refine": Field("integer", 0, 20, unit="rounds"),
+                      "max_strain": Field("number", 0, 0.1, lo_open=True),
+                      "refine_box": Field("number", 0, 1, lo_open=True, hi_open=True),
+                      "refine_design": Field("integer", 4, 100, unit="points"),
+                      "refine_iterations": Field("integer", 1, 20),
+                      "young_tol": Field("number", 0, 1, lo_open=True),
+                      "poisson_tol": Field("number", 0, 0.5, lo_open=True)},
+    "strength": {"optimiser": Field("choice", choices=("snobfit", "optuna-tpe")),
+                 "tol": Field("number", 0, 1, lo_open=True, hi_open=True),
+                 "max_evaluations": Field("integer", 1, 100000),
+                 "batch": Field("integer", 1, 100),
+                 "local_evaluations": Field("integer", 0, 100000),
+                 "local_box": Field("number", 0, 1, lo_open=True, hi_open=True),
+                 "tension_strain_rate": Field("number", 0, 1000, lo_open=True, unit="1/s")},
+    "reference": {"young_c": Field("number", **_POS, unit="Pa"), "ks_kn": Field("number", **_POS),
+                  "cohesion": Field("number", **_POS, unit="Pa"),
+                  "friction_deg": Field("number", 0, 90, hi_open=True, unit="deg"),
+                  "tensile": Field("number", **_POS, unit="Pa")},
+}
+#: list-valued fields: (element lower bound, upper bound, open ends, unit, minimum length, a [lo, hi] pair)
+LISTS: dict[str, dict[str, tuple]] = {
+    "deformability": {"ks_kn": (0.0, 10.0, True, "", 3, False), "young_c_factors": (0.0, 100.0, True, "", 1, False),
+                      "ks_kn_range": (0.0, 10.0, True, "", 2, True)},
+    # the bounds of the strength search (§3.4.3); phi below 90 deg (tan phi), strengths positive
+    "strength": {"cohesion": (0.0, 1e10, True, "Pa", 2, True), "friction_deg": (0.0, 90.0, True, "deg", 2, True),
+                 "tensile": (0.0, 1e10, True, "Pa", 2, True)},
+}
+
+
+def check_list(name: str, value: Any, lo: float, hi: float, open_ends: bool, unit: str, min_len: int,
+               pair: bool) -> list[float]:
+    """A list of numbers in (lo, hi) (open_ends) or [lo, hi]; `pair`: exactly [lower, upper], lower <= upper."""
+    shape = "[lower, upper]" if pair else f"a list of >= {min_len} numbers"
+    if not isinstance(value, list) or len(value) < min_len or (pair and len(value) != 2):
+        raise InputError(f"{name} = {value!r}: must be {shape}, each in "
+                         f"{'(' if open_ends else '['}{lo:g}, {hi:g}{')' if open_ends else ']'}"
+                         f"{' ' + unit if unit else ''}")
+    out = [check_number(name, v, lo, hi, lo_open=open_ends, hi_open=open_ends, unit=unit) for v in value]
+    if pair and out[0] > out[1]:
+        raise InputError(f"{name} = {value!r}: lower bound above upper bound")
+    return out
+
+
+def check_material(d: dict, where: str) -> None:
+    """Refuse unknown sections and keys, and values out of range, before any simulation runs."""
+    check_keys(where, d, TOP_LEVEL)
+    missing = [s for s in SECTIONS if s not in d]
+    if missing:
+        raise InputError(f"{where}: sections {missing} are missing (needed: {list(SECTIONS)})")
+    for sec in SECTIONS[1:] + ("reference",):
+        table = d.get(sec, {})
+        lists = LISTS.get(sec, {})
+        check_keys(f"{where} [{sec}]", table, list(FIELDS[sec]) + list(lists))
+        checked = check_section(f"[{sec}]", {k: v for k, v in table.items() if k not in lists}, FIELDS[sec])
+        table.update(checked)
+        for k, spec in lists.items():
+            if k in table:
+                table[k] = check_list(f"[{sec}] {k}", table[k], *spec)
+    for k in ("cohesion", "friction_deg", "tensile"):
+        if k in d["strength"] and d["strength"][k][0] == d["strength"][k][1]:
+            raise InputError(f"[strength] {k} = {d['strength'][k]}: lower bound must be below the upper bound")
+    dcfg = d["deformability"]
+    if "ks_kn" not in dcfg:
+        raise InputError("[deformability] ks_kn is missing: the sweep's K_s/K_n values (>= 3 distinct)")
+    # the fit of Eqs. 3-7/3-8 needs >= 4 runs at >= 3 distinct K_s/K_n: refuse before the sweep runs
+    n_runs = len(dcfg["ks_kn"]) * len(dcfg.get("young_c_factors", [1.0, 2.0]))
+    if len(set(dcfg["ks_kn"])) < 3 or n_runs < 4:
+        raise InputError(f"[deformability] ks_kn = {dcfg['ks_kn']}, young_c_factors = "
+                         f"{dcfg.get('young_c_factors', [1.0, 2.0])}: the fit of Eqs. 3-7/3-8 needs >= 3 distinct "
+                         f"K_s/K_n values and >= 4 runs (ks_kn x young_c_factors), got {n_runs} runs")
+    if "ks_kn_range" in dcfg:
+        lo, hi = dcfg["ks_kn_range"]
+        if lo < min(dcfg["ks_kn"]) or hi > max(dcfg["ks_kn"]):
+            raise InputError(f"[deformability] ks_kn_range = {dcfg['ks_kn_range']}: must lie inside the sweep's "
+                             f"K_s/K_n span [{min(dcfg['ks_kn']):g}, {max(dcfg['ks_kn']):g}] (the fit is not "
+                             "extrapolated)")
+    for k in ("name", "source"):
+        if k in d and not isinstance(d[k], str):
+            raise InputError(f"{where} {k} = {d[k]!r}: must be a string")
 
 
 @dataclass
@@ -24,21 +124,29 @@ class Targets:
     tensile: float | None = None  # direct-tension strength sigma_t (Pa), an optional term of Eq. 3-9
 
 
+TARGET_KEYS = ("young", "poisson", "sigma3", "sigma1", "hoek_brown", "mohr_coulomb", "hoek_brown_check",
+               "tensile_strength")
+
+
 def _need(d: dict, key: str, where: str):
     if key not in d:
-        raise ValueError(f"[{where}] {key} is missing")
+        raise InputError(f"[{where}] {key} is missing")
     return d[key]
+
+
+def _stresses(name: str, value: Any) -> list[float]:
+    return check_list(name, value, 0.0, 1e12, False, "Pa", 1, False)
 
 
 def resolve_targets(t: dict) -> Targets:
     """Envelope points given directly, or from Hoek–Brown (Eqs. 6-1…6-5), or from Mohr–Coulomb (q_u, φ)."""
     notes: dict = {}
-    poisson = float(_need(t, "poisson", "targets"))
-    if not 0.0 < poisson < 0.5:
-        raise ValueError(f"[targets] poisson = {poisson} outside (0, 0.5)")
+    check_keys("[targets]", t, TARGET_KEYS)
+    poisson = check_number("[targets] poisson", _need(t, "poisson", "targets"), 0.0, 0.5, lo_open=True,
+                           hi_open=True)
     if "hoek_brown" in t:
         hb = t["hoek_brown"]
-        s3 = [float(x) for x in _need(hb, "sigma3", "targets.hoek_brown")]
+        s3 = _stresses("[targets] hoek_brown.sigma3", _need(hb, "sigma3", "targets.hoek_brown"))
         pts = hoek_brown.envelope_points(hb["sigma_ci"], hb["m_i"], hb["gsi"], s3)
         young = float(t.get("young", hoek_brown.rock_mass_modulus(hb["e_i"], hb["gsi"], hb.get("d", 0.0))))
         origin = "hoek_brown"
@@ -47,20 +155,21 @@ def resolve_targets(t: dict) -> Targets:
         s1 = [p[1] for p in pts]
     elif "mohr_coulomb" in t:
         mc = t["mohr_coulomb"]
-        s3 = [float(x) for x in _need(mc, "sigma3", "targets.mohr_coulomb")]
+        s3 = _stresses("[targets] mohr_coulomb.sigma3", _need(mc, "sigma3", "targets.mohr_coulomb"))
         sn = np.sin(np.radians(mc["friction_deg"]))
         s1 = [float(mc["ucs"] + x * (1 + sn) / (1 - sn)) for x in s3]
-        young, origin = float(_need(t, "young", "targets")), "mohr_coulomb"
+        young, origin = check_number("[targets] young", _need(t, "young", "targets"), 1e6, 1e12, unit="Pa"), \
+            "mohr_coulomb"
     else:
-        s3 = [float(x) for x in _need(t, "sigma3", "targets")]
-        s1 = [float(x) for x in _need(t, "sigma1", "targets")]
-        young, origin = float(_need(t, "young", "targets")), "points"
+        s3 = _stresses("[targets] sigma3", _need(t, "sigma3", "targets"))
+        s1 = _stresses("[targets] sigma1", _need(t, "sigma1", "targets"))
+        young, origin = check_number("[targets] young", _need(t, "young", "targets"), 1e6, 1e12, unit="Pa"), "points"
     if len(s3) != len(s1) or not s3:
-        raise ValueError("[targets] sigma3 and sigma1 must be non-empty and of equal length")
+        raise InputError("[targets] sigma3 and sigma1 must be non-empty and of equal length")
     if any(x < 0 for x in s3) or any(y <= 0 for y in s1):
-        raise ValueError("[targets] sigma3 must be >= 0 and sigma1 > 0 (Pa)")
+        raise InputError("[targets] sigma3 must be >= 0 and sigma1 > 0 (Pa)")
     if not 1e6 <= young <= 1e12:
-        raise ValueError(f"[targets] young = {young} outside [1e6, 1e12] Pa")
+        raise InputError(f"[targets] young = {young} outside [1e6, 1e12] Pa")
     if "hoek_brown_check" in t:
         hb = t["hoek_brown_check"]
         stated = hoek_brown.rock_mass(hb["sigma_ci"], hb["m_i"], hb["gsi"])
@@ -70,7 +179,7 @@ def resolve_targets(t: dict) -> Targets:
             "young_rm_eq_6_1": hoek_brown.rock_mass_modulus(hb["e_i"], hb["gsi"], hb.get("d", 0.0))}
     tensile = t.get("tensile_strength")
     if tensile is not None and not 0 < float(tensile) < 1e10:
-        raise ValueError(f"[targets] tensile_strength = {tensile} must be in (0, 1e10) Pa")
+        raise InputError(f"[targets] tensile_strength = {tensile} must be in (0, 1e10) Pa")
     return Targets(young, poisson, s3, s1, origin, notes, None if tensile is None else float(tensile))
 
 
@@ -78,11 +187,15 @@ def load_material(path: str | Path) -> dict:
     p = Path(path)
     if not p.exists() and (MATERIALS_DIR / f"{path}.toml").exists():
         p = MATERIALS_DIR / f"{path}.toml"
-    with open(p, "rb") as fh:
-        d = tomllib.load(fh)
-    missing = [s for s in SECTIONS if s not in d]
-    if missing:
-        raise ValueError(f"{p}: sections {missing} are missing (needed: {list(SECTIONS)})")
+    if not p.is_file():
+        raise InputError(f"material = {str(path)!r}: no such file, nor a bundled material "
+                         f"({', '.join(sorted(q.stem for q in MATERIALS_DIR.glob('*.toml')))})")
+    try:
+        with open(p, "rb") as fh:
+            d = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{p.name}: not valid TOML ({exc})") from None
+    check_material(d, p.name)
     d["resolved_targets"] = resolve_targets(d["targets"])
     d.setdefault("name", p.stem)
     d["path"] = str(p)

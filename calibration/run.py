@@ -9,6 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
+from rockfrag.validation import check_choice, check_integer
+from rockfrag.version import code_version
+
 from .cache import EvaluationCache
 from .deformability import fit_deformability, refine_deformability
 from .materials import load_material
@@ -21,10 +24,6 @@ log = logging.getLogger("calibration")
 ROOT = Path(__file__).resolve().parents[1]
 STRONG = 1e11      # Pa: bond strengths of the non-failing deformability sweep (Micro allows <= 1e11)
 
-
-def _code_version() -> str:
-    from rockdem import code_version
-    return code_version()
 
 
 def _repo_relative(path: str) -> str:
@@ -58,24 +57,49 @@ def deformability_sweep(mat: dict, simulate, cache: EvaluationCache, workers: in
     pts = [{"young_c": s["young_c"], "ks_kn": s["ks_kn"], "young": r["young"], "poisson": r["poisson"]}
            for s, r in zip(specs, res)]
     fit = fit_deformability(*(np.array([p[k] for p in pts]) for k in ("young_c", "ks_kn", "young", "poisson")))
-    young_c, ks_kn = fit.solve(t.young, t.poisson)
+    young_c, ks_kn = fit.solve(t.young, t.poisson, ks_kn_range(mat))
     return {"fit": fit.as_dict(), "young_c": young_c, "ks_kn": ks_kn, "fit_object": fit,
             "predicted": {"young": float(fit.young(young_c, ks_kn)), "poisson": float(fit.poisson(ks_kn))}}, pts
+
+
+def ks_kn_range(mat: dict) -> tuple[float, float] | None:
+    """[deformability] ks_kn_range: K_s/K_n held in [lo, hi] (lo = hi: fixed, as a database input)."""
+    r = mat["deformability"].get("ks_kn_range")
+    return None if r is None else (float(r[0]), float(r[1]))
+
+
+def check_run_options(optimiser: str | None, workers: int | None, simulator: str, max_evaluations: int | None,
+                      seed: int | None, local_evaluations: int | None) -> None:
+    """Refuse bad options before anything runs (InputError naming the option and its range)."""
+    from .simulator import SIMULATORS
+    if optimiser is not None:
+        check_choice("optimiser", optimiser, ("snobfit", "optuna-tpe"))
+    if workers is not None:
+        check_integer("workers", workers, 1, 256, unit="parallel simulations")
+    check_choice("simulator", simulator, SIMULATORS)
+    if max_evaluations is not None:
+        check_integer("max_evaluations", max_evaluations, 1, 100000, unit="envelopes")
+    if seed is not None:
+        check_integer("seed", seed, 0, 2 ** 31 - 1)
+    if local_evaluations is not None:
+        check_integer("local_evaluations", local_evaluations, 0, 100000, unit="envelopes")
 
 
 def run_material(path: str, out: str, optimiser: str | None = None, workers: int | None = None,
                  simulator: str = "yade", max_evaluations: int | None = None, seed: int | None = None,
                  local_evaluations: int | None = None) -> dict:
     t0 = time.time()
+    check_run_options(optimiser, workers, simulator, max_evaluations, seed, local_evaluations)
+    version = code_version()                 # at the start: the code this run's process imported
     mat = load_material(path)
     tg = mat["resolved_targets"]
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
-    cache = EvaluationCache(outdir / "cache")
-    simulate = standin_simulator if simulator == "analytic" else None
-    if simulate is None:
-        from .simulator import YadeScene
-        simulate = YadeScene()
+    from . import simulator as scenes
+    made_by = scenes.scene_version(simulator)
+    cache = EvaluationCache(outdir / "cache", made_by=made_by)
+    simulate = {"analytic": lambda: standin_simulator, "yade": lambda: scenes.YadeScene(),
+                "in-process": lambda: scenes.InProcessScene()}[simulator]()
     workers = workers or min(len(tg.sigma3), os.cpu_count() or 1)
     scfg = mat["strength"]
     name = optimiser or scfg.get("optimiser", "snobfit")
@@ -102,7 +126,8 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     search = make_search(name, bounds, seed=seed, **kw)
     t_strength = time.time()
     res = calibrate_strength(evaluator, exp, search, tol=tol,
-                             max_evaluations=int(max_evaluations or scfg.get("max_evaluations", 100)),
+                             max_evaluations=int(scfg.get("max_evaluations", 100) if max_evaluations is None
+                                                 else max_evaluations),
                              history_path=outdir / f"history_{name}.json")
     n_local = int(scfg.get("local_evaluations", 0) if local_evaluations is None else local_evaluations)
     if not res.converged and n_local > 0:
@@ -155,7 +180,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
                  base["ks_kn"], res.f, (run0.get("young") or np.nan) / 1e9, run0.get("poisson") or np.nan)
         if rounds[-1]["meets"] or k == n_rounds:
             break
-        young_c, ks_kn = refine_deformability(fit, rounds, tg.young, tg.poisson)
+        young_c, ks_kn = refine_deformability(fit, rounds, tg.young, tg.poisson, ks_kn_range(mat))
         base.update(young_c=young_c, ks_kn=ks_kn)
         evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers, tension=tension)
         start = [evaluate_record(evaluator, res.x, exp, "previous best", meets)]
@@ -191,7 +216,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         "deformability": {**deform, "sweep": sweep},
         "reference_micro_parameters": mat.get("reference"),
         "scene": base_spec(mat), "cache": {"hits": cache.hits, "misses": cache.misses},
-        "code_version": _code_version(), "history": history,
+        "code_version": version, "made_by": made_by, "ks_kn_range": ks_kn_range(mat), "history": history,
         "failure_strains": [p.get("failure_strain") for p in best_points],
     }
     write_json_atomic(outdir / f"result_{name}.json", result)

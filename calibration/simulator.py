@@ -1,16 +1,64 @@
 """The YADE lab scenes as black boxes for the calibration: one subprocess per simulation."""
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
 import sys
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
+from rockfrag.version import is_dirty, source_version
 
 ROOT = Path(__file__).resolve().parents[1]
 YADE = os.environ.get("ROCKDEM_YADE", "/usr/bin/yade")
+
+#: every source a lab-scene result depends on (rockdem.lab and the rockdem modules it loads, the scene
+#: scripts, the spec -> options mapping here). Not rockdem/impact.py, ground.py, stopping.py: a change of the
+#: impact scene leaves calibrations valid; a change of the bond law (specimen.py) or the packing does not.
+#: tests/calibration/test_inputs.py checks that this list covers what `import rockdem.lab` loads.
+LAB_SCENE_PATHS = ("rockdem/lab.py", "rockdem/membrane.py", "rockdem/packing.py", "rockdem/params.py",
+                   "rockdem/specimen.py", "rockdem/fragments.py", "rockdem/rolling.py", "rockdem/softening.py",
+                   "yade_scripts/triaxial.py", "yade_scripts/ucs.py", "yade_scripts/tension.py",
+                   "calibration/simulator.py")
+SIMULATORS = ("yade", "in-process", "analytic")
+
+
+def _content_hash(paths: tuple[str, ...], root: Path) -> str:
+    h = hashlib.sha1()
+    for rel in paths:
+        p = root / rel
+        h.update(rel.encode() + b"\0" + (p.read_bytes() if p.exists() else b"<missing>") + b"\0")
+    return h.hexdigest()[:12]
+
+
+@lru_cache(maxsize=None)
+def _yade_package() -> str:
+    try:
+        out = subprocess.run(["dpkg-query", "-W", "-f", "${Version}", "yade"], capture_output=True, text=True,
+                             timeout=30)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def scene_version(simulator: str, root: Path = ROOT) -> dict:
+    """What a cached simulation result was made by: the simulator and the committed version of the lab-scene
+    sources (`source_version` of LAB_SCENE_PATHS; with uncommitted changes, '-dirty+' and a hash of the files
+    as they are, so two different edits never share cache entries). Part of every cache key."""
+    if simulator not in SIMULATORS:
+        raise ValueError(f"simulator = {simulator!r}: must be one of {', '.join(map(repr, SIMULATORS))}")
+    if simulator == "analytic":
+        paths = ("calibration/standin.py",)
+        return {"simulator": simulator, "source": _versioned(paths, root)}
+    return {"simulator": simulator, "source": _versioned(LAB_SCENE_PATHS, root), "yade": _yade_package()}
+
+
+def _versioned(paths: tuple[str, ...], root: Path) -> str:
+    v = source_version(paths, root=root)
+    return f"{v}+{_content_hash(paths, root)}" if is_dirty(v) else v
 
 #: spec keys -> command-line options of yade_scripts/<scene>.py
 OPTIONS = {"young_c": "--young-c", "ks_kn": "--ks-kn", "cohesion": "--cohesion", "friction_deg": "--friction",
