@@ -17,8 +17,9 @@ from .deformability import fit_deformability, refine_deformability
 from .materials import load_material
 from .search import make_search
 from .standin import standin_simulator
-from .strength import (PARAMS, EnvelopeEvaluator, calibrate_strength, evaluate_record, refine_least_squares,
-                       strength_scale, write_json_atomic)
+from . import warm
+from .strength import (PARAMS, EnvelopeEvaluator, StrengthResult, calibrate_strength, evaluate_record,
+                       refine_least_squares, strength_scale, write_json_atomic)
 
 log = logging.getLogger("calibration")
 ROOT = Path(__file__).resolve().parents[1]
@@ -87,7 +88,8 @@ def check_run_options(optimiser: str | None, workers: int | None, simulator: str
 
 def run_material(path: str, out: str, optimiser: str | None = None, workers: int | None = None,
                  simulator: str = "yade", max_evaluations: int | None = None, seed: int | None = None,
-                 local_evaluations: int | None = None) -> dict:
+                 local_evaluations: int | None = None, warm_start: str | list[str] | None = None) -> dict:
+    """Calibrate one material (see the module docstring); `warm_start`: previous result JSONs (warm.py)."""
     t0 = time.time()
     check_run_options(optimiser, workers, simulator, max_evaluations, seed, local_evaluations)
     version = code_version()                 # at the start: the code this run's process imported
@@ -106,14 +108,36 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     seed = int(mat["specimen"].get("seed", 0) if seed is None else seed)
     tol = float(scfg.get("tol", 0.05))
 
+    previous = [warm.load_previous(p) for p in ([warm_start] if isinstance(warm_start, str) else warm_start or [])]
+    warm_info: dict = {"from": [_repo_relative(p) for p in ([warm_start] if isinstance(warm_start, str)
+                                                              else warm_start or [])]}
+    reused, prev = None, None
+    for cand in previous:                    # the first previous result made on this packing and scene
+        if (reused := warm.reusable_fit(cand, base_spec(mat), made_by)) is not None:
+            prev = cand
+            break
     if simulator == "analytic":
         deform = {"young_c": tg.young, "ks_kn": 0.1, "fit": None, "predicted": None}
         sweep = []
+    elif reused is not None:
+        # the previous material's sweep (same packing and scene) and its failing runs' corrections
+        obs = warm.failing_runs(prev)
+        young_c, ks_kn = (refine_deformability(reused, obs, tg.young, tg.poisson, ks_kn_range(mat)) if obs
+                          else reused.solve(tg.young, tg.poisson, ks_kn_range(mat)))
+        deform = {"fit": reused.as_dict(), "young_c": young_c, "ks_kn": ks_kn, "fit_object": reused,
+                  "predicted": {"young": float(reused.young(young_c, ks_kn)),
+                                "poisson": float(reused.poisson(ks_kn))}, "reused_from": prev.get("material")}
+        sweep = prev["deformability"].get("sweep", [])
+        warm_info.update(deformability_reused=True, failing_runs_used=len(obs))
+        log.info("warm start: deformability fit of %s reused; E_c = %.2f GPa, K_s/K_n = %.4f",
+                 prev.get("material"), young_c / 1e9, ks_kn)
     else:
         log.info("deformability sweep (%d runs)", len(mat["deformability"]["ks_kn"]) *
                  len(mat["deformability"].get("young_c_factors", [1, 2])))
         deform, sweep = deformability_sweep(mat, simulate, cache, workers)
         log.info("E_c = %.2f GPa, K_s/K_n = %.4f", deform["young_c"] / 1e9, deform["ks_kn"])
+        if previous:
+            warm_info["deformability_reused"] = False
 
     bounds = np.array([scfg.get(k, d) for k, d in zip(PARAMS, ([10e6, 500e6], [10.0, 80.0], [10e6, 150e6]))], float)
     base = dict(base_spec(mat), young_c=deform["young_c"], ks_kn=deform["ks_kn"])
@@ -122,25 +146,6 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
                                                                             base["strain_rate"]))}
     exp = list(tg.sigma1) + ([] if tg.tensile is None else [tg.tensile])
     evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers, tension=tension)
-    kw = {"batch": int(scfg.get("batch", 5))} if name == "snobfit" else {}
-    search = make_search(name, bounds, seed=seed, **kw)
-    t_strength = time.time()
-    res = calibrate_strength(evaluator, exp, search, tol=tol,
-                             max_evaluations=int(scfg.get("max_evaluations", 100) if max_evaluations is None
-                                                 else max_evaluations),
-                             history_path=outdir / f"history_{name}.json")
-    n_local = int(scfg.get("local_evaluations", 0) if local_evaluations is None else local_evaluations)
-    if not res.converged and n_local > 0:
-        # second stage: SNOBFIT's local quadratic models in a box of +-`local_box` around the best point,
-        # seeded with the first stage's points that fall inside it
-        box = float(scfg.get("local_box", 0.25))
-        lo = np.maximum(bounds[:, 0], res.x * (1 - box))
-        hi = np.minimum(bounds[:, 1], res.x * (1 + box))
-        local = make_search("snobfit", np.column_stack([lo, hi]), seed=seed, batch=3)
-        log.info("local stage around the best point: %d evaluations", n_local)
-        res = calibrate_strength(evaluator, exp, local, tol=tol,
-                                 max_evaluations=n_local, history_path=outdir / f"history_{name}.json",
-                                 prior=res.history)
     dcfg = mat["deformability"]
     tol_e, tol_nu = float(dcfg.get("young_tol", 0.05)), float(dcfg.get("poisson_tol", 0.02))
     i_ucs = int(np.argmin(tg.sigma3))
@@ -158,6 +163,54 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
             return [0.0, 0.0]
         return [(rec["young"] / tg.young - 1) * tol / tol_e, (rec["poisson"] - tg.poisson) * tol / tol_nu]
 
+    accept = None if simulator == "analytic" else meets     # the stand-in reports no E, nu
+
+    def least_squares(centre: np.ndarray, start: list[dict], k: int) -> "StrengthResult":
+        return refine_least_squares(evaluator, exp, centre, bounds, box=float(dcfg.get("refine_box", 0.15)),
+                                    design=int(dcfg.get("refine_design", 7)),
+                                    iterations=int(dcfg.get("refine_iterations", 3)), seed=seed + k + 1,
+                                    prior=start, stop=tol, accept=accept, extra=deformability_residuals)
+
+    t_strength = time.time()
+    candidates = warm.strength_candidates(previous, tg.sigma3, exp[:len(tg.sigma3)], base["ks_kn"], bounds) \
+        if previous else []
+    if candidates and tg.tensile is None:
+        # the previous envelopes scaled to these targets start the local stage: no global search
+        warm_info["strength_candidates"] = [{**dict(zip(PARAMS, map(float, x))), "predicted_f": f}
+                                            for x, f in candidates]
+        start: list[dict] = []
+        for x, _ in candidates:              # in order of predicted f, until one meets the targets
+            start.append(dict(evaluate_record(evaluator, x, exp, "warm start", accept), i=len(start)))
+            if start[-1]["status"] == "ok" and start[-1]["f"] < tol and start[-1].get("accepted", True):
+                break
+        ok = [h for h in start if h["status"] == "ok"]
+        best = min(ok, key=lambda h: h["f"]) if ok else None
+        if best is not None and best["f"] < tol and best.get("accepted", True):
+            res = StrengthResult(np.array([best[p] for p in PARAMS]), best["f"], best["sigma1_sim"], True,
+                                 len(start), evaluator.n_simulations, time.time() - t_strength, start)
+        else:
+            centre = np.array([best[p] for p in PARAMS]) if best is not None else candidates[0][0]
+            res = least_squares(centre, start, -1)
+        write_json_atomic(outdir / f"history_{name}.json", res.history)
+    else:
+        kw = {"batch": int(scfg.get("batch", 5))} if name == "snobfit" else {}
+        search = make_search(name, bounds, seed=seed, **kw)
+        res = calibrate_strength(evaluator, exp, search, tol=tol,
+                                 max_evaluations=int(scfg.get("max_evaluations", 100) if max_evaluations is None
+                                                     else max_evaluations),
+                                 history_path=outdir / f"history_{name}.json")
+        n_local = int(scfg.get("local_evaluations", 0) if local_evaluations is None else local_evaluations)
+        if not res.converged and n_local > 0:
+            # second stage: SNOBFIT's local quadratic models in a box of +-`local_box` around the best point,
+            # seeded with the first stage's points that fall inside it
+            box = float(scfg.get("local_box", 0.25))
+            lo = np.maximum(bounds[:, 0], res.x * (1 - box))
+            hi = np.minimum(bounds[:, 1], res.x * (1 + box))
+            local = make_search("snobfit", np.column_stack([lo, hi]), seed=seed, batch=3)
+            log.info("local stage around the best point: %d evaluations", n_local)
+            res = calibrate_strength(evaluator, exp, local, tol=tol,
+                                     max_evaluations=n_local, history_path=outdir / f"history_{name}.json",
+                                     prior=res.history)
     fit = deform.pop("fit_object", None)
     history = [dict(h, young_c=base["young_c"], ks_kn=base["ks_kn"]) for h in res.history]
     n_sims = evaluator.n_simulations
@@ -187,10 +240,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         lam = strength_scale(exp, start[0]["sigma1_sim"])
         start.append(evaluate_record(evaluator, res.x * np.array([lam, 1.0, lam]), exp, "strengths scaled", meets))
         centre = np.array([min(start, key=lambda h: h["f"])[p] for p in PARAMS])
-        res = refine_least_squares(evaluator, exp, centre, bounds, box=float(dcfg.get("refine_box", 0.15)),
-                                   design=int(dcfg.get("refine_design", 7)),
-                                   iterations=int(dcfg.get("refine_iterations", 3)), seed=seed + k + 1,
-                                   prior=start, stop=tol, accept=meets, extra=deformability_residuals)
+        res = least_squares(centre, start, k)
         for h in res.history:
             history.append(dict(h, i=len(history), young_c=young_c, ks_kn=ks_kn, round=k + 1))
         n_sims += evaluator.n_simulations
@@ -216,7 +266,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         "deformability": {**deform, "sweep": sweep},
         "reference_micro_parameters": mat.get("reference"),
         "scene": base_spec(mat), "cache": {"hits": cache.hits, "misses": cache.misses},
-        "code_version": version, "made_by": made_by, "ks_kn_range": ks_kn_range(mat), "history": history,
+        "warm_start": warm_info, "code_version": version, "made_by": made_by, "ks_kn_range": ks_kn_range(mat), "history": history,
         "failure_strains": [p.get("failure_strain") for p in best_points],
     }
     write_json_atomic(outdir / f"result_{name}.json", result)

@@ -1,0 +1,177 @@
+"""Issue 11, calibration inputs: every refused input named with its range before anything runs, a cache that
+cannot answer from another simulator or another bond law, --version, help with defaults, exit codes 0/1/2.
+Issue 14: K_s/K_n held in a range, and the warm start from a previous material."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calibration.__main__ import PROG, main, parser
+from calibration.cache import EvaluationCache
+from calibration.materials import MATERIALS_DIR, load_material
+from calibration.simulator import LAB_SCENE_PATHS, scene_version
+from rockfrag.cli import run_main
+from rockfrag.validation import InputError
+from rockfrag.version import code_version
+
+ROOT = Path(__file__).resolve().parents[2]
+GRANITE = (MATERIALS_DIR / "granite.toml").read_text()
+
+
+def _material(tmp_path: Path, old: str, new: str) -> Path:
+    assert old in GRANITE
+    p = tmp_path / "m.toml"
+    p.write_text(GRANITE.replace(old, new))
+    return p
+
+
+def test_friction_bounds_above_90_refused(tmp_path):
+    p = _material(tmp_path, "friction_deg = [30.0, 80.0]", "friction_deg = [10, 120]")
+    with pytest.raises(InputError, match=r"\[strength\] friction_deg = 120: must be a number in \(0, 90\) deg"):
+        load_material(p)
+    p = _material(tmp_path, "friction_deg = [30.0, 80.0]", "friction_deg = [50.0, 40.0]")
+    with pytest.raises(InputError, match="friction_deg.*lower bound above upper bound"):
+        load_material(p)
+
+
+def test_unknown_scene_key_refused(tmp_path):
+    p = _material(tmp_path, "damping = 0.7", "dampin = 0.7")
+    with pytest.raises(InputError, match=r"\[scene\]: unknown key 'dampin'; allowed: damping, strain_rate"):
+        load_material(p)
+    p = _material(tmp_path, "[strength]", "[strenght]\n[strength]")
+    with pytest.raises(InputError, match="unknown key 'strenght'"):
+        load_material(p)
+
+
+def test_particles_string_names_the_field(tmp_path):
+    p = _material(tmp_path, "particles = 600", 'particles = "many"')
+    with pytest.raises(InputError, match=r"\[specimen\] particles = 'many': must be an integer in \[10, 100000\]"):
+        load_material(p)
+
+
+def test_target_values_name_the_field(tmp_path):
+    p = _material(tmp_path, "sigma3 = [0.0, 1.0e6, 2.0e6, 5.0e6]", 'sigma3 = [0.0, "1 MPa", 2.0e6, 5.0e6]')
+    with pytest.raises(InputError, match=r"\[targets\] sigma3 = '1 MPa'"):
+        load_material(p)
+
+
+@pytest.mark.parametrize("option, value", [("--max-evaluations", "0"), ("--workers", "0"), ("--workers", "-3"),
+                                           ("--local-evaluations", "-1")])
+def test_bad_run_options_exit_2_before_running(tmp_path, capsys, option, value):
+    code = run_main(lambda: main(["run", "granite", "--out", str(tmp_path / "o"), "--simulator", "analytic",
+                                  option, value]), PROG)
+    assert code == 2
+    name = option[2:].replace("-", "_")
+    assert f"{name} = {value}: must be an integer in [" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()                    # refused before anything ran or was written
+
+
+def test_sweep_size_rules_checked_before_any_simulation(tmp_path, monkeypatch):
+    import calibration.simulator
+
+    def never(*a, **k):
+        raise AssertionError("a simulation ran before the input was checked")
+    monkeypatch.setattr(calibration.simulator, "YadeScene", never)
+    p = _material(tmp_path, "ks_kn = [0.05, 0.1, 0.2, 0.4, 0.8]", "ks_kn = [0.1, 0.2, 0.1]")
+    from calibration.run import run_material
+    with pytest.raises(InputError, match=r"needs >= 3 distinct K_s/K_n values and >= 4 runs"):
+        run_material(str(p), str(tmp_path / "o"), workers=1)
+    p = _material(tmp_path, "ks_kn_range = [0.15, 0.15]", "ks_kn_range = [0.01, 0.15]")
+    with pytest.raises(InputError, match="ks_kn_range.*inside the sweep's K_s/K_n span"):
+        run_material(str(p), str(tmp_path / "o"), workers=1)
+
+
+def test_cache_key_holds_the_simulator_and_its_sources(tmp_path):
+    spec = {"scene": "triaxial", "cohesion": 1e8, "confinement": 0.0}
+    EvaluationCache(tmp_path, made_by={"simulator": "analytic", "source": "a"}).put(spec, {"peak_stress": 1.0})
+    assert EvaluationCache(tmp_path, made_by={"simulator": "analytic", "source": "a"}).get(spec) == {"peak_stress": 1.0}
+    assert EvaluationCache(tmp_path, made_by={"simulator": "yade", "source": "a"}).get(spec) is None
+    assert EvaluationCache(tmp_path, made_by={"simulator": "analytic", "source": "b"}).get(spec) is None
+
+
+def _git(repo: Path, *args: str) -> None:
+    subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True)
+
+
+def test_scene_version_follows_the_lab_sources_only(tmp_path):
+    repo = tmp_path / "repo"
+    for rel in LAB_SCENE_PATHS + ("rockdem/impact.py", "rockdem/ground.py"):
+        (repo / rel).parent.mkdir(parents=True, exist_ok=True)
+        (repo / rel).write_text(f"# {rel}\n")
+    _git(repo, "init", "-q")
+    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "add", ".")
+    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "0")
+    v0 = scene_version("yade", repo)
+    assert v0["simulator"] == "yade" and not v0["source"].endswith("dirty")
+    (repo / "rockdem/impact.py").write_text("# the lead's new impact scene\n")   # not a lab-scene source
+    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qam", "impact")
+    assert scene_version("yade", repo) == v0
+    (repo / "rockdem/specimen.py").write_text("# another bond law\n")
+    dirty = scene_version("yade", repo)["source"]
+    assert "-dirty+" in dirty
+    (repo / "rockdem/specimen.py").write_text("# yet another bond law\n")
+    assert scene_version("yade", repo)["source"] not in (dirty, v0["source"])   # two edits never share
+    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qam", "bond law")
+    assert scene_version("yade", repo)["source"] != v0["source"]
+    assert scene_version("analytic", repo)["simulator"] == "analytic"
+
+
+def test_lab_scene_paths_cover_what_the_lab_imports():
+    out = subprocess.run([sys.executable, "-c", "import sys, rockdem.lab; print('\\n'.join(m.__file__ for n, m in "
+                          "sys.modules.items() if n.startswith('rockdem') and n != 'rockdem'))"],
+                         cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    used = {str(Path(f).resolve().relative_to(ROOT)) for f in out}
+    assert used and used <= set(LAB_SCENE_PATHS), used - set(LAB_SCENE_PATHS)
+
+
+def test_version_and_help_with_defaults():
+    out = subprocess.run([sys.executable, "-m", "calibration", "--version"], cwd=ROOT, capture_output=True,
+                         text=True)
+    assert out.returncode == 0 and out.stdout.startswith(PROG) and f"code {code_version()}" in out.stdout
+    run_help = parser()._subparsers._group_actions[0].choices["run"].format_help()
+    assert "(default: yade)" in run_help and "(default: None)" in run_help
+
+
+def test_exit_code_1_when_targets_missed_result_still_written(tmp_path, capsys):
+    out = tmp_path / "o"
+    code = run_main(lambda: main(["run", "granite", "--out", str(out), "--simulator", "analytic",
+                                  "--max-evaluations", "1"]), PROG)
+    assert code == 1 and "incomplete: granite" in capsys.readouterr().err
+    res = json.loads((out / "result_optuna-tpe.json").read_text())
+    assert res["converged"] is False and res["made_by"]["simulator"] == "analytic"
+    code = run_main(lambda: main(["run", str(tmp_path / "missing.toml"), "--out", str(out)]), PROG)
+    assert code == 2 and "missing.toml" in capsys.readouterr().err
+
+
+def test_fixed_ks_kn_solves_e_only():
+    from calibration.deformability import fit_deformability, refine_deformability
+    r = np.array([0.05, 0.1, 0.2, 0.4, 0.8])
+    e_ratio, nu = (0.25 + 2.4 * r) / (1 + 2.6 * r), (0.35 - 0.18 * r) / (1 + 2.8 * r)
+    fit = fit_deformability(np.full(5, 10e9), r, 10e9 * e_ratio, nu)
+    young_c, ks = fit.solve(24e9, 0.24, (0.15, 0.15))
+    assert ks == 0.15 and float(fit.young(young_c, ks)) == pytest.approx(24e9, rel=1e-9)
+    assert fit.solve(24e9, 0.24, (0.05, 0.4))[1] == pytest.approx(fit.solve(24e9, 0.24)[1], abs=1e-3)
+    obs = [{"young_c": young_c, "ks_kn": 0.15, "young": 0.9 * 24e9, "poisson": 0.2}]
+    young_c2, ks2 = refine_deformability(fit, obs, 24e9, 0.24, (0.15, 0.15))
+    assert ks2 == 0.15 and young_c2 == pytest.approx(young_c / 0.9, rel=1e-6)
+
+
+def test_warm_start_scales_previous_envelopes():
+    from calibration.standin import standin_peak
+    from calibration.strength import DEFAULT_BOUNDS
+    from calibration.warm import strength_candidates
+    s3_old, s3_new = [0.0, 1e6, 2e6, 5e6], [0.0, 5e6, 10e6]
+    hist = [{"status": "ok", "cohesion": 120e6, "friction_deg": phi, "tensile": 30e6, "ks_kn": 0.15,
+             "sigma1_sim": [standin_peak(120e6, phi, 30e6, s) for s in s3_old]} for phi in (30.0, 40.0)]
+    prev = {"history": hist, "targets": {"sigma3": s3_old}, "micro_parameters": {"ks_kn": 0.15}}
+    truth = (1.7 * 120e6, 40.0, 1.7 * 30e6)                   # the second envelope's strengths x 1.7
+    target = [standin_peak(*truth, s) for s in s3_new]
+    (x, f), (x2, f2) = strength_candidates([prev], s3_new, target, 0.15, DEFAULT_BOUNDS)
+    assert f < 1e-9 and np.allclose(x, truth, rtol=1e-9) and f2 > 0.02
+    # another K_s/K_n: those envelopes are used only when none matches
+    assert len(strength_candidates([prev], s3_new, target, 0.3, DEFAULT_BOUNDS)) == 2
