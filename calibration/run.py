@@ -179,8 +179,10 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         warm_info["strength_candidates"] = [{**dict(zip(PARAMS, map(float, x))), "predicted_f": f}
                                             for x, f in candidates]
         start: list[dict] = []
-        for x, _ in candidates:              # in order of predicted f, until one meets the targets
+        for x, predicted in candidates:      # in order of predicted f, until one meets the targets
             start.append(dict(evaluate_record(evaluator, x, exp, "warm start", accept), i=len(start)))
+            log.info("warm start %d: c=%.1f MPa phi=%.1f T=%.1f MPa -> f=%s (predicted %.4f)", len(start),
+                     x[0] / 1e6, x[1], x[2] / 1e6, start[-1]["f"], predicted)
             if start[-1]["status"] == "ok" and start[-1]["f"] < tol and start[-1].get("accepted", True):
                 break
         ok = [h for h in start if h["status"] == "ok"]
