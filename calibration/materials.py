@@ -45,6 +45,7 @@ FIELDS: dict[str, dict[str, Field]] = {
                  "batch": Field("integer", 1, 100),
                  "local_evaluations": Field("integer", 0, 100000),
                  "local_box": Field("number", 0, 1, lo_open=True, hi_open=True),
+                 "warm_scalings": Field("integer", 1, 10, unit="envelopes"),
                  "tension_strain_rate": Field("number", 0, 1000, lo_open=True, unit="1/s")},
     "reference": {"young_c": Field("number", **_POS, unit="Pa"), "ks_kn": Field("number", **_POS),
                   "cohesion": Field("number", **_POS, unit="Pa"),

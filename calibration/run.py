@@ -178,13 +178,20 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         # the previous envelopes scaled to these targets start the local stage: no global search
         warm_info["strength_candidates"] = [{**dict(zip(PARAMS, map(float, x))), "predicted_f": f}
                                             for x, f in candidates]
+        # the best candidate, its level then fitted on this packing: (lambda c, phi, lambda T) with lambda
+        # from its own envelope (strength_scale; another resolution or interaction range moves every peak)
         start: list[dict] = []
-        for x, predicted in candidates:      # in order of predicted f, until one meets the targets
+        x = candidates[0][0]
+        for _ in range(int(scfg.get("warm_scalings", 3))):
             start.append(dict(evaluate_record(evaluator, x, exp, "warm start", accept), i=len(start)))
             log.info("warm start %d: c=%.1f MPa phi=%.1f T=%.1f MPa -> f=%s (predicted %.4f)", len(start),
-                     x[0] / 1e6, x[1], x[2] / 1e6, start[-1]["f"], predicted)
-            if start[-1]["status"] == "ok" and start[-1]["f"] < tol and start[-1].get("accepted", True):
+                     x[0] / 1e6, x[1], x[2] / 1e6, start[-1]["f"], candidates[0][1])
+            if start[-1]["status"] != "ok" or (start[-1]["f"] < tol and start[-1].get("accepted", True)):
                 break
+            lam = strength_scale(exp, start[-1]["sigma1_sim"])
+            if abs(lam - 1) < 0.02:
+                break
+            x = np.clip(x * np.array([lam, 1.0, lam]), bounds[:, 0], bounds[:, 1])
         ok = [h for h in start if h["status"] == "ok"]
         best = min(ok, key=lambda h: h["f"]) if ok else None
         if best is not None and best["f"] < tol and best.get("accepted", True):
