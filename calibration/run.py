@@ -194,8 +194,11 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
             x = np.clip(x * np.array([lam, 1.0, lam]), bounds[:, 0], bounds[:, 1])
         ok = [h for h in start if h["status"] == "ok"]
         best = min(ok, key=lambda h: h["f"]) if ok else None
-        if best is not None and best["f"] < tol and best.get("accepted", True):
-            res = StrengthResult(np.array([best[p] for p in PARAMS]), best["f"], best["sigma1_sim"], True,
+        met = best is not None and best["f"] < tol and best.get("accepted", True)
+        if met or (best is not None and deform.get("fit_object") is not None):
+            # with a deformability fit the rounds below refine (E_c, K_s/K_n) from this envelope's failing
+            # run first, then run the local stage: no local stage at stiffnesses about to change
+            res = StrengthResult(np.array([best[p] for p in PARAMS]), best["f"], best["sigma1_sim"], met,
                                  len(start), evaluator.n_simulations, time.time() - t_strength, start)
         else:
             centre = np.array([best[p] for p in PARAMS]) if best is not None else candidates[0][0]
