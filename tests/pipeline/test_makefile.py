@@ -41,7 +41,7 @@ def _runs(lines: list[str]) -> list[str]:
 def box(tmp_path: Path) -> Path:
     if shutil.which("make") is None:
         pytest.skip("GNU make not installed")
-    for name in ("Makefile", "requirements.txt", "constraints.txt"):
+    for name in ("Makefile", "requirements.txt", "constraints.txt", "pyproject.toml"):
         shutil.copy2(ROOT / name, tmp_path / name)
     for name in ("granite", "sandstone"):
         (tmp_path / "calibration/materials").mkdir(parents=True, exist_ok=True)
