@@ -22,7 +22,7 @@ from .batch_table import batch_command, default_logs, table_text
 from .executors import CollectExecutor, DaskExecutor, LocalExecutor
 from .runner import ENV_COMMAND, ImpactCommand
 from .spec import SweepSpec, load_spec
-from .store import check_store, code_versions, read_frame, verify_store
+from .store import StoreError, check_store, code_versions, read_frame, verify_store
 from .sweep import SweepSummary, run_sweep, spool_dir, sweep_running
 from .versions import LEGACY
 
@@ -135,12 +135,17 @@ def cmd_info(a) -> int:
 
 
 def cmd_verify(a) -> int:
-    problems = verify_store(a.store)
+    try:
+        problems = verify_store(a.store)
+    except StoreError as e:          # damaged beyond reading its header: damage found, not a refused option
+        problems = [str(e).removeprefix(f"{a.store}: ")]
     if problems:
         for msg in problems:
             print(f"{a.store}: {msg}")
-        raise IncompleteError(f"{a.store}: {len(problems)} problem{'s' if len(problems) > 1 else ''} found; "
-                              f"re-run the sweep into a new store (or restore a copy)")
+        unverifiable = all("have no checksum" in msg for msg in problems)
+        raise IncompleteError(f"{a.store}: " + ("cannot be verified (no checksums)" if unverifiable else
+                              f"{len(problems)} problem{'s' if len(problems) > 1 else ''} found; re-run the "
+                              f"sweep into a new store (or restore a copy)"))
     print(f"{a.store}: every dataset read back and its checksum holds")
     return EXIT_OK
 

@@ -110,6 +110,10 @@ def test_every_dataset_is_checksummed_and_a_flipped_byte_is_found(store, tmp_pat
     capsys.readouterr()
     assert main(["verify", str(bad)]) == 1
     assert "1 problem found" in capsys.readouterr().err
+    junk = tmp_path / "junk.h5"
+    junk.write_bytes(db.read_bytes()[:1000])            # truncated by a copy
+    assert main(["verify", str(junk)]) == 1
+    assert "not a readable HDF5 file" in capsys.readouterr().out
     bad2 = tmp_path / "bad2.h5"
     shutil.copy(db, bad2)
     _flip_byte_of(bad2, "points/code_version", 0)
@@ -144,11 +148,11 @@ def test_random_bytes_mid_file_give_a_message_never_a_traceback(store, tmp_path,
             if rc:
                 assert rc in (1, 2) and str(bad) in out.err + out.out, (where, argv, out)
             if argv[0] == "verify" and hits_data:
-                assert rc in (1, 2) and "damaged" in out.out + out.err, (where, out)
+                assert rc == 1 and "damaged" in out.out + out.err, (where, out)
     # and as a user runs it
     out = subprocess.run([sys.executable, "-m", "database", "verify", str(tmp_path / "bad3.h5")], cwd=REPO,
                          capture_output=True, text=True, timeout=120)
-    assert out.returncode in (1, 2) and "Traceback" not in out.stderr and "damaged" in out.stdout + out.stderr
+    assert out.returncode == 1 and "Traceback" not in out.stderr and "damaged" in out.stdout + out.stderr
 
 
 def test_the_lock_is_on_the_resolved_path_and_a_symlink_stays_one(store, tmp_path):
