@@ -95,10 +95,14 @@ MATERIAL_AT  := $(PIPE)/materials/$(DB_PARTICLES)
 $(MATERIAL_AT)/%.toml: calibration/materials/%.toml | $(STAMP) $(DB_SPEC)
 	$(PIPELINE) material $< --spec $(DB_SPEC) --out $@
 
-# 2. calibration (resumable: its cache is in $(CAL_RUNS)/<N>/<material>/cache); result.json is committed
+# 2. calibration (resumable: its cache is in $(CAL_RUNS)/<N>/<material>/cache); result.json is committed. A
+# result whose recorded input hashes are those of the present inputs is kept (a fresh clone's file times are
+# arbitrary): only a changed input re-runs a calibration.
 $(CAL_RESULTS)/%/result.json: $(MATERIAL_AT)/%.toml | $(STAMP)
-	$(PY) -m calibration run $< --out $(CAL_RUNS)/$(DB_PARTICLES)/$* $(CAL_OPTS)
-	$(PIPELINE) calibration-result $(CAL_RUNS)/$(DB_PARTICLES)/$* --material $< --source calibration/materials/$*.toml --out $@
+	if $(PIPELINE) is-current $@ --inputs calibration/materials/$*.toml $<; then touch $@; else \
+		$(PY) -m calibration run $< --out $(CAL_RUNS)/$(DB_PARTICLES)/$* $(CAL_OPTS) && \
+		$(PIPELINE) calibration-result $(CAL_RUNS)/$(DB_PARTICLES)/$* --material $< \
+			--source calibration/materials/$*.toml --out $@; fi
 
 # 3. impact databases (a sweep resumes; its provenance is written once it is complete)
 $(STORE).provenance.json: $(DB_SPEC) | $(STAMP)

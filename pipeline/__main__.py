@@ -35,6 +35,9 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--ks-kn-rtol", type=float, default=0.05,
                    help="allowed relative difference of the material's K_s/K_n from a database's fixed value")
     g.add_argument("--out", type=Path, required=True)
+    q = sub.add_parser("is-current", help="exit 0 if a target's provenance holds its inputs' present hashes")
+    q.add_argument("target", type=Path)
+    q.add_argument("--inputs", type=Path, nargs="+", required=True)
     t = sub.add_parser("stamp", help="provenance sidecar of a target made by a package's command")
     t.add_argument("target", type=Path)
     t.add_argument("--inputs", type=Path, nargs="+", required=True)
@@ -57,6 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         steps.map_config(a.scene_config, a.calibration, a.model, a.spec, a.out, a.fragmentation == "on",
                          a.ks_kn_rtol)
         print(f"{a.out}: written")
+    elif a.step == "is-current":
+        return 0 if steps.is_current(a.target, a.inputs) else 1
     elif a.step == "stamp":
         steps.stamp(a.target, a.inputs, a.command)
     return 0

@@ -13,7 +13,7 @@ from pathlib import Path
 from rockfrag.cli import IncompleteError
 from rockfrag.validation import InputError
 
-from .provenance import record, sidecar, write_if_changed, write_json_atomic
+from .provenance import record, sha256, sidecar, write_if_changed, write_json_atomic
 from .tomlout import dumps
 
 MATERIAL_KEYS = ("young_c", "cohesion", "friction_deg", "tensile")     # the fragmentation module's material inputs
@@ -182,3 +182,19 @@ def stamp(target: Path, inputs: list[Path], command: str) -> dict:
     prov = record(inputs, command=command)
     write_json_atomic(sidecar(target), prov)
     return prov
+
+
+def is_current(target: Path, inputs: list[Path]) -> bool:
+    """Whether target's recorded provenance (its sidecar, or a "pipeline" entry inside a result JSON) holds the
+    inputs' present sha256: a committed result is then reused whatever the checkout's file times say."""
+    side = sidecar(target)
+    try:
+        if side.is_file():
+            recorded = json.loads(side.read_text())["inputs"]
+        elif target.is_file():
+            recorded = json.loads(target.read_text())["pipeline"]["inputs"]
+        else:
+            return False
+    except (KeyError, ValueError, TypeError):
+        return False
+    return all(p.is_file() and recorded.get(str(p)) == sha256(p) for p in inputs)

@@ -3,9 +3,11 @@ inputs: every target is first brought up to date with `make -t` (touch, no recip
 made newer and the dry run must list exactly its dependants."""
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -64,7 +66,7 @@ def box(tmp_path: Path) -> Path:
 def test_fresh_clone_dry_run_shows_the_whole_chain() -> None:
     lines = _make(ROOT, "-n", "-W", "calibration/materials/sandstone.toml", "maps")
     text = "\n".join(lines)
-    order = ["pipeline material calibration/materials/sandstone.toml", "calibration run",
+    order = ["pipeline material calibration/materials/sandstone.toml", "pipeline is-current", "calibration run",
              "calibration-result", "pipeline store database/specs/v2_train.toml", "fragmentation train",
              "pipeline map-config", "rockfall run out/pipeline/maps/quarry_with.toml", "rockfall compare"]
     positions = [text.find(step) for step in order]
@@ -79,15 +81,16 @@ def test_up_to_date_pipeline_runs_nothing(box: Path) -> None:
 def test_touched_material_reruns_only_its_dependants(box: Path) -> None:
     _newer(box / "calibration/materials/granite.toml")
     runs = _runs(_make(box, "-n", "maps", "calibrations"))
-    assert len(runs) == 3, runs          # derived input, calibration, result.json: granite is not on the map
+    assert len(runs) == 4, runs    # derived input, is-current check, calibration, result.json: not on the map
     assert all("granite" in r for r in runs) and not any("sandstone" in r for r in runs)
 
     _newer(box / "calibration/materials/sandstone.toml")
     runs = _runs(_make(box, "-n", "maps"))
     steps = [r.split(" -m ")[1].split()[0:2] for r in runs]
-    assert steps == [["pipeline", "material"], ["calibration", "run"], ["pipeline", "calibration-result"],
-                     ["pipeline", "map-config"], ["rockfall", "run"], ["rockfall", "compare"]], runs
-    assert "quarry_with" in runs[4] and not any("quarry_without" in r.split("compare")[0] for r in runs[:5])
+    assert steps == [["pipeline", "material"], ["pipeline", "is-current"], ["calibration", "run"],
+                     ["pipeline", "calibration-result"], ["pipeline", "map-config"], ["rockfall", "run"],
+                     ["rockfall", "compare"]], runs
+    assert "quarry_with" in runs[5] and not any("quarry_without" in r.split("compare")[0] for r in runs[:6])
 
 
 def test_changed_sweep_spec_resumes_it_and_retrains_without_recalibrating(box: Path) -> None:
@@ -103,7 +106,7 @@ def test_new_resolution_recalibrates_every_material(box: Path) -> None:
     (box / "database/specs/v2_train.toml").write_text(SPEC.format(n=600))
     _newer(box / "database/specs/v2_train.toml")
     runs = _runs(_make(box, "-n", "calibrations"))
-    assert sorted(r.split()[4] for r in runs if " calibration run " in r) == [
+    assert sorted(r.split()[4] for r in runs if r.split()[2:4] == ["calibration", "run"]) == [
         "out/pipeline/materials/600/granite.toml", "out/pipeline/materials/600/sandstone.toml"]
 
 
@@ -117,3 +120,43 @@ def test_changed_scene_reruns_both_maps_only(box: Path) -> None:
     _newer(box / "rockfall/scenes/quarry.toml")
     steps = [" ".join(r.split(" -m ")[1].split()[0:2]) for r in _runs(_make(box, "-n", "maps", "calibrations"))]
     assert steps == ["rockfall scene", "rockfall run", "pipeline map-config", "rockfall run", "rockfall compare"]
+
+
+def test_committed_result_of_the_present_inputs_is_kept_on_a_fresh_checkout(tmp_path: Path) -> None:
+    """A real run of the calibration rule: the result's recorded hashes match its inputs, so make only touches
+    it, whatever the file times; once the material is edited the check says it is not current."""
+    from pipeline.steps import material_at_resolution
+    from pipeline.provenance import record, write_json_atomic
+    box = tmp_path
+    for name in ("Makefile", "requirements.txt", "constraints.txt"):
+        shutil.copy2(ROOT / name, box / name)
+    (box / "calibration/materials").mkdir(parents=True)
+    src = box / "calibration/materials/granite.toml"
+    shutil.copy2(ROOT / "calibration/materials/granite.toml", src)
+    (box / "database/specs").mkdir(parents=True)
+    (box / "database/specs/v2_train.toml").write_text(SPEC.format(n=250))
+    (box / ".venv").mkdir()
+    (box / ".venv/.setup-done").touch()
+    derived = box / "out/pipeline/materials/250/granite.toml"
+    material_at_resolution(src, box / "database/specs/v2_train.toml", derived)
+    result = box / "calibration/results/granite/result.json"
+    old = os.getcwd()
+    os.chdir(box)
+    try:   # provenance keys are the paths make passes, relative to the repository
+        write_json_atomic(result, {"pipeline": record([Path("calibration/materials/granite.toml"),
+                                                       Path("out/pipeline/materials/250/granite.toml")])})
+    finally:
+        os.chdir(old)
+    t = time.time()
+    os.utime(result, (t - 100, t - 100))          # older than its inputs, as a fresh clone may leave it
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    args = ["make", "--no-print-directory", "-C", str(box), f"PY={sys.executable}", "calibrations"]
+    out = subprocess.run(args, capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "deformability" not in out.stderr and "pipeline" in json.loads(result.read_text())   # not recomputed
+    assert result.stat().st_mtime > t - 50                                                      # touched
+    assert subprocess.run(args[:-1] + ["-q", "calibrations"], env=env).returncode == 0         # now up to date
+    src.write_text(src.read_text().replace("poisson = 0.24", "poisson = 0.25"))
+    check = [sys.executable, "-m", "pipeline", "is-current", "calibration/results/granite/result.json",
+             "--inputs", "calibration/materials/granite.toml", "out/pipeline/materials/250/granite.toml"]
+    assert subprocess.run(check, cwd=box, env=env).returncode == 1             # so make would calibrate it again
