@@ -5,7 +5,6 @@ than large ones (the reference's finding). Spread over the tracer's stochastic s
 start velocity), each seed one pair of runs."""
 from __future__ import annotations
 
-import json
 import tomllib
 from pathlib import Path
 
