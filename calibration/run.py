@@ -69,6 +69,35 @@ def ks_kn_range(mat: dict) -> tuple[float, float] | None:
     return None if r is None else (float(r[0]), float(r[1]))
 
 
+def envelope_seconds(cache: EvaluationCache, mat: dict, history: list[dict], sigma3: list[float]) -> float:
+    """Sum of the scenes' own run times (cached results' wall_time_s, YADE start-up excluded) over the
+    envelopes of a history: the calibration's simulation cost, whatever restarts it took."""
+    total = 0.0
+    for h in history:
+        if h["status"] != "ok" or "young_c" not in h:
+            continue
+        for s3 in sigma3:
+            r = cache.get(dict(base_spec(mat), young_c=float(h["young_c"]), ks_kn=float(h["ks_kn"]),
+                               **{p: float(h[p]) for p in PARAMS}, confinement=float(s3)))
+            total += float((r or {}).get("wall_time_s", 0.0))
+    return total
+
+
+def choose_reported(records: list[dict], young: float, poisson: float, tol_e: float,
+                    tol_nu: float) -> dict | None:
+    """The envelope to report when E, nu and f are not met together: the lowest f among those meeting E and
+    nu, else among those meeting E (nu's gap is then what the K_s/K_n range costs), else the lowest f."""
+    def ok_e(h: dict) -> bool:
+        return h.get("young") is not None and abs(h["young"] / young - 1) <= tol_e
+
+    def ok_nu(h: dict) -> bool:
+        return h.get("poisson") is not None and abs(h["poisson"] - poisson) <= tol_nu
+    for group in ([h for h in records if ok_e(h) and ok_nu(h)], [h for h in records if ok_e(h)], records):
+        if group:
+            return min(group, key=lambda h: h["f"])
+    return None
+
+
 def check_run_options(optimiser: str | None, workers: int | None, simulator: str, max_evaluations: int | None,
                       seed: int | None, local_evaluations: int | None) -> None:
     """Refuse bad options before anything runs (InputError naming the option and its range)."""
@@ -258,6 +287,16 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         n_sims += evaluator.n_simulations
         write_json_atomic(outdir / f"history_{name}.json", history)
     deform.update(young_c=base["young_c"], ks_kn=base["ks_kn"], rounds=rounds)
+    converged = res.converged if fit is None else rounds[-1]["meets"]
+    if fit is not None and not converged:
+        # targets missed: report the best *evaluated* envelope at the final stiffnesses rather than the last
+        # model minimiser (evaluations share the final round's E_c, K_s/K_n only from its restart on)
+        last = [h for h in history if h["status"] == "ok" and h.get("round", 0) == len(rounds) - 1]
+        pick = choose_reported(last, tg.young, tg.poisson, tol_e, tol_nu)
+        if pick is not None:
+            res = StrengthResult(np.array([pick[p] for p in PARAMS]), pick["f"], pick["sigma1_sim"], False,
+                                 res.n_evaluations, res.n_simulations, res.wall_time_s, res.history)
+            best_points = evaluator(res.x)               # cached
     ucs_run = best_points[i_ucs]
     simulated = {"young": ucs_run.get("young"), "poisson": ucs_run.get("poisson"),
                  "ucs": ucs_run["peak_stress"], "failure_strain": ucs_run.get("failure_strain")}
@@ -272,9 +311,10 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
                       "tensile_strength": res.sigma1_sim[-1] if tg.tensile is not None else None,
                       "young_error_rel": None if simulated["young"] is None else simulated["young"] / tg.young - 1,
                       "poisson_error": None if simulated["poisson"] is None else simulated["poisson"] - tg.poisson},
-        "f": res.f, "tol": tol, "converged": res.converged if fit is None else rounds[-1]["meets"],
+        "f": res.f, "tol": tol, "converged": converged,
         "n_evaluations": len(history), "n_simulations_this_session": n_sims,
         "strength_wall_time_s": time.time() - t_strength, "wall_time_s": time.time() - t0,
+        "envelope_simulation_time_s": envelope_seconds(cache, mat, history, tg.sigma3),
         "deformability": {**deform, "sweep": sweep},
         "reference_micro_parameters": mat.get("reference"),
         "scene": base_spec(mat), "cache": {"hits": cache.hits, "misses": cache.misses},

@@ -175,3 +175,12 @@ def test_warm_start_scales_previous_envelopes():
     assert f < 1e-9 and np.allclose(x, truth, rtol=1e-9) and f2 > 0.02
     # another K_s/K_n: those envelopes are used only when none matches
     assert len(strength_candidates([prev], s3_new, target, 0.3, DEFAULT_BOUNDS)) == 2
+
+
+def test_reported_envelope_when_targets_are_missed():
+    from calibration.run import choose_reported
+    recs = [{"f": 0.03, "young": 30e9, "poisson": 0.24}, {"f": 0.06, "young": 24e9, "poisson": 0.30},
+            {"f": 0.08, "young": 24e9, "poisson": 0.25}]
+    assert choose_reported(recs, 24e9, 0.24, 0.05, 0.02)["f"] == 0.08          # E and nu met
+    assert choose_reported(recs[:2], 24e9, 0.24, 0.05, 0.02)["f"] == 0.06      # E met, nu's gap reported
+    assert choose_reported(recs[:1], 24e9, 0.24, 0.05, 0.02)["f"] == 0.03      # nothing met: lowest f
