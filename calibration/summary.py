@@ -13,7 +13,7 @@ from rockfrag.validation import check_path
 #: K_s/K_n of the database (Table 5-2 holds it fixed; database/specs/*.toml: ks_kn = 0.15)
 DATABASE_KS_KN = 0.15
 HEADER = ("| material | E target / sim (GPa) | ΔE | ν target / sim | Δν | f | E_c (GPa) | K_s/K_n | c (MPa) | φ (°) "
-          "| T (MPa) | in Table 5-2? | met? | envelopes | simulations | wall (s) | warm start |\n|" + "---|" * 17)
+          "| T (MPa) | in Table 5-2? | met? | envelopes | simulation time (s) | warm start |\n|" + "---|" * 16)
 
 
 def outside_box(mp: dict) -> list[str]:
@@ -22,6 +22,12 @@ def outside_box(mp: dict) -> list[str]:
     out = [k for k in ("young_c", "cohesion", "friction_deg", "tensile")
            if not TABLE_5_2[k][0] <= mp[k] <= TABLE_5_2[k][1]]
     return out + ([] if abs(mp["ks_kn"] - DATABASE_KS_KN) < 1e-9 else ["ks_kn"])
+
+
+def _seconds(res: dict) -> str:
+    """The scenes' own run time summed over the envelopes (restart-proof); older results: the wall time."""
+    t = res.get("envelope_simulation_time_s")
+    return f"{t:.0f}" if t is not None else f"{res['wall_time_s']:.0f} (wall)"
 
 
 def row(res: dict) -> str:
@@ -35,7 +41,7 @@ def row(res: dict) -> str:
             f"{t['poisson']:.2f} / {s['poisson']:.3f} | {dnu:+.3f} | {res['f']:.4f} | {mp['young_c'] / 1e9:.2f} | "
             f"{mp['ks_kn']:.3f} | {mp['cohesion'] / 1e6:.1f} | {mp['friction_deg']:.1f} | {mp['tensile'] / 1e6:.1f} | "
             f"{'yes' if not out else 'no: ' + ', '.join(out)} | {'✓' if res['converged'] else '✗'} | "
-            f"{res['n_evaluations']} | {res['n_simulations_this_session']} | {res['wall_time_s']:.0f} | "
+            f"{res['n_evaluations']} | {_seconds(res)} | "
             f"{src}{reused} |")
 
 
