@@ -140,7 +140,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     previous = [warm.load_previous(p) for p in ([warm_start] if isinstance(warm_start, str) else warm_start or [])]
     warm_info: dict = {"from": [_repo_relative(p) for p in ([warm_start] if isinstance(warm_start, str)
                                                               else warm_start or [])]}
-    reused, prev = None, None
+    reused, prev, prior_obs = None, None, []
     for cand in previous:                    # the first previous result made on this packing and scene
         if (reused := warm.reusable_fit(cand, base_spec(mat), made_by)) is not None:
             prev = cand
@@ -150,7 +150,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         sweep = []
     elif reused is not None:
         # the previous material's sweep (same packing and scene) and its failing runs' corrections
-        obs = warm.failing_runs(prev)
+        obs = prior_obs = warm.failing_runs(prev)
         young_c, ks_kn = (refine_deformability(reused, obs, tg.young, tg.poisson, ks_kn_range(mat)) if obs
                           else reused.solve(tg.young, tg.poisson, ks_kn_range(mat)))
         deform = {"fit": reused.as_dict(), "young_c": young_c, "ks_kn": ks_kn, "fit_object": reused,
@@ -274,7 +274,9 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
                  base["ks_kn"], res.f, (run0.get("young") or np.nan) / 1e9, run0.get("poisson") or np.nan)
         if rounds[-1]["meets"] or k == n_rounds:
             break
-        young_c, ks_kn = refine_deformability(fit, rounds, tg.young, tg.poisson, ks_kn_range(mat))
+        # the previous material's failing runs too: the nu offset varies with K_s/K_n (+0.11 at 0.15, +0.06
+        # at 0.4 for the granite), which one observation of this material alone cannot tell
+        young_c, ks_kn = refine_deformability(fit, prior_obs + rounds, tg.young, tg.poisson, ks_kn_range(mat))
         base.update(young_c=young_c, ks_kn=ks_kn)
         evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers, tension=tension)
         start = [evaluate_record(evaluator, res.x, exp, "previous best", meets)]
