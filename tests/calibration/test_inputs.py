@@ -4,6 +4,7 @@ Issue 14: K_s/K_n held in a range, and the warm start from a previous material."
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -11,51 +12,54 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calibration.__main__ import PROG, main, parser
-from calibration.cache import EvaluationCache
-from calibration.materials import MATERIALS_DIR, load_material
-from calibration.simulator import LAB_SCENE_PATHS, scene_version
+from calibration.__main__ import main
+from calibration.materials import load_material
 from rockfrag.cli import run_main
 from rockfrag.validation import InputError
 from rockfrag.version import code_version
 
+# names new with this change are imported inside the tests, so that on the old code each test fails on its
+# own defect rather than all on an ImportError
+PROG = "python -m calibration"
 ROOT = Path(__file__).resolve().parents[2]
-GRANITE = (MATERIALS_DIR / "granite.toml").read_text()
+GRANITE = (ROOT / "calibration" / "materials" / "granite.toml").read_text()
 
 
-def _material(tmp_path: Path, old: str, new: str) -> Path:
-    assert old in GRANITE
+def _material(tmp_path: Path, line: str, new: str) -> Path:
+    """granite.toml with the first line matching the regular expression `line` replaced by `new`."""
+    text, n = re.subn(line, new, GRANITE, count=1, flags=re.M)
+    assert n == 1
     p = tmp_path / "m.toml"
-    p.write_text(GRANITE.replace(old, new))
+    p.write_text(text)
     return p
 
 
 def test_friction_bounds_above_90_refused(tmp_path):
-    p = _material(tmp_path, "friction_deg = [30.0, 80.0]", "friction_deg = [10, 120]")
+    p = _material(tmp_path, r"^friction_deg = \[.*\]", "friction_deg = [10, 120]")
     with pytest.raises(InputError, match=r"\[strength\] friction_deg = 120: must be a number in \(0, 90\) deg"):
         load_material(p)
-    p = _material(tmp_path, "friction_deg = [30.0, 80.0]", "friction_deg = [50.0, 40.0]")
+    p = _material(tmp_path, r"^friction_deg = \[.*\]", "friction_deg = [50.0, 40.0]")
     with pytest.raises(InputError, match="friction_deg.*lower bound above upper bound"):
         load_material(p)
 
 
 def test_unknown_scene_key_refused(tmp_path):
-    p = _material(tmp_path, "damping = 0.7", "dampin = 0.7")
+    p = _material(tmp_path, r"^damping = .*", "dampin = 0.7")
     with pytest.raises(InputError, match=r"\[scene\]: unknown key 'dampin'; allowed: damping, strain_rate"):
         load_material(p)
-    p = _material(tmp_path, "[strength]", "[strenght]\n[strength]")
+    p = _material(tmp_path, r"^\[strength\]", "[strenght]\n[strength]")
     with pytest.raises(InputError, match="unknown key 'strenght'"):
         load_material(p)
 
 
 def test_particles_string_names_the_field(tmp_path):
-    p = _material(tmp_path, "particles = 600", 'particles = "many"')
+    p = _material(tmp_path, r"^particles = .*", 'particles = "many"')
     with pytest.raises(InputError, match=r"\[specimen\] particles = 'many': must be an integer in \[10, 100000\]"):
         load_material(p)
 
 
 def test_target_values_name_the_field(tmp_path):
-    p = _material(tmp_path, "sigma3 = [0.0, 1.0e6, 2.0e6, 5.0e6]", 'sigma3 = [0.0, "1 MPa", 2.0e6, 5.0e6]')
+    p = _material(tmp_path, r"^sigma3 = .*", 'sigma3 = [0.0, "1 MPa", 2.0e6, 5.0e6]')
     with pytest.raises(InputError, match=r"\[targets\] sigma3 = '1 MPa'"):
         load_material(p)
 
@@ -77,16 +81,18 @@ def test_sweep_size_rules_checked_before_any_simulation(tmp_path, monkeypatch):
     def never(*a, **k):
         raise AssertionError("a simulation ran before the input was checked")
     monkeypatch.setattr(calibration.simulator, "YadeScene", never)
-    p = _material(tmp_path, "ks_kn = [0.05, 0.1, 0.2, 0.4, 0.8]", "ks_kn = [0.1, 0.2, 0.1]")
+    p = _material(tmp_path, r"^ks_kn = \[.*\]", "ks_kn = [0.1, 0.2, 0.1]")
     from calibration.run import run_material
     with pytest.raises(InputError, match=r"needs >= 3 distinct K_s/K_n values and >= 4 runs"):
         run_material(str(p), str(tmp_path / "o"), workers=1)
-    p = _material(tmp_path, "ks_kn_range = [0.15, 0.15]", "ks_kn_range = [0.01, 0.15]")
+    p.write_text(re.sub(r"^ks_kn_range = .*\n", "", GRANITE, flags=re.M).replace(
+        "[deformability]\n", "[deformability]\nks_kn_range = [0.01, 0.15]\n"))
     with pytest.raises(InputError, match="ks_kn_range.*inside the sweep's K_s/K_n span"):
         run_material(str(p), str(tmp_path / "o"), workers=1)
 
 
 def test_cache_key_holds_the_simulator_and_its_sources(tmp_path):
+    from calibration.cache import EvaluationCache
     spec = {"scene": "triaxial", "cohesion": 1e8, "confinement": 0.0}
     EvaluationCache(tmp_path, made_by={"simulator": "analytic", "source": "a"}).put(spec, {"peak_stress": 1.0})
     assert EvaluationCache(tmp_path, made_by={"simulator": "analytic", "source": "a"}).get(spec) == {"peak_stress": 1.0}
@@ -99,6 +105,7 @@ def _git(repo: Path, *args: str) -> None:
 
 
 def test_scene_version_follows_the_lab_sources_only(tmp_path):
+    from calibration.simulator import LAB_SCENE_PATHS, scene_version
     repo = tmp_path / "repo"
     for rel in LAB_SCENE_PATHS + ("rockdem/impact.py", "rockdem/ground.py"):
         (repo / rel).parent.mkdir(parents=True, exist_ok=True)
@@ -122,6 +129,7 @@ def test_scene_version_follows_the_lab_sources_only(tmp_path):
 
 
 def test_lab_scene_paths_cover_what_the_lab_imports():
+    from calibration.simulator import LAB_SCENE_PATHS
     out = subprocess.run([sys.executable, "-c", "import sys, rockdem.lab; print('\\n'.join(m.__file__ for n, m in "
                           "sys.modules.items() if n.startswith('rockdem') and n != 'rockdem'))"],
                          cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
@@ -133,6 +141,7 @@ def test_version_and_help_with_defaults():
     out = subprocess.run([sys.executable, "-m", "calibration", "--version"], cwd=ROOT, capture_output=True,
                          text=True)
     assert out.returncode == 0 and out.stdout.startswith(PROG) and f"code {code_version()}" in out.stdout
+    from calibration.__main__ import parser
     run_help = parser()._subparsers._group_actions[0].choices["run"].format_help()
     assert "(default: yade)" in run_help and "(default: None)" in run_help
 
