@@ -41,7 +41,7 @@ json.dump(r, open({out!r}, "w"))
 '''
 
 BASE = dict(block_radius=0.1, young_c=27.2e9, ks_kn=0.098, cohesion=385e6, friction=60.0, tensile=110.2e6,
-            density=2600.0, velocity=60.0, incidence=90.0, ground_young=20e9, stop_rule="strict", dt_safety=0.3)
+            density=2600.0, velocity=60.0, incidence=90.0, ground_young=20e9, stop_rule="strict")
 
 
 def run(args) -> None:
@@ -52,7 +52,7 @@ def run(args) -> None:
         if path.exists():
             continue                       # resumable: finished runs are kept
         params = {**BASE, "particles": args.particles, "seed": seed, "velocity": args.velocity,
-                  "samples": args.samples}
+                  "samples": args.samples, **({"dt_safety": args.dt_safety} if args.dt_safety else {})}
         script = out / f".child_{seed}.py"
         script.write_text(CHILD.format(root=str(ROOT), params=json.dumps(params), out=str(path) + ".tmp"))
         subprocess.run([str(ROOT / ".venv/bin/python"), "/usr/bin/yade", "-n", "-j1", "-x", str(script)],
@@ -103,7 +103,7 @@ def replay(args) -> None:
           f"balance {[round(100 * r['balance_error'], 2) for r in runs]} %")
     print("seed sd: " + ", ".join(f"{n} {s:.3g}" for n, s in zip(names, sd)))
     print("| window ms | count tol | mass tol | velocity tol | compared | CPU s median (range) | "
-          "worst |Δ median|/sd (output) | balance % max |")
+          "worst |Δ median|/sd (output) | balance % max |" + (" |Δ median|/sd of each output |" if args.detail else ""))
     for window in args.windows:
         for ct in args.count_tols:
             for mt, vt in zip(args.mass_tols, args.velocity_tols):
@@ -117,8 +117,10 @@ def replay(args) -> None:
                         bal.append(b)
                     err = np.abs(np.median(np.array(got), axis=0) - np.median(final, axis=0)) / sd
                     w = int(np.argmax(err))
+                    detail = ", ".join(f"{n} {e:.2f}" for n, e in zip(names, err))
                     print(f"| {window:g} | {ct:g} | {mt:g} | {vt:g} | {nc} | {np.median(cpu):.2f} "
-                          f"({min(cpu):.2f}-{max(cpu):.2f}) | {err[w]:.2f} ({names[w]}) | {100 * max(bal):.2f} |")
+                          f"({min(cpu):.2f}-{max(cpu):.2f}) | {err[w]:.2f} ({names[w]}) | {100 * max(bal):.2f} |"
+                          + (f" {detail} |" if args.detail else ""))
 
 
 def main() -> None:
@@ -129,6 +131,7 @@ def main() -> None:
     a.add_argument("--velocity", type=float, default=60.0)
     a.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     a.add_argument("--samples", type=int, default=400, help="samples over the expected impact time")
+    a.add_argument("--dt-safety", type=float, default=None, help="default: the scene's")
     a.add_argument("--out", default="out/stop_rule")
     b = sub.add_parser("replay")
     b.add_argument("files", nargs="+")
@@ -137,6 +140,7 @@ def main() -> None:
     b.add_argument("--mass-tols", type=float, nargs="+", default=[0.01, 0.02])
     b.add_argument("--velocity-tols", type=float, nargs="+", default=[0.02, 0.04])
     b.add_argument("--compared", type=int, nargs="+", default=[3])
+    b.add_argument("--detail", action="store_true", help="the error of every compared output")
     args = ap.parse_args()
     run(args) if args.cmd == "run" else replay(args)
 
