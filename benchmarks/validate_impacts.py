@@ -15,17 +15,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 YADE = [str(ROOT / ".venv/bin/python"), "/usr/bin/yade", "-n", "-j1", "-x", str(ROOT / "yade_scripts/impact.py")]
 
-# (table, label, velocity, incidence, ground E, ground friction limit, reference fragment count)
+# (table, label, velocity, incidence, ground E, ground friction limit (None: the default), reference fragment count);
+# the ground's tangential assumptions are compared in benchmarks/oblique_ground.py
 CASES = [
     ("4-1", "V = 40 m/s", 40, 90, 20e9, None, 0), ("4-1", "V = 50 m/s", 50, 90, 20e9, None, 43),
     ("4-1", "V = 60 m/s", 60, 90, 20e9, None, 334),
     ("4-2", "θ = 30°", 60, 30, 20e9, None, 0), ("4-2", "θ = 60°", 60, 60, 20e9, None, 175),
     ("4-3", "E_grd = 1 GPa", 60, 90, 1e9, None, 0), ("4-3", "E_grd = 10 GPa", 60, 90, 10e9, None, 36),
     ("-", "30 m/s homogeneous", 30, 90, 20e9, None, 0),
-    # sensitivity to a Coulomb limit on the ground's tangential force (SPEC §8; the reference states none)
-    ("4-2", "θ = 30°, ground friction 0.6", 60, 30, 20e9, 0.6, 0),
-    ("4-2", "θ = 30°, ground friction 0.3", 60, 30, 20e9, 0.3, 0),
-    ("4-2", "θ = 60°, ground friction 0.6", 60, 60, 20e9, 0.6, 175),
 ]
 # fractured blocks (§4.3.4: normal impact at 30 m/s on 20 GPa, where the homogeneous block stays intact):
 # (label, pattern, persistence, aperture, reference fragment count)
@@ -45,6 +42,7 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=600)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     ap.add_argument("--density", type=float, default=2600.0)
+    ap.add_argument("--fractured", action="store_true", help="also the fractured blocks of §4.3.4")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -55,7 +53,7 @@ def main() -> None:
         if mu is not None:
             opts += ["--ground-friction", str(mu)]
         jobs.append((table, label, ref, f"t{table}_v{v}_th{th}_e{eg:.0e}{'' if mu is None else f'_mu{mu}'}", opts))
-    for label, pat, pers, ap_, ref in FRACTURED:
+    for label, pat, pers, ap_, ref in (FRACTURED if a.fractured else []):
         tag = f"frac_{'X' if pat == 'X' else 'plus'}{int(round(100 * pers))}_ap{ap_}"
         ffile = out / f"{tag}.fractures.json"
         ffile.write_text(json.dumps(pattern(pat, pers, 0.1, ap_)))
