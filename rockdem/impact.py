@@ -67,7 +67,7 @@ class ImpactParams:
     samples: int = 60                 # energy samples over the run (minimum)
     stop_rule: str = "outputs"        # "outputs": stop once the stored outputs are stable (OutputRule);
     #                                   "strict": once no crack for a window (StopRule, for checks)
-    stop_window: Optional[float] = None  # s, outputs rule; default 0.2 ms × block_radius / 0.1 m
+    stop_window: Optional[float] = None  # s, outputs rule; default 1 ms × block_radius / 0.1 m (BENCHMARKS.md)
     stop_count_tol: float = 0.02      # outputs rule: relative change of the fragment count over the window
     stop_mass_tol: float = 0.01       # outputs rule: change of each compared mass, fraction of the block's
     stop_velocity_tol: float = 0.02   # outputs rule: change of each compared velocity, fraction of |V|
@@ -153,7 +153,7 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
     scale = p.block_radius / 0.1
     time_cap = p.time_cap if p.time_cap is not None else 0.02 * scale
     quiet = p.quiet_time if p.quiet_time is not None else 2.5e-4 * scale
-    window = p.stop_window if p.stop_window is not None else 2e-4 * scale
+    window = p.stop_window if p.stop_window is not None else 1e-3 * scale
     fractures = load_fractures(p.fractures)
     t0, c0 = time.time(), time.process_time()
     packing = make_packing(PackingSpec("sphere", p.block_radius, 0.0, p.particles, porosity=p.porosity,
