@@ -3,7 +3,7 @@
 Runs yade_scripts/triaxial.py once per σ3 of the result's targets (about 35 s each at 300 particles), keeps every
 curve at ≤ 150 points and writes them with the command, code version and the result's sha256:
 
-    .venv/bin/python notebooks/data/make_calibration_curves.py calibration/results/granite/result_optuna-tpe.json \
+    .venv/bin/python notebooks/data/make_calibration_curves.py calibration/results/granite_300/result_optuna-tpe.json \
         --out notebooks/data/granite_curves.json
 """
 from __future__ import annotations

@@ -128,7 +128,7 @@ def test_committed_result_of_the_present_inputs_is_kept_on_a_fresh_checkout(tmp_
     from pipeline.steps import material_at_resolution
     from pipeline.provenance import record, write_json_atomic
     box = tmp_path
-    for name in ("Makefile", "requirements.txt", "constraints.txt"):
+    for name in ("Makefile", "requirements.txt", "constraints.txt", "pyproject.toml"):
         shutil.copy2(ROOT / name, box / name)
     (box / "calibration/materials").mkdir(parents=True)
     src = box / "calibration/materials/granite.toml"

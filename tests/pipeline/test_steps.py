@@ -41,7 +41,7 @@ def test_spec_without_one_resolution_is_refused(tmp_path: Path) -> None:
 
 
 def test_todays_granite_is_refused_naming_each_reason() -> None:
-    res = json.loads((ROOT / "calibration/results/granite/result_optuna-tpe.json").read_text())
+    res = json.loads((ROOT / "calibration/results/granite_300/result_optuna-tpe.json").read_text())
     with pytest.raises(InputError) as err:
         steps.check_material(res, MODEL_META, SPEC, "granite", ks_kn_rtol=0.05)
     text = str(err.value)
