@@ -53,6 +53,7 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--interp-scattered", action="store_true",
                    help="data not on a full grid: use the LinearNDInterpolator fallback instead of refusing")
     t.add_argument("--force", action="store_true", help="re-train even if matching model files exist")
+    t.add_argument("--note", help="a note stored in the model files and the report (what the model is)")
 
     p = sub.add_parser("predict", formatter_class=_FMT, help="samples of the outcome of each impact of a CSV",
                        description=__import__("fragmentation.predict", fromlist=["x"]).__doc__)
@@ -77,6 +78,9 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--title", default="Fragmentation module: evaluation on the held-out set")
     e.add_argument("--note", action="append", default=[], help="a note for the report (repeatable)")
+    e.add_argument("--synthetic-truth", action="store_true",
+                   help="the test set is fragmentation.synthetic's with scatter 1: judge against its true "
+                        "distribution (the floor) instead of the other seeds")
 
     d = sub.add_parser("design", formatter_class=_FMT,
                        help="a space-filling database spec, or the next active-learning batch")
@@ -137,7 +141,7 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         check_integer("--max-iter", args.max_iter, 1)
         nn = {"sizes": tuple(args.hidden), "folds": args.folds, "seed": args.seed, "max_iter": args.max_iter}
         run_train(args.database, args.test_database, args.out, methods, args.threshold, nn,
-                  args.interp_scattered, args.force, {"seed": args.seed})
+                  args.interp_scattered, args.force, {"seed": args.seed}, note=args.note)
     elif args.command == "predict":
         from .predict import run_predict
         check_integer("--samples", args.samples, 1)
@@ -160,8 +164,11 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         test = read_datasets([args.test_database], "--test-database")
         check_test_set(test)
         args.out.mkdir(parents=True, exist_ok=True)
+        truth = None
+        if args.synthetic_truth:
+            from .learning import truth_sampler as truth
         write_reports(models, train, test, args.out, args.note, n_samples=args.samples, seed=args.seed,
-                      title=args.title)
+                      title=args.title, truth=truth)
         print(f"wrote {args.out / 'evaluation.md'}, evaluation.json, distribution.png, parity.png")
     elif args.command == "design":
         from .design_cli import run_design

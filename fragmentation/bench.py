@@ -21,7 +21,9 @@ from .dataset import Dataset, from_frame, read_database
 from .evaluate import evaluate
 from .interp import levels_of
 from .model import FragmentationModel, ImpactBatch, load_model, train_model
-from .provenance import code_version, package_versions
+from rockfrag import code_version
+
+from .provenance import package_versions
 from .synthetic import grid_inputs, offgrid_inputs, synthetic_frame
 
 matplotlib.use("Agg")
@@ -51,15 +53,17 @@ def random_batch(model: FragmentationModel, n: int, seed: int = 0) -> ImpactBatc
                        block_radius=0.3, block_mass=290.0)
 
 
-def time_per_impact(model: FragmentationModel, n: int, repeats: int) -> float:
-    """Median wall time of model.predict per impact (s) over `repeats` calls on a batch of n impacts."""
+def time_per_impact(model: FragmentationModel, n: int, repeats: int, sample: bool = False) -> float:
+    """Median CPU time of model.predict per impact (s) over `repeats` calls on a batch of n impacts; with
+    `sample`, one random draw per impact (rng given) instead of the median prediction."""
     batch = random_batch(model, n, seed=n)
-    model.predict(batch, clamp=True)  # warm-up
+    rng = np.random.default_rng(0) if sample else None
+    model.predict(batch, clamp=True, rng=rng)  # warm-up
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        model.predict(batch, clamp=True)
-        times.append(time.perf_counter() - t0)
+        t0 = time.process_time()
+        model.predict(batch, clamp=True, rng=rng)
+        times.append(time.process_time() - t0)
     return float(np.median(times)) / n
 
 
@@ -102,7 +106,7 @@ def run_bench(out: Path, database: Path | None, test_database: Path | None, mode
 
     sizes = REFERENCE_SIZES
     full = {}
-    for method in ("nn", "interp"):
+    for method in ("resample", "nn", "interp"):
         path = models_dir / f"{method}.joblib" if models_dir else None
         if path is not None and path.is_file():
             full[method] = load_model(path)
@@ -116,11 +120,12 @@ def run_bench(out: Path, database: Path | None, test_database: Path | None, mode
             except ValueError as exc:
                 _log(f"{method} skipped: {exc}")
     for method, model in full.items():
-        for n in (1000, 1):
-            key = f"{method}/{n}"
+        for n, sample in ((1000, False), (1, False)) + (((1000, True), (100_000, True)) if model.distributional else ()):
+            key = f"{method}/{n}" + ("/sample" if sample else "")
             if key not in state["timing"]:
                 reps = repeats if n > 1 else 50 * repeats
-                state["timing"][key] = {"method": method, "batch": n, "s_per_impact": time_per_impact(model, n, reps),
+                state["timing"][key] = {"method": method, "batch": n, "sample": sample,
+                                        "s_per_impact": time_per_impact(model, n, reps, sample),
                                         "repeats": reps, "load_average_1min": os.getloadavg()[0],
                                         "accuracy": evaluate(model, test)[0]}
                 _log(f"timing {key}: {state['timing'][key]['s_per_impact'] * 1e6:.2f} µs/impact")
@@ -201,10 +206,12 @@ def _plot_curve(state: dict, path: Path) -> None:
 
 def markdown(state: dict) -> str:
     """The benchmark tables (timing; learning curve) as Markdown."""
-    lines = ["| method | batch | µs per impact | machine load (1 min) | stage-1 accuracy | m_1/M MAE |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| method | batch | prediction | CPU µs per impact | machine load (1 min) | stage-1 accuracy | "
+             "m_1/M MAE |", "|---|---|---|---|---|---|---|"]
     for r in state["timing"].values():
-        lines.append(f"| {r['method']} | {r['batch']} | {r['s_per_impact'] * 1e6:.2f} | {r['load_average_1min']:.1f} | "
+        kind = "one sample" if r.get("sample") else "median"
+        lines.append(f"| {r['method']} | {r['batch']} | {kind} | {r['s_per_impact'] * 1e6:.2f} | "
+                     f"{r['load_average_1min']:.1f} | "
                      f"{r['accuracy']['stage1_accuracy']:.3f} | {r['accuracy']['m1_mae']:.3f} |")
     lines += ["", "| method | training design | training impacts | runs (median) | train s | stage-1 accuracy | "
               "count R² | m_1/M MAE | V_z MAE m/s |", "|---|---|---|---|---|---|---|---|---|"]

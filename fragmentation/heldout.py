@@ -118,6 +118,8 @@ def _floor(Y: list[np.ndarray], truth: np.ndarray | None) -> dict:
     """The DEM's own scatter: seed MAD about the seeds' median, and the floor CRPS (truth samples when
     known, else leave-one-seed-out ensembles of the other seeds)."""
     mad = np.concatenate([np.abs(y - np.median(y, axis=0)) for y in Y]).mean(axis=0)
+    if max(len(y) for y in Y) < 2:
+        mad = np.full(Y[0].shape[1], np.nan)             # one seed per point: the scatter is unknown
     crps, cover = [], []
     for p, y in enumerate(Y):
         if truth is not None:
@@ -222,7 +224,8 @@ def markdown(res: dict, title: str) -> str:
         floor = res["floor"].get({"median_mae": "seed_mad", "median_mae_over_seed_mad": "_"}.get(key, key))
         for j, o in enumerate(res["outputs"]):
             vals = [res["methods"][n][key][j] for n in names]
-            fl = floor[j] if floor is not None else (1.0 if key == "median_mae_over_seed_mad" else np.nan)
+            known = np.isfinite(res["floor"]["seed_mad"][j])
+            fl = floor[j] if floor is not None else (1.0 if key == "median_mae_over_seed_mad" and known else np.nan)
             out.append(f"| {o} | " + " | ".join(_f(v) for v in vals) + f" | {_f(fl)} |")
         out.append("")
     out += ["## stage 1 (heavily fragmented by the majority of the seeds)", "",

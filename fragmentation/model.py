@@ -231,7 +231,7 @@ def stored_options(options: dict) -> dict:
 
 
 def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = None,
-                threshold: float = FRAGMENTED_THRESHOLD, **options) -> FragmentationModel:
+                threshold: float = FRAGMENTED_THRESHOLD, note: str | None = None, **options) -> FragmentationModel:
     """Train `method` ('resample', 'nn' or 'interp') on a dataset. options go to the estimator (nn: sizes,
     folds, seed, max_iter; interp: scattered; resample: k, shift, hidden, alpha, seed, max_iter).
     The model's inputs are the 7 of Table 5-2, plus ks_kn for `resample` when the dataset varies it; their
@@ -262,6 +262,7 @@ def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = 
         "min_fraction": float(ds.fractions[ds.fractions > 0].min()),
         "options": stored_options(options),
         "selection": getattr(estimator, "selection", None),
+        "note": note,
     }
     return FragmentationModel(estimator, metadata)
 

@@ -99,6 +99,8 @@ def info_text(model_path: Path) -> str:
              f"{(db.get('file_sha256') or '—')[:16]}…, content {db['content_sha256'][:16]}…), "
              f"block radius {db['block_radius']} m",
              "inputs (training ranges = the model's input box; refused outside unless clamped):"]
+    if md.get("note"):
+        lines.insert(2, f"NOTE        {md['note']}")
     for k in model.inputs:
         lo, hi = md["input_ranges"][k]
         lines.append(f"  {k:14s} [{lo:g}, {hi:g}] {UNITS.get(k, '')}")

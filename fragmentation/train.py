@@ -74,7 +74,8 @@ def write_reports(models: dict[str, FragmentationModel], train: Dataset, test: D
 
 
 def run_train(database: list[Path] | Path, test_database: Path, out: Path, methods: list[str], threshold: float,
-              nn_options: dict, scattered: bool, force: bool, resample_options: dict | None = None) -> dict:
+              nn_options: dict, scattered: bool, force: bool, resample_options: dict | None = None,
+              note: str | None = None) -> dict:
     databases = [database] if isinstance(database, (str, Path)) else list(database)
     train = read_datasets(databases, "--database")
     test = read_datasets([test_database], "--test-database")
@@ -82,7 +83,7 @@ def run_train(database: list[Path] | Path, test_database: Path, out: Path, metho
     out.mkdir(parents=True, exist_ok=True)
     _log(f"training set {', '.join(Path(d).name for d in databases)}: {len(train.X)} usable impacts; "
          f"test set {Path(test_database).name}: {len(test.X)}")
-    notes = []
+    notes = [note] if note else []
     shared = _overlap(train, test)
     if shared:
         notes.append(f"{shared} test impacts coincide with training impacts (not held out)")
@@ -105,7 +106,7 @@ def run_train(database: list[Path] | Path, test_database: Path, out: Path, metho
         _log(f"{method}: training ...")
         try:
             model = train_model(train, method, database_file=databases[0] if len(databases) == 1 else None,
-                                threshold=threshold, **options)
+                                threshold=threshold, note=note, **options)
         except ValueError as exc:
             notes.append(f"{method} not trained: {exc}")
             failed.append(method)

@@ -22,7 +22,8 @@ def test_bench_runs_and_resumes(tmp_path):
     out = tmp_path / "bench"
     state = run_bench(out, tmp_path / "db.csv", tmp_path / "test.csv", None, [100, 200], repeats=1, seed=0,
                       curve_seeds=2)
-    assert set(state["timing"]) == {"nn/1000", "nn/1", "interp/1000", "interp/1"}
+    assert set(state["timing"]) == {"nn/1000", "nn/1", "interp/1000", "interp/1", "resample/1000", "resample/1",
+                                    "resample/1000/sample", "resample/100000/sample"}
     assert all(r["s_per_impact"] > 0 for r in state["timing"].values())
     assert {"nn/random/100/seed0", "nn/random/200/seed1", "interp/subgrid/1/432/seed0"} <= set(state["curve"])
     assert "interp/subgrid/1/432/seed1" not in state["curve"]                # deterministic: once
