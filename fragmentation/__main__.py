@@ -114,6 +114,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--repeats", type=int, default=7, help="timed calls per batch (median)")
     b.add_argument("--curve-seeds", type=int, default=3, help="seeds per learning-curve point (median)")
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--timing-only", action="store_true", help="time the models, skip the learning curve")
 
     s = sub.add_parser("synth", formatter_class=_FMT,
                        help="write a synthetic training database and held-out set (CSV)")
@@ -182,7 +183,7 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     elif args.command == "bench":
         from .bench import markdown, run_bench
         state = run_bench(args.out, args.database, args.test_database, args.models, args.nn_sizes,
-                          args.repeats, args.seed, args.curve_seeds)
+                          args.repeats, args.seed, args.curve_seeds, args.timing_only)
         print(markdown(state))
     else:
         from .synthetic import grid_inputs, heldout_frame, space_filling_inputs, synthetic_frame

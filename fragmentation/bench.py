@@ -88,7 +88,7 @@ def _load_data(database: Path | None, test_database: Path | None) -> tuple[Datas
 
 
 def run_bench(out: Path, database: Path | None, test_database: Path | None, models_dir: Path | None,
-              nn_sizes: list[int], repeats: int, seed: int, curve_seeds: int = 3) -> dict:
+              nn_sizes: list[int], repeats: int, seed: int, curve_seeds: int = 3, timing_only: bool = False) -> dict:
     """Timing of both methods, then the learning curve: the networks on random subsets (and both methods on
     coarser sub-grids) of the training set, each network over `curve_seeds` seeds (subset and weights)."""
     out.mkdir(parents=True, exist_ok=True)
@@ -131,6 +131,8 @@ def run_bench(out: Path, database: Path | None, test_database: Path | None, mode
                 _log(f"timing {key}: {state['timing'][key]['s_per_impact'] * 1e6:.2f} µs/impact")
                 save()
 
+    if timing_only:
+        return state
     jobs = []
     for r in range(curve_seeds):
         order = np.random.default_rng(seed + r).permutation(len(train.X))
