@@ -65,12 +65,12 @@ def local_frames(velocity: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, 
 def to_local(frames: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     """Global → local: M^T v for vectors of shape (n, 3) or (n, k, 3)."""
     if vectors.ndim == 2:
-        return np.einsum("nji,nj->ni", frames, vectors)
-    return np.einsum("nji,nkj->nki", frames, vectors)
+        return np.matmul(vectors[:, None, :], frames)[:, 0, :]
+    return np.matmul(vectors, frames)
 
 
 def to_global(frames: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     """Local → global: M v for vectors of shape (n, 3) or (n, k, 3)."""
     if vectors.ndim == 2:
-        return np.einsum("nij,nj->ni", frames, vectors)
-    return np.einsum("nij,nkj->nki", frames, vectors)
+        return np.matmul(frames, vectors[:, :, None])[:, :, 0]
+    return np.matmul(vectors, np.swapaxes(frames, 1, 2))

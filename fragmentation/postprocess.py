@@ -57,9 +57,11 @@ def make_outcome_consistent(n_fragments: np.ndarray, fractions: np.ndarray, v_lo
     listed = np.arange(N_LARGEST)[None, :] < np.minimum(n, N_LARGEST)[:, None]
     f = np.where(listed, np.clip(np.nan_to_num(np.asarray(fractions, dtype=float)), min_fraction, None), 0.0)
     v = np.where(listed[:, :, None], np.nan_to_num(np.asarray(v_local, dtype=float)), 0.0)
-    order = np.argsort(-f, axis=1, kind="stable")
-    f = np.take_along_axis(f, order, axis=1)
-    v = np.take_along_axis(v, order[:, :, None], axis=1)
+    unsorted = (np.diff(f, axis=1) > 0).any(axis=1)        # resampled outcomes mostly are sorted already
+    if unsorted.any():
+        order = np.argsort(-f[unsorted], axis=1, kind="stable")
+        f[unsorted] = np.take_along_axis(f[unsorted], order, axis=1)
+        v[unsorted] = np.take_along_axis(v[unsorted], order[:, :, None], axis=1)
     total = f.sum(axis=1)
     scale = np.where((n <= N_LARGEST) | (total > 1.0), 1.0 / total, 1.0)
     f = f * scale[:, None]
