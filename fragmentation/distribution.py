@@ -42,6 +42,7 @@ from .schema import FRAGMENTED_THRESHOLD, N_LARGEST
 
 K_CANDIDATES = (3, 5, 10, 20, 40, 80)
 _QUERY_EPS = 0.5
+_APPROXIMATE_FROM = 1000      # training impacts
 
 
 def model_features(X: np.ndarray) -> np.ndarray:
@@ -168,9 +169,10 @@ class ResamplingEstimator:
     def _locate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nearest training impact, shift × trend m(x)) of each query."""
         U = (model_features(X) - self.f_mean) / self.f_std
-        # approximate look-up (within 1.5 × the nearest distance; 99.5 % exact on 2,048 impacts): what
-        # matters is the neighbourhood, which a near-nearest impact shares, and it halves the query time
-        _, i = self._tree.query(U, k=1, eps=_QUERY_EPS)
+        # On large stores an approximate look-up (within 1.5 × the nearest distance; 99.5 % exact on 2,048
+        # impacts) halves the query time: what matters is the neighbourhood, which a near-nearest impact
+        # shares. Small stores (sparse, and fast to search anyway) are searched exactly.
+        _, i = self._tree.query(U, k=1, eps=_QUERY_EPS if len(self.U) >= _APPROXIMATE_FROM else 0.0)
         return i, (self.shift * self._trend(U) if self.shift.any() else np.zeros((len(X), len(self.shift))))
 
     def _quantile_z(self, X: np.ndarray, q: int) -> np.ndarray:
