@@ -3,8 +3,9 @@
     from fragmentation import load_model, ImpactBatch
     pred = load_model(path).predict(ImpactBatch(...), clamp=False)
 
-Two methods behind one interface: a two-stage neural network (nn) and multilinear interpolation on the
-database grid (interp). `python -m fragmentation train|bench|synth --help` for the commands.
+Three methods behind one interface: the distributional `resample` (predict(batch, clamp, rng): rng=None the
+median, a numpy Generator one sample per impact), and the reference's two-stage neural network (nn) and
+multilinear interpolation on the database grid (interp). `python -m fragmentation --help` for the commands.
 """
 from .model import FragmentationModel, FragmentPrediction, ImpactBatch, LocalPrediction, load_model, train_model
 
