@@ -80,12 +80,14 @@ class SweepSpec:
     axes: tuple[Axis, ...]
     source_text: str = ""
     source_format: str = "toml"
+    repeats: int = 1          # packing seeds per design point (held-out sets: the DEM's scatter at each point)
 
     def canonical(self) -> dict:
         """Content that defines the points (description and formatting excluded)."""
         return {"name": self.name, "design": {"kind": self.design, "n_samples": self.n_samples,
                                               "seed": self.design_seed},
-                "seed": {"policy": self.seed_policy, "value": self.seed},
+                "seed": {"policy": self.seed_policy, "value": self.seed,
+                         **({"repeats": self.repeats} if self.repeats != 1 else {})},
                 "fixed": dict(sorted(self.fixed.items())),
                 "varied": {a.name: a.canonical() for a in self.axes}}
 
@@ -96,20 +98,21 @@ class SweepSpec:
     @property
     def n_points(self) -> int:
         if self.design == "grid":
-            return int(np.prod([len(a.grid_levels()) for a in self.axes]))
-        return int(self.n_samples)
+            return int(np.prod([len(a.grid_levels()) for a in self.axes])) * self.repeats
+        return int(self.n_samples) * self.repeats
 
     def varied_matrix(self) -> np.ndarray:
         """(n_points, n_axes) values of the varied inputs in canonical point order."""
         if self.design == "grid":
             mesh = np.meshgrid(*[a.grid_levels() for a in self.axes], indexing="ij")
-            return np.stack([m.ravel() for m in mesh], axis=1)
+            return np.repeat(np.stack([m.ravel() for m in mesh], axis=1), self.repeats, axis=0)
         d = len(self.axes)
         if self.design == "lhs":
             u = qmc.LatinHypercube(d, seed=self.design_seed).random(self.n_samples)
         else:
             u = qmc.Sobol(d, scramble=True, seed=self.design_seed).random_base2(int(np.log2(self.n_samples)))
-        return np.stack([a.from_unit(u[:, j]) for j, a in enumerate(self.axes)], axis=1)
+        return np.repeat(np.stack([a.from_unit(u[:, j]) for j, a in enumerate(self.axes)], axis=1),
+                         self.repeats, axis=0)
 
     def points(self) -> list[Point]:
         x = self.varied_matrix()
@@ -234,13 +237,16 @@ def parse_spec(data: dict, source_text: str = "", source_format: str = "toml") -
     sd = data.get("seed")
     if not isinstance(sd, dict):
         raise SpecError("seed: required table with 'policy' (fixed | per_point) and 'value'")
-    _unknown(sd, {"policy", "value"}, "seed")
+    _unknown(sd, {"policy", "value", "repeats"}, "seed")
     policy = sd.get("policy")
     if policy not in SEED_POLICIES:
         raise SpecError(f"seed.policy: {policy!r} is not one of {', '.join(SEED_POLICIES)}")
     if "value" not in sd:
         raise SpecError("seed.value: required (packing seed, or base seed for per_point)")
     seed = _integer(sd["value"], "seed.value", 0, 2 ** 31 - 1)
+    repeats = _integer(sd.get("repeats", 1), "seed.repeats", 1, 1000)
+    if repeats > 1 and policy != "per_point":
+        raise SpecError("seed.repeats: needs seed.policy = 'per_point' (each repeat is another packing)")
 
     fixed_in = data.get("fixed", {})
     varied_in = data.get("varied")
@@ -260,7 +266,7 @@ def parse_spec(data: dict, source_text: str = "", source_format: str = "toml") -
             p = PARAMETERS[r]
             raise SpecError(f"fixed.{r}: required (a database column), allowed range {p.range_text()}")
     return SweepSpec(name, description, kind, n_samples, design_seed, policy, seed, fixed, axes,
-                     source_text, source_format)
+                     source_text, source_format, repeats)
 
 
 def load_spec(path: str | Path) -> SweepSpec:

@@ -123,3 +123,32 @@ def test_range_message_gives_allowed_range(small_spec):
     bad.write_text("name = 'x'\n[design\n")
     with pytest.raises(SpecError, match="bad.toml: not valid TOML"):
         load_spec(bad)
+
+
+def parse_spec_text(text, _tmp):
+    import tomllib
+    return parse_spec(tomllib.loads(text), text)
+
+
+def test_repeats_run_each_design_point_with_its_own_packing_seeds(tmp_path):
+    """seed.repeats = 5: every Latin-hypercube point five times with distinct packing seeds (held-out sets)."""
+    spec = load_spec(Path(__file__).resolve().parents[2] / "database/specs/v2_test.toml")
+    pts = spec.points()
+    assert spec.n_points == len(pts) == 200
+    seeds = [p.seed for p in pts]
+    assert len(set(seeds)) == 200 and min(seeds) >= 900000
+    for i in range(0, 200, 5):
+        group = pts[i:i + 5]
+        assert all(p.values == group[0].values for p in group)
+    assert pts[0].values != pts[5].values
+    # a spec without repeats keeps its hash (stores made before repeats existed still resume)
+    assert "repeats" not in parse_spec_text(
+        'name = "t"\n[design]\nkind = "lhs"\nn_samples = 3\nseed = 1\n[seed]\npolicy = "per_point"\nvalue = 1\n'
+        '[fixed]\nks_kn = 0.15\nground_poisson = 0.3\nblock_radius = 0.1\nn_particles = 10\ndensity = 2600.0\n'
+        '[varied.young_c]\nlow = 5e9\nhigh = 2e11\n[varied.cohesion]\nlow = 5e7\nhigh = 5e8\n'
+        '[varied.friction_deg]\nlow = 30\nhigh = 80\n[varied.tensile]\nlow = 1e7\nhigh = 1.5e8\n'
+        '[varied.ground_young]\nlow = 1e8\nhigh = 5e10\n[varied.velocity]\nlow = 1\nhigh = 60\n'
+        '[varied.incidence_deg]\nlow = 5\nhigh = 90\n', tmp_path).canonical()["seed"]
+    with pytest.raises(SpecError, match="seed.repeats: needs seed.policy"):
+        parse_spec_text('name = "t"\n[design]\nkind = "lhs"\nn_samples = 3\nseed = 1\n[seed]\npolicy = "fixed"\nvalue = 1\n'
+                       'repeats = 2\n[varied.velocity]\nlow = 1\nhigh = 60\n', tmp_path)
