@@ -25,6 +25,7 @@ import numpy as np
 
 from rockfrag.cli import IncompleteError
 
+from . import kernels
 from .config import RunConfig
 from .errors import RockfallInputError
 from .scene import Scene
@@ -44,6 +45,7 @@ _SEG_MIN = 1e-12    # s: shorter flight segments (on a sub-cell corner) are skip
 _ROOT_TOL = 1e-12   # s: roots this far before a segment start still count (rounding)
 _BELOW_TOL = 1e-7   # m: a block found this far below the surface impacts at once
 _START_TOL = 1e-6   # m: a start this far below the ground is refused; a rolling start must be this close to it
+ENGINES = ("auto", "numpy", "numba")   # auto: numba where it is installed, else the array code (the reference)
 
 
 class Blocks:
@@ -89,36 +91,49 @@ class Blocks:
 
 
 class Recorder:
-    """Trajectory points, appended per iteration as row blocks (float and int8 parts)."""
+    """Trajectory points in growable buffers, one row per quantity (float and int8 parts), in the order they
+    happen; `arrays` groups them by block, chronological within each."""
 
     FLOATS = ("t", "x", "y", "z", "vx", "vy", "vz", "height")
 
-    def __init__(self) -> None:
-        self.rows: list[np.ndarray] = []
-        self.blocks: list[np.ndarray] = []
-        self.codes: list[np.ndarray] = []
+    def __init__(self, capacity: int = 1 << 16) -> None:
+        self.n = 0
+        self.f = np.empty((len(self.FLOATS), capacity))
+        self.blk = np.empty(capacity, dtype=np.int64)
+        self.c = np.empty((2, capacity), dtype=np.int8)
+
+    def reserve(self, m: int) -> None:
+        """Room for m more points."""
+        cap = self.blk.size
+        if self.n + m > cap:
+            cap = max(2 * cap, self.n + m)
+            f, blk, c = np.empty((len(self.FLOATS), cap)), np.empty(cap, dtype=np.int64), \
+                np.empty((2, cap), dtype=np.int8)
+            f[:, : self.n], blk[: self.n], c[:, : self.n] = self.f[:, : self.n], self.blk[: self.n], \
+                self.c[:, : self.n]
+            self.f, self.blk, self.c = f, blk, c
 
     def add(self, block, t, pos, vel, height, state, event) -> None:
-        n = len(block)
-        if n:
-            f = np.empty((8, n))          # one row per quantity: the columns come out contiguous
-            f[0], f[1:4], f[4:7], f[7] = t, pos.T, vel.T, height
-            c = np.empty((2, n), dtype=np.int8)
-            c[0], c[1] = state, event
-            self.rows.append(f)
-            self.blocks.append(block)
-            self.codes.append(c)
+        m = len(block)
+        if m:
+            self.reserve(m)
+            k = slice(self.n, self.n + m)
+            f = self.f
+            f[0, k], f[1:4, k], f[4:7, k], f[7, k] = t, pos.T, vel.T, height
+            self.blk[k] = block
+            self.c[0, k], self.c[1, k] = state, event
+            self.n += m
 
-    def arrays(self) -> dict[str, np.ndarray]:
-        if not self.rows:
-            return {k: np.zeros(0) for k in ("block", *self.FLOATS, "state", "event")}
-        blk = np.concatenate(self.blocks)
-        order = np.argsort(blk, kind="stable")   # chronological within each block
-        f = np.concatenate(self.rows, axis=1)
-        c = np.concatenate(self.codes, axis=1)
-        out = {"block": blk[order]}
-        out.update({k: f[i][order] for i, k in enumerate(self.FLOATS)})
-        out["state"], out["event"] = c[0][order], c[1][order]
+    def arrays(self, n_blocks: int, compiled: bool = False) -> dict[str, np.ndarray]:
+        n = self.n
+        if compiled:      # a counting sort: the same order as the stable argsort
+            blk, f, c = kernels.sort_points(self.f, self.blk, self.c, n, n_blocks)
+        else:
+            order = np.argsort(self.blk[:n], kind="stable")   # chronological within each block
+            blk, f, c = self.blk[:n][order], self.f[:, :n][:, order], self.c[:, :n][:, order]
+        out = {"block": blk}
+        out.update({k: f[i] for i, k in enumerate(self.FLOATS)})
+        out["state"], out["event"] = c[0], c[1]
         return out
 
 
@@ -129,6 +144,12 @@ class BatchResult:
     n_impacts: int
     n_fragmenting: int
     iterations: int
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product of (n, 3) arrays, summed left to right (np.einsum's order depends on the CPU's SIMD
+    width, this one does not, and kernels.py sums the same way)."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
 def entering_root(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -161,7 +182,14 @@ def first_crossing(A: np.ndarray, V: np.ndarray, c: np.ndarray) -> np.ndarray:
 class Tracer:
     """Traces one batch of blocks from start to stop; `model` is a fragmentation model or None."""
 
-    def __init__(self, scene: Scene, cfg: RunConfig, model: Any = None, batch_cls: Callable | None = None):
+    def __init__(self, scene: Scene, cfg: RunConfig, model: Any = None, batch_cls: Callable | None = None,
+                 engine: str = "auto"):
+        if engine not in ENGINES:
+            raise RockfallInputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        if engine == "numba" and not kernels.AVAILABLE:
+            raise RockfallInputError("engine 'numba' needs numba (Debian: apt-get install python3-numba); "
+                                     "use engine 'numpy' or 'auto'")
+        self.engine = "numba" if engine == "auto" and kernels.AVAILABLE else ("numpy" if engine == "auto" else engine)
         self.sc, self.cfg = scene, cfg
         self.ter = scene.terrain
         self.g = cfg.motion.gravity
@@ -208,6 +236,8 @@ class Tracer:
 
     def _advance_flight(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
         """One sub-cell of flight for each block; returns the impacts (ids, position, velocity, normal)."""
+        if self.engine == "numba":
+            return self._advance_flight_compiled(ids)
         B, ter, g, h = self.B, self.ter, self.g, self.ter.h
         p0, v0, tau = B.p0[ids], B.v0[ids], B.tau[ids]
         kx, ky, tnx, tny = B.kx[ids], B.ky[ids], B.tnx[ids], B.tny[ids]
@@ -286,6 +316,21 @@ class Tracer:
                 self._record(e, B.t[e], pos_e, vel_e, hgt, STOPPED, E_STOP)
         return ids[j], pos, vel, nrm
 
+    def _advance_flight_compiled(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
+        """_advance_flight by kernels.advance_flight (bit-identical)."""
+        B, ter, rec, m = self.B, self.ter, self.rec, len(ids)
+        rf, rb, rc, rn = self._record_buffers(2 * m)
+        imp_ids, imp_p, imp_v, imp_n = np.empty(m, dtype=np.int64), np.empty((m, 3)), np.empty((m, 3)), \
+            np.empty((m, 3))
+        k, rn = kernels.advance_flight(
+            ids, B.p0, B.v0, B.tau, B.tf0, B.kx, B.ky, B.tnx, B.tny, B.stepx, B.stepy, B.pos, B.vel, B.t,
+            B.state, B.reason, ter.coef, ter.valid, ter.npx, ter.npy, ter.grid.x0, ter.grid.y0, ter.h, self.s,
+            self.g, self.kx_max, self.ky_max, self.cfg.motion.max_time, ter.xmax, ter.ymax, rec is not None,
+            rf, rb, rc, rn, imp_ids, imp_p, imp_v, imp_n)
+        if rec is not None:
+            rec.n = rn
+        return imp_ids[:k], imp_p[:k], imp_v[:k], imp_n[:k]
+
     def _ballistic(self, p0: np.ndarray, v0: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         tt = t[:, None]
         pos = p0 + v0 * tt
@@ -305,6 +350,8 @@ class Tracer:
 
     def _roll(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
         """One rolling step per block; returns impacts on steep concave breaks (ids, pos, vel, normal)."""
+        if self.engine == "numba":
+            return self._roll_compiled(ids)
         B, ter, g, mo, h = self.B, self.ter, self.g, self.cfg.motion, self.ter.h
         p, v = B.pos[ids], B.vel[ids]
         speed = np.linalg.norm(v, axis=1)
@@ -347,7 +394,7 @@ class Tracer:
         vhat = np.where(speed[:, None] > 0, v / speed[:, None], g_t / gt_norm[:, None])
         vhat = np.nan_to_num(vhat)
         acc = g_t - (mu * g * cosb)[:, None] * vhat
-        a_par = np.einsum("ij,ij->i", acc, vhat)
+        a_par = _dot(acc, vhat)
         a_mag = np.linalg.norm(acc, axis=1)
         dt = 2 * h / (speed + np.sqrt(speed * speed + 2 * a_mag * h))     # at most one cell of path
         # the step ends on the first patch edge the horizontal path x(t) = x + v t + a t^2 / 2 reaches
@@ -366,7 +413,7 @@ class Tracer:
         p1 = p + v * dt[:, None] + 0.5 * acc * (dt * dt)[:, None]
         p1[on_x, 0], p1[on_y, 1] = ex[on_x], ey[on_y]    # exactly on the edge: the next step sees the patch ahead
         v1 = v + acc * dt[:, None]
-        v1[halt] -= np.einsum("ij,ij->i", v1[halt], vhat[halt])[:, None] * vhat[halt]
+        v1[halt] -= _dot(v1[halt], vhat[halt])[:, None] * vhat[halt]
         t1 = B.t[ids] + dt
         out = ~ter.inside(p1[:, 0], p1[:, 1])
         if out.any():
@@ -389,7 +436,7 @@ class Tracer:
         scale = np.where(sp1 > 0, np.sqrt(np.maximum(sp1 * sp1 - 2 * g * rise, 0.0)) / sp1, 0.0)
         v1 *= scale[:, None]
         p1[:, 2] = z1
-        vn = np.einsum("ij,ij->i", v1, n1)
+        vn = _dot(v1, n1)
         # time to cross the patch ahead (on an edge) or this step's time (inside a patch): the block leaves
         # the surface when gravity cannot turn its velocity onto the surface ahead within that time
         with np.errstate(divide="ignore"):
@@ -411,6 +458,36 @@ class Tracer:
         hit = wall & ~late
         return ids[hit], p1[hit], v1[hit], n1[hit]
 
+    def _roll_compiled(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
+        """_roll by kernels.roll_ahead and kernels.roll_step (bit-identical; the friction draws stay here)."""
+        B, ter, mo, rec, m = self.B, self.ter, self.cfg.motion, self.rec, len(ids)
+        rf, rb, rc, rn = self._record_buffers(m)
+        nrm, pxs, pys, ok = np.empty((m, 3)), np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64), \
+            np.empty(m, dtype=np.bool_)
+        geo = (ter.coef, ter.valid, ter.npx, ter.npy, ter.grid.x0, ter.grid.y0, ter.h)
+        rn = kernels.roll_ahead(ids, B.pos, B.vel, B.t, B.state, B.reason, *geo, rec is not None, rf, rb, rc, rn,
+                                nrm, pxs, pys, ok)
+        sd = self.cfg.stochastic.friction_sd
+        draws = self.rng.standard_normal(int(np.count_nonzero(ok))) if sd > 0 else np.empty(0)
+        imp = np.empty(m, dtype=np.int64), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
+        k, rn = kernels.roll_step(
+            ids, nrm, pxs, pys, ok, draws, sd, self.sc.rolling_friction, self.sc.grid.nx, self.sc.grid.ny,
+            B.pos, B.vel, B.t, B.state, B.reason, B.reversals, B.p0, B.v0, B.tf0, B.tau, B.kx, B.ky, B.stepx,
+            B.stepy, B.tnx, B.tny, *geo, self.s, self.g, self.kx_max, self.ky_max, ter.xmax, ter.ymax,
+            mo.stop_velocity, mo.pit_reversals, mo.rolling_transition_velocity, mo.max_time, rec is not None,
+            rf, rb, rc, rn, *imp)
+        if rec is not None:
+            rec.n = rn
+        return tuple(a[:k] for a in imp)
+
+    def _record_buffers(self, m: int) -> tuple:
+        """The recorder's buffers with room for m more points (empty ones when not recording)."""
+        rec = self.rec
+        if rec is None:
+            return np.empty((8, 0)), np.empty(0, dtype=np.int64), np.empty((2, 0), dtype=np.int8), 0
+        rec.reserve(m)
+        return rec.f, rec.blk, rec.c, rec.n
+
     # ------------------------------------------------------------------ impacts
     def _impact(self, ids: np.ndarray, p: np.ndarray, v: np.ndarray, n: np.ndarray) -> None:
         B, st, mo = self.B, self.cfg.stochastic, self.cfg.motion
@@ -431,8 +508,8 @@ class Tracer:
                 broken[ask] = self._fragment(ids[ask], p[ask], v[ask], n[ask], cor_n[ask], cor_t[ask], young[ask])
         keep = ~broken
         ids, p, v, n, cor_n, cor_t = ids[keep], p[keep], v[keep], n[keep], cor_n[keep], cor_t[keep]
-        vn = np.minimum(np.einsum("ij,ij->i", v, n), 0.0)     # into the ground
-        vt = v - np.einsum("ij,ij->i", v, n)[:, None] * n
+        vn = np.minimum(_dot(v, n), 0.0)     # into the ground
+        vt = v - _dot(v, n)[:, None] * n
         vn_out = -cor_n * vn
         v_out = cor_t[:, None] * vt + vn_out[:, None] * n
         roll = vn_out < mo.rolling_transition_velocity
@@ -599,7 +676,7 @@ class Tracer:
             self._loop(max_iterations, n0, progress)
         finally:
             np.seterr(**err)
-        points = self.rec.arrays() if record else {}
+        points = self.rec.arrays(B.n, self.engine == "numba") if record else {}
         return BatchResult(blocks=B.table(), points=points, n_impacts=self.n_impacts,
                            n_fragmenting=self.n_fragmenting, iterations=self.iterations)
 
