@@ -69,9 +69,9 @@ def entering_root(A, B, C):
 @njit(**_JIT)
 def _record(rec_f, rec_blk, rec_c, k, block, t, px, py, pz, vx, vy, vz, height, state, event):
     rec_blk[k] = block
-    rec_f[0, k], rec_f[1, k], rec_f[2, k], rec_f[3, k] = t, px, py, pz
-    rec_f[4, k], rec_f[5, k], rec_f[6, k], rec_f[7, k] = vx, vy, vz, height
-    rec_c[0, k], rec_c[1, k] = state, event
+    rec_f[k, 0], rec_f[k, 1], rec_f[k, 2], rec_f[k, 3] = t, px, py, pz
+    rec_f[k, 4], rec_f[k, 5], rec_f[k, 6], rec_f[k, 7] = vx, vy, vz, height
+    rec_c[k, 0], rec_c[k, 1] = state, event
     return k + 1
 
 
@@ -181,26 +181,24 @@ def _height(coef, npx, npy, x0, y0, h, x, y):
 
 
 @njit(**_JIT)
-def sort_points(rec_f, rec_blk, rec_c, n, n_blocks):
-    """Points grouped by block, chronological within each (what a stable argsort by block gives), by counting."""
-    start = np.zeros(n_blocks + 1, dtype=np.int64)
+def count_points(rec_blk, n, start):
+    """Points per block of one recorder chunk, added to start[block + 1]."""
     for k in range(n):
         start[rec_blk[k] + 1] += 1
-    for b in range(n_blocks):
-        start[b + 1] += start[b]
-    f = np.empty((rec_f.shape[0], n))
-    blk = np.empty(n, dtype=np.int64)
-    c = np.empty((rec_c.shape[0], n), dtype=np.int8)
+
+
+@njit(**_JIT)
+def scatter_points(rec_f, rec_blk, rec_c, n, start, f, blk, c):
+    """Counting sort, one chunk at a time: each point goes to the next free row of its block (start), so the
+    points come out grouped by block and chronological within each (what a stable argsort by block gives)."""
     for k in range(n):
         b = rec_blk[k]
         j = start[b]
         start[b] = j + 1
         blk[j] = b
-        for r in range(rec_f.shape[0]):
-            f[r, j] = rec_f[r, k]
-        for r in range(rec_c.shape[0]):
-            c[r, j] = rec_c[r, k]
-    return blk, f, c
+        for r in range(rec_f.shape[1]):
+            f[j, r] = rec_f[k, r]
+        c[j, 0], c[j, 1] = rec_c[k, 0], rec_c[k, 1]
 
 
 # ---------------------------------------------------------------------------------------------- rolling

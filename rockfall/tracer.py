@@ -91,49 +91,68 @@ class Blocks:
 
 
 class Recorder:
-    """Trajectory points in growable buffers, one row per quantity (float and int8 parts), in the order they
-    happen; `arrays` groups them by block, chronological within each."""
+    """Trajectory points in the order they happen, one row of 8 floats (FLOATS) per point plus its block and
+    (state, event) codes, in chunks that are filled and never copied; `arrays` groups them by block,
+    chronological within each (the float columns are views of one (n, 8) array). Chunks come from and go back
+    to `pool`, so a tracer reuses its memory from batch to batch (fresh pages cost more than filling them)."""
 
     FLOATS = ("t", "x", "y", "z", "vx", "vy", "vz", "height")
+    CHUNK = 1 << 20    # points per chunk
 
-    def __init__(self, capacity: int = 1 << 16) -> None:
+    def __init__(self, pool: list | None = None) -> None:
+        self.pool = [] if pool is None else pool
+        self.done: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
+        self._new_chunk(self.CHUNK)
+
+    def _new_chunk(self, cap: int) -> None:
         self.n = 0
-        self.f = np.empty((len(self.FLOATS), capacity))
-        self.blk = np.empty(capacity, dtype=np.int64)
-        self.c = np.empty((2, capacity), dtype=np.int8)
+        fits = [k for k, ch in enumerate(self.pool) if len(ch[1]) >= cap]
+        if fits:
+            self.f, self.blk, self.c = self.pool.pop(fits[0])
+        else:
+            self.f = np.empty((cap, len(self.FLOATS)))
+            self.blk = np.empty(cap, dtype=np.int64)
+            self.c = np.empty((cap, 2), dtype=np.int8)
 
     def reserve(self, m: int) -> None:
-        """Room for m more points."""
-        cap = self.blk.size
-        if self.n + m > cap:
-            cap = max(2 * cap, self.n + m)
-            f, blk, c = np.empty((len(self.FLOATS), cap)), np.empty(cap, dtype=np.int64), \
-                np.empty((2, cap), dtype=np.int8)
-            f[:, : self.n], blk[: self.n], c[:, : self.n] = self.f[:, : self.n], self.blk[: self.n], \
-                self.c[:, : self.n]
-            self.f, self.blk, self.c = f, blk, c
+        """Room for m more points in the current chunk (self.f, self.blk, self.c from row self.n)."""
+        if self.n + m > len(self.blk):
+            self.done.append((self.f, self.blk, self.c, self.n))
+            self._new_chunk(max(self.CHUNK, m))
 
     def add(self, block, t, pos, vel, height, state, event) -> None:
         m = len(block)
         if m:
             self.reserve(m)
             k = slice(self.n, self.n + m)
-            f = self.f
-            f[0, k], f[1:4, k], f[4:7, k], f[7, k] = t, pos.T, vel.T, height
+            self.f[k, 0], self.f[k, 1:4], self.f[k, 4:7], self.f[k, 7] = t, pos, vel, height
             self.blk[k] = block
-            self.c[0, k], self.c[1, k] = state, event
+            self.c[k, 0], self.c[k, 1] = state, event
             self.n += m
 
     def arrays(self, n_blocks: int, compiled: bool = False) -> dict[str, np.ndarray]:
-        n = self.n
-        if compiled:      # a counting sort: the same order as the stable argsort
-            blk, f, c = kernels.sort_points(self.f, self.blk, self.c, n, n_blocks)
+        chunks = [*self.done, (self.f, self.blk, self.c, self.n)]
+        if compiled:      # a counting sort: the order of the stable argsort, without a copy of the chunks
+            start = np.zeros(n_blocks + 1, dtype=np.int64)
+            for _, blk, _, n in chunks:
+                kernels.count_points(blk, n, start)
+            start = np.cumsum(start)[:-1]
+            total = int(sum(n for *_, n in chunks))
+            f, blk, c = np.empty((total, len(self.FLOATS))), np.empty(total, dtype=np.int64), \
+                np.empty((total, 2), dtype=np.int8)
+            for cf, cb, cc, n in chunks:
+                kernels.scatter_points(cf, cb, cc, n, start, f, blk, c)
         else:
-            order = np.argsort(self.blk[:n], kind="stable")   # chronological within each block
-            blk, f, c = self.blk[:n][order], self.f[:, :n][:, order], self.c[:, :n][:, order]
+            f = np.concatenate([f[:n] for f, _, _, n in chunks])
+            blk = np.concatenate([b[:n] for _, b, _, n in chunks])
+            c = np.concatenate([c[:n] for _, _, c, n in chunks])
+            order = np.argsort(blk, kind="stable")   # chronological within each block
+            blk, f, c = blk[order], f[order], c[order]
+        self.pool.extend((cf, cb, cc) for cf, cb, cc, _ in chunks)   # back to the tracer for its next batch
+        self.done = []
         out = {"block": blk}
-        out.update({k: f[i] for i, k in enumerate(self.FLOATS)})
-        out["state"], out["event"] = c[0], c[1]
+        out.update({k: f[:, i] for i, k in enumerate(self.FLOATS)})
+        out["state"], out["event"] = np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1])
         return out
 
 
@@ -200,6 +219,7 @@ class Tracer:
         self.model_takes_rng = model is not None and "rng" in inspect.signature(model.predict).parameters
         gy, gx = np.gradient(self.ter.z, self.ter.h)  # node gradients for the start direction
         self.node_grad = (gx, gy)
+        self._point_chunks: list = []   # the recorder's memory, reused from batch to batch
 
     # ------------------------------------------------------------------ helpers
     def _cell(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -484,7 +504,7 @@ class Tracer:
         """The recorder's buffers with room for m more points (empty ones when not recording)."""
         rec = self.rec
         if rec is None:
-            return np.empty((8, 0)), np.empty(0, dtype=np.int64), np.empty((2, 0), dtype=np.int8), 0
+            return np.empty((0, 8)), np.empty(0, dtype=np.int64), np.empty((0, 2), dtype=np.int8), 0
         rec.reserve(m)
         return rec.f, rec.blk, rec.c, rec.n
 
@@ -655,7 +675,7 @@ class Tracer:
                progress: Callable[[int], None] | None) -> BatchResult:
         self.rng = rng
         self.frag_rng = np.random.default_rng(rng.integers(2 ** 63)) if self.model is not None else None
-        self.rec = Recorder() if record else None
+        self.rec = Recorder(self._point_chunks) if record else None
         self.n_impacts = self.n_fragmenting = 0
         n0 = len(p)
         B = self.B = Blocks(2 * n0)
