@@ -40,10 +40,13 @@ def _main(argv: list[str] | None) -> int:
     c.add_argument("outdir", type=Path)
     c.add_argument("--dtm", type=Path, help="DTM for the hillshade of the comparison map")
     b = sub.add_parser("bench", help="speed benchmarks (Markdown rows for docs/benchmarks/rockfall.md)", formatter_class=fmt)
-    b.add_argument("--case", choices=("accuracy", "default", "target", "blocks", "grid"), required=True)
+    b.add_argument("--case", choices=("accuracy", "compile", "default", "target", "blocks", "grid"),
+                   required=True)
     b.add_argument("--repeats", type=int, default=3, help="timed runs per row (the median is reported)")
     b.add_argument("--work", type=Path, default=Path("out/rockfall_bench"), help="scene directory")
     b.add_argument("--model", type=Path, help="fragmentation model file for --case default/model (None: the test double)")
+    b.add_argument("--engine", choices=("auto", "numpy", "numba"), default="auto",
+                   help="tracer engine: compiled kernels (numba) or the array code (numpy, the reference)")
     a = ap.parse_args(argv)
     if a.cmd == "bench":
         check_integer("--repeats", a.repeats, 1, 1000)
@@ -64,8 +67,9 @@ def _main(argv: list[str] | None) -> int:
         demo(a.outdir, a.model, a.blocks_per_cell)
     elif a.cmd == "bench":
         from .bench import ACCURACY_HEADER, HEADER, run_case
-        print(ACCURACY_HEADER if a.case == "accuracy" else HEADER)
-        for line in run_case(a.case, a.work, a.repeats, a.model):
+        if a.case != "compile":
+            print(ACCURACY_HEADER if a.case == "accuracy" else HEADER)
+        for line in run_case(a.case, a.work, a.repeats, a.model, a.engine):
             print(line, flush=True)
     else:
         from .compare import compare_runs

@@ -25,9 +25,10 @@ def _scene(work: Path, **geo):
 
 
 def time_trace(paths: dict, n_blocks: int, fragmentation: bool, repeats: int, record: bool,
-               batch: int = 10_000, seed: int = 0, model: Path | None = None) -> dict:
+               batch: int = 10_000, seed: int = 0, model: Path | None = None, engine: str = "auto") -> dict:
     """Median CPU time (this process) over repeats of tracing n_blocks source blocks drawn from the scene's sources;
-    with fragmentation, the test double unless a model file is given."""
+    with fragmentation, the test double unless a model file is given. A first trace of a few blocks, untimed,
+    compiles (or loads from numba's cache) the kernels: the steady state is timed."""
     cfg = load_config(paths["quarry_fragmentation" if fragmentation else "quarry_intact"])
     if fragmentation and model is not None:
         fc = cfg.fragmentation
@@ -45,10 +46,11 @@ def time_trace(paths: dict, n_blocks: int, fragmentation: bool, repeats: int, re
             finally:
                 model_time[0] += time.process_time() - t
         model.predict = timed
-    tracer = Tracer(sc, cfg, model, batch_cls)
+    tracer = Tracer(sc, cfg, model, batch_cls, engine=engine)
     tracer.model_takes_rng = model is not None and "rng" in inspect.signature(predict).parameters
     rng = np.random.default_rng(seed)
     starts = sc.sources[rng.integers(0, len(sc.sources), n_blocks)]
+    tracer.trace(starts[:20], np.random.default_rng(seed), record=record)      # warm-up
     times, shares, res = [], [], None
     for _ in range(repeats):
         model_time[0] = 0.0
@@ -66,12 +68,13 @@ def time_trace(paths: dict, n_blocks: int, fragmentation: bool, repeats: int, re
     return {"n": n_blocks, "time_s": t, "blocks_per_s": n_blocks / t, "trajectories": len(b["mass"]),
             "trajectories_per_s": len(b["mass"]) / t, "runout_p50": float(np.percentile(ro, 50)) if ro.size else np.nan,
             "runout_p95": float(np.percentile(ro, 95)) if ro.size else np.nan, "grid": sc.terrain.z.shape,
-            "cell": sc.grid.h, "model_share": float(np.median(shares))}
+            "cell": sc.grid.h, "model_share": float(np.median(shares)), "engine": tracer.engine}
 
 
 def row(cmd: str, label: str, r: dict) -> str:
     ny, nx = r["grid"]
     share = f"{100 * r['model_share']:.0f} %" if r["model_share"] > 0 else "–"
+    label += f" [{r['engine']}]"
     return (f"| {label} | {nx}×{ny}, {r['cell']:g} m | {r['n']:,} | {r['time_s']:.2f} | {r['blocks_per_s']:,.0f} | "
             f"{r['trajectories']:,} | {r['trajectories_per_s']:,.0f} | {share} | "
             f"{r['runout_p50']:.1f} / {r['runout_p95']:.1f} | `{cmd}` |")
@@ -133,37 +136,53 @@ def accuracy_rows(cmd: str) -> list[str]:
 ACCURACY_HEADER = "| check | max relative error | command |\n|---|---|---|"
 
 
-def run_case(case: str, work: Path, repeats: int, model: Path | None = None) -> list[str]:
-    cmd = f"python -m rockfall bench --case {case} --repeats {repeats}" + (f" --model {model}" if model else "")
+def compile_seconds(engine: str) -> str:
+    """CPU time of the first trace in this process (8 blocks on a small plane, recording), which compiles the
+    kernels or loads them from numba's cache (rockfall/__pycache__), against a second, warm one."""
+    sc, cfg = _plane(60, 20.0, -0.3, 0.0, 0.4)
+    p = np.stack([np.linspace(10, 50, 8), np.full(8, 30.0), np.full(8, 40.0)], 1)
+    t = []
+    for _ in range(2):
+        t0 = time.process_time()
+        Tracer(sc, cfg, engine=engine).trace_states(p, np.zeros((8, 3)), 0.3, np.random.default_rng(0))
+        t.append(time.process_time() - t0)
+    return f"first trace in the process (engine {engine}): {t[0]:.2f} CPU s, the next {t[1]:.3f} CPU s"
+
+
+def run_case(case: str, work: Path, repeats: int, model: Path | None = None, engine: str = "auto") -> list[str]:
+    cmd = f"python -m rockfall bench --case {case} --repeats {repeats}" + (f" --model {model}" if model else "") \
+        + (f" --engine {engine}" if engine != "auto" else "")
     rows = []
     if case == "accuracy":
         return accuracy_rows(cmd)
+    if case == "compile":
+        return [compile_seconds(engine)]
     if case == "default":
         p = _scene(work)
         frag_name = f"with fragmentation (model {model.name})" if model else "with fragmentation (test double)"
         for frag in (False, True):
             for rec in (False, True):
-                r = time_trace(p, 2400, frag, repeats, rec, model=model)
+                r = time_trace(p, 2400, frag, repeats, rec, model=model, engine=engine)
                 label = (frag_name if frag else "intact") + (", recording points" if rec else "")
                 rows.append(row(cmd, f"default quarry, {label}", r))
     elif case == "target":      # issue 10 item 6: every point recorded, 500 x 500 cells of 1 m
         p = _scene(work, width=500.0, length=500.0)
         for n in (1_000, 10_000):
             for rec in (True, False):
-                r = time_trace(p, n, False, repeats, rec)
+                r = time_trace(p, n, False, repeats, rec, engine=engine)
                 rows.append(row(cmd, "intact, 500×500 m" + (", recording every point" if rec else ""), r))
     elif case == "blocks":
         p = _scene(work, width=500.0, length=500.0)
         for n in (100, 1_000, 10_000, 100_000):
-            r = time_trace(p, n, False, repeats if n < 100_000 else 1, False)
+            r = time_trace(p, n, False, repeats if n < 100_000 else 1, False, engine=engine)
             rows.append(row(cmd, "intact, 500×500 m" + (" (1 run)" if n == 100_000 else ""), r))
     elif case == "grid":
         for h in (2.0, 1.0, 0.5):
             p = _scene(work, cell_size=h)
-            rows.append(row(cmd, "intact, default quarry", time_trace(p, 2400, False, repeats, False)))
+            rows.append(row(cmd, "intact, default quarry", time_trace(p, 2400, False, repeats, False, engine=engine)))
         p = _scene(work, width=500.0, length=500.0)
-        r = time_trace(p, 10_000, False, repeats, False)
+        r = time_trace(p, 10_000, False, repeats, False, engine=engine)
         rows.append(row(cmd, "intact, 500×500 m quarry (target ≥ 1,000/s)", r))
     else:
-        raise ValueError(f"--case must be accuracy, default, target, blocks or grid, got {case!r}")
+        raise ValueError(f"--case must be accuracy, compile, default, target, blocks or grid, got {case!r}")
     return rows

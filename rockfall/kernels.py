@@ -181,6 +181,14 @@ def _height(coef, npx, npy, x0, y0, h, x, y):
 
 
 @njit(**_JIT)
+def empty_points(n):
+    """Point storage for n points, (n, 8) floats, block ids and (n, 2) codes, allocated by numba's runtime
+    (plain malloc): numpy advises huge pages for large arrays, and where the kernel then compacts memory on the
+    first touch (transparent huge pages, defrag = madvise) that costs up to 1 CPU s per 300 MB, 0.1 s here."""
+    return np.empty((n, 8)), np.empty(n, dtype=np.int64), np.empty((n, 2), dtype=np.int8)
+
+
+@njit(**_JIT)
 def count_points(rec_blk, n, start):
     """Points per block of one recorder chunk, added to start[block + 1]."""
     for k in range(n):

@@ -99,8 +99,9 @@ class Recorder:
     FLOATS = ("t", "x", "y", "z", "vx", "vy", "vz", "height")
     CHUNK = 1 << 20    # points per chunk
 
-    def __init__(self, pool: list | None = None) -> None:
+    def __init__(self, pool: list | None = None, compiled: bool = False) -> None:
         self.pool = [] if pool is None else pool
+        self.compiled = compiled
         self.done: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
         self._new_chunk(self.CHUNK)
 
@@ -109,6 +110,8 @@ class Recorder:
         fits = [k for k, ch in enumerate(self.pool) if len(ch[1]) >= cap]
         if fits:
             self.f, self.blk, self.c = self.pool.pop(fits[0])
+        elif self.compiled:
+            self.f, self.blk, self.c = kernels.empty_points(cap)
         else:
             self.f = np.empty((cap, len(self.FLOATS)))
             self.blk = np.empty(cap, dtype=np.int64)
@@ -130,16 +133,15 @@ class Recorder:
             self.c[k, 0], self.c[k, 1] = state, event
             self.n += m
 
-    def arrays(self, n_blocks: int, compiled: bool = False) -> dict[str, np.ndarray]:
+    def arrays(self, n_blocks: int) -> dict[str, np.ndarray]:
         chunks = [*self.done, (self.f, self.blk, self.c, self.n)]
-        if compiled:      # a counting sort: the order of the stable argsort, without a copy of the chunks
+        if self.compiled:      # a counting sort: the order of the stable argsort, without a copy of the chunks
             start = np.zeros(n_blocks + 1, dtype=np.int64)
             for _, blk, _, n in chunks:
                 kernels.count_points(blk, n, start)
             start = np.cumsum(start)[:-1]
             total = int(sum(n for *_, n in chunks))
-            f, blk, c = np.empty((total, len(self.FLOATS))), np.empty(total, dtype=np.int64), \
-                np.empty((total, 2), dtype=np.int8)
+            f, blk, c = kernels.empty_points(total)
             for cf, cb, cc, n in chunks:
                 kernels.scatter_points(cf, cb, cc, n, start, f, blk, c)
         else:
@@ -675,7 +677,7 @@ class Tracer:
                progress: Callable[[int], None] | None) -> BatchResult:
         self.rng = rng
         self.frag_rng = np.random.default_rng(rng.integers(2 ** 63)) if self.model is not None else None
-        self.rec = Recorder(self._point_chunks) if record else None
+        self.rec = Recorder(self._point_chunks, self.engine == "numba") if record else None
         self.n_impacts = self.n_fragmenting = 0
         n0 = len(p)
         B = self.B = Blocks(2 * n0)
@@ -696,7 +698,7 @@ class Tracer:
             self._loop(max_iterations, n0, progress)
         finally:
             np.seterr(**err)
-        points = self.rec.arrays(B.n, self.engine == "numba") if record else {}
+        points = self.rec.arrays(B.n) if record else {}
         return BatchResult(blocks=B.table(), points=points, n_impacts=self.n_impacts,
                            n_fragmenting=self.n_fragmenting, iterations=self.iterations)
 
