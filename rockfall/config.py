@@ -92,6 +92,7 @@ class RunConfig:
     young: Number
     seed: int = 0
     name: str = "run"
+    engine: str = "auto"    # tracer: "numba" kernels, "numpy" array code (the reference), "auto": numba if installed
     block: BlockConfig = field(default_factory=BlockConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
     stochastic: StochasticConfig = field(default_factory=StochasticConfig)
@@ -118,7 +119,8 @@ def _num(lo: float, hi: float, unit: str = "", lo_open: bool = False) -> Field:
     return Field("number", lo=lo, hi=hi, lo_open=lo_open, unit=unit)
 
 
-TOP = {"seed": Field("integer", lo=0, hi=2 ** 63 - 1), "name": Field("string"), "terrain": None, "sources": None,
+TOP = {"seed": Field("integer", lo=0, hi=2 ** 63 - 1), "name": Field("string"),
+       "engine": Field("choice", choices=("auto", "numpy", "numba")), "terrain": None, "sources": None,
        "ground": None, "block": None, "motion": None, "stochastic": None, "fragmentation": None, "output": None,
        "barrier": None, "section": None}
 TERRAIN = {"dtm": Field("path", required=True)}
@@ -255,6 +257,7 @@ def _config_from_dict(raw: dict, base: Path) -> RunConfig:
     barrier = lines.get("barrier", {})
     cfg = RunConfig(
         dtm=dtm.resolve(), sources=sources, seed=top.get("seed", 0), name=top.get("name", "run"),
+        engine=top.get("engine", "auto"),
         block=_dataclass(BlockConfig, "block", raw.get("block", {}), BLOCK, base),
         motion=_dataclass(MotionConfig, "motion", raw.get("motion", {}), MOTION, base),
         stochastic=_dataclass(StochasticConfig, "stochastic", raw.get("stochastic", {}), STOCHASTIC, base),

@@ -63,7 +63,7 @@ def _stats(v: np.ndarray) -> dict[str, float]:
 def trace_batches(cfg: RunConfig, scene: Scene, part: Path, progress: bool = True) -> list[BatchResult]:
     """Trace all source blocks in batches saved in `part`; a batch already saved there is reused."""
     model, batch_cls = load_fragmentation(cfg.fragmentation)
-    tracer = Tracer(scene, cfg, model, batch_cls)
+    tracer = Tracer(scene, cfg, model, batch_cls, engine=cfg.engine)
     n = len(scene.sources)
     bs = cfg.output.batch_size
     nb = -(-n // bs)

@@ -118,3 +118,24 @@ def test_kernel_codes_match_the_tracer():
     for name in ("FLYING", "ROLLING", "STOPPED", "R_VELOCITY", "R_PIT", "R_LEFT", "R_MAXTIME", "R_NODATA",
                  "E_FLIGHT", "E_ROLL", "E_STOP"):
         assert getattr(kernels, name) == getattr(tracer_module, name), name
+
+
+def test_engine_from_the_config(tmp_path):
+    """`engine` in the run config: refused unless auto/numpy/numba; runs of both engines write the same file."""
+    from rockfall.run import run
+    from rockfall.trajectories import read_trajectories
+    paths = write_scene_files(tmp_path)
+    text = paths["config"].read_text()
+    paths["config"].write_text('engine = "fortran"\n' + text)
+    with pytest.raises(RockfallInputError, match="engine = 'fortran': must be one of 'auto', 'numpy', 'numba'"):
+        load_config(paths["config"])
+    tables = []
+    for engine in ("numpy", "numba"):
+        paths["config"].write_text(f'engine = "{engine}"\n' + text)
+        cfg = load_config(paths["config"])
+        cfg.output.plots = False
+        assert cfg.engine == engine
+        run(cfg, tmp_path / engine, progress=False)
+        tables.append([read_trajectories(tmp_path / engine / "trajectories.h5", t) for t in ("points", "blocks")])
+    for a, b in zip(*tables):
+        assert a.equals(b) and len(a) > 0
