@@ -119,10 +119,10 @@ def _num(lo: float, hi: float, unit: str = "", lo_open: bool = False) -> Field:
     return Field("number", lo=lo, hi=hi, lo_open=lo_open, unit=unit)
 
 
-TOP = {"seed": Field("integer", lo=0, hi=2 ** 63 - 1), "name": Field("string"),
-       "engine": Field("choice", choices=("auto", "numpy", "numba")), "terrain": None, "sources": None,
+TOP = {"seed": Field("integer", lo=0, hi=2 ** 63 - 1), "name": Field("string"), "terrain": None, "sources": None,
        "ground": None, "block": None, "motion": None, "stochastic": None, "fragmentation": None, "output": None,
-       "barrier": None, "section": None}
+       "barrier": None, "section": None,
+       "engine": Field("choice", choices=("auto", "numpy", "numba"))}
 TERRAIN = {"dtm": Field("path", required=True)}
 SOURCE = {"raster": Field("path", required=True), "release_height": _num(0, 1e4, "m"),
           "direction": None, "start_velocity": _num(0, 1e3, "m/s")}
