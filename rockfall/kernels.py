@@ -445,3 +445,54 @@ def roll_step(ids, nrm, pxs, pys, ok, draws, friction_sd, friction, nx, ny, pos,
             imp_n[n_imp, 0], imp_n[n_imp, 1], imp_n[n_imp, 2] = m0, m1, m2
             n_imp += 1
     return n_imp, rec_n
+
+
+# ---------------------------------------------------------------------------------------------- impacts
+R_MAXIMPACTS = 6
+E_IMPACT = 1
+
+
+@njit(**_JIT)
+def impact(ids, p, v, nrm, draws_n, draws_t, restitution_sd, cor_n, cor_t, nx, ny, pos, vel, t, state, reason,
+           n_impacts, omega, radius, p0, v0, tf0, tau, kx, ky, stepx, stepy, tnx, tny, x0, y0, h, s, kx_max, ky_max,
+           transition_velocity, max_time, max_impacts, record, rec_f, rec_blk, rec_c, rec_n):
+    """Tracer._impact without a fragmentation model: rebound or rolling, then the limits. `draws_*` are the
+    standard normals of the restitution scatter, drawn in the array code's order. Returns the points recorded."""
+    for q in range(ids.shape[0]):
+        i = ids[q]
+        n_impacts[i] += 1
+        px_, py_, pz_, vx, vy, vz = p[q, 0], p[q, 1], p[q, 2], v[q, 0], v[q, 1], v[q, 2]
+        n0, n1, n2 = nrm[q, 0], nrm[q, 1], nrm[q, 2]
+        pos[i, 0], pos[i, 1], pos[i, 2] = px_, py_, pz_
+        vel[i, 0], vel[i, 1], vel[i, 2] = vx, vy, vz
+        if record:
+            rec_n = _record(rec_f, rec_blk, rec_c, rec_n, i, t[i], px_, py_, pz_, vx, vy, vz, 0.0, FLYING, E_IMPACT)
+        ix = min(max(np.int64(math.floor((px_ - x0) / h + 0.5)), 0), nx - 1)
+        iy = min(max(np.int64(math.floor((py_ - y0) / h + 0.5)), 0), ny - 1)
+        cn, ct = cor_n[iy, ix], cor_t[iy, ix]
+        if restitution_sd > 0:
+            cn = cn * (1.0 + restitution_sd * draws_n[q])
+            ct = ct * (1.0 + restitution_sd * draws_t[q])
+        cn = _minimum(_maximum(cn, 0.0), 1.0)
+        ct = _minimum(_maximum(ct, 0.0), 1.0)
+        d = vx * n0 + vy * n1 + vz * n2
+        vn = _minimum(d, 0.0)                     # into the ground
+        tx, ty, tz = vx - d * n0, vy - d * n1, vz - d * n2
+        vn_out = -cn * vn
+        if vn_out < transition_velocity:
+            state[i] = ROLLING
+            ux, uy, uz = ct * tx, ct * ty, ct * tz
+            vel[i, 0], vel[i, 1], vel[i, 2] = ux, uy, uz
+            omega[i] = math.sqrt(ux * ux + uy * uy + uz * uz) / radius[i]
+        else:
+            _start_flight_one(i, px_, py_, pz_, ct * tx + vn_out * n0, ct * ty + vn_out * n1, ct * tz + vn_out * n2,
+                              state, pos, vel, p0, v0, t, tf0, tau, kx, ky, stepx, stepy, tnx, tny, x0, y0, s,
+                              kx_max, ky_max)
+        over_time, over_impacts = t[i] > max_time, n_impacts[i] >= max_impacts
+        for over, why in ((over_time, R_MAXTIME), (over_impacts, R_MAXIMPACTS)):
+            if over:
+                state[i], reason[i] = STOPPED, why
+                if record:
+                    rec_n = _record(rec_f, rec_blk, rec_c, rec_n, i, t[i], px_, py_, pz_, vel[i, 0], vel[i, 1],
+                                    vel[i, 2], 0.0, STOPPED, E_STOP)
+    return rec_n

@@ -512,6 +512,8 @@ class Tracer:
 
     # ------------------------------------------------------------------ impacts
     def _impact(self, ids: np.ndarray, p: np.ndarray, v: np.ndarray, n: np.ndarray) -> None:
+        if self.engine == "numba" and self.model is None:
+            return self._impact_compiled(ids, p, v, n)
         B, st, mo = self.B, self.cfg.stochastic, self.cfg.motion
         self.n_impacts += len(ids)
         B.n_impacts[ids] += 1
@@ -549,6 +551,24 @@ class Tracer:
                 e = ids[over]
                 self._stop(e, reason)
                 self._record(e, B.t[e], p[over], B.vel[e], 0.0, STOPPED, E_STOP)
+
+    def _impact_compiled(self, ids: np.ndarray, p: np.ndarray, v: np.ndarray, n: np.ndarray) -> None:
+        """_impact by kernels.impact (no fragmentation model; bit-identical, the draws stay here and in order)."""
+        B, st, mo, ter, m = self.B, self.cfg.stochastic, self.cfg.motion, self.ter, len(ids)
+        self.n_impacts += m
+        sd = st.restitution_sd
+        draws_n, draws_t = (self.rng.standard_normal(m), self.rng.standard_normal(m)) if sd > 0 else \
+            (np.empty(0), np.empty(0))
+        if st.young_sd > 0:
+            self.rng.standard_normal(m)      # the ground's Young's modulus: only a model uses it; same stream
+        rf, rb, rc, rn = self._record_buffers(3 * m)
+        rn = kernels.impact(ids, p, v, n, draws_n, draws_t, sd, self.sc.cor_n, self.sc.cor_t, self.sc.grid.nx,
+                            self.sc.grid.ny, B.pos, B.vel, B.t, B.state, B.reason, B.n_impacts, B.omega, B.radius,
+                            B.p0, B.v0, B.tf0, B.tau, B.kx, B.ky, B.stepx, B.stepy, B.tnx, B.tny, ter.grid.x0,
+                            ter.grid.y0, ter.h, self.s, self.kx_max, self.ky_max, mo.rolling_transition_velocity,
+                            mo.max_time, mo.max_impacts, self.rec is not None, rf, rb, rc, rn)
+        if self.rec is not None:
+            self.rec.n = rn
 
     def _fragment(self, ids, p, v, n, cor_n, cor_t, young) -> np.ndarray:
         """Ask the model about all these impacts in one call; replace broken blocks by their fragments."""

@@ -115,8 +115,8 @@ def test_engine_choice():
 
 
 def test_kernel_codes_match_the_tracer():
-    for name in ("FLYING", "ROLLING", "STOPPED", "R_VELOCITY", "R_PIT", "R_LEFT", "R_MAXTIME", "R_NODATA",
-                 "E_FLIGHT", "E_ROLL", "E_STOP"):
+    for name in ("FLYING", "ROLLING", "STOPPED", "R_VELOCITY", "R_PIT", "R_LEFT", "R_MAXTIME", "R_MAXIMPACTS",
+                 "R_NODATA", "E_FLIGHT", "E_IMPACT", "E_ROLL", "E_STOP"):
         assert getattr(kernels, name) == getattr(tracer_module, name), name
 
 
