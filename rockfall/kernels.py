@@ -67,6 +67,12 @@ def entering_root(A, B, C):
 
 
 @njit(**_JIT)
+def _ballistic(p0x, p0y, p0z, v0x, v0y, v0z, g, ta):
+    """Tracer._ballistic for one block: position and vertical velocity ta after (p0, v0)."""
+    return p0x + v0x * ta, p0y + v0y * ta, p0z + v0z * ta - 0.5 * g * ta * ta, v0z - g * ta
+
+
+@njit(**_JIT)
 def _record(rec_f, rec_blk, rec_c, k, block, t, px, py, pz, vx, vy, vz, height, state, event):
     rec_blk[k] = block
     rec_f[k, 0], rec_f[k, 1], rec_f[k, 2], rec_f[k, 3] = t, px, py, pz
@@ -90,8 +96,7 @@ def advance_flight(ids, p0, v0, tau, tf0, kx, ky, tnx, tny, stepx, stepy, pos, v
         px, py = kx[i] // 2, ky[i] // 2
         patch = py * npx + px
         if not valid[patch]:         # this sub-cell's patch has a nodata corner: the block stops entering it
-            ex, ey, ez = p0x + v0x * ta, p0y + v0y * ta, p0z + v0z * ta - 0.5 * g * ta * ta
-            evz = v0z - g * ta
+            ex, ey, ez, evz = _ballistic(p0x, p0y, p0z, v0x, v0y, v0z, g, ta)
             pos[i, 0], pos[i, 1], pos[i, 2] = ex, ey, ez
             vel[i, 0], vel[i, 1], vel[i, 2] = v0x, v0y, evz
             t[i] = tf0[i] + ta
@@ -103,10 +108,7 @@ def advance_flight(ids, p0, v0, tau, tf0, kx, ky, tnx, tny, stepx, stepy, pos, v
         t_hi = _minimum(tnx[i], tny[i])
         seg = t_hi - ta
         a, b, c, d = coef[patch, 0], coef[patch, 1], coef[patch, 2], coef[patch, 3]
-        x = p0x + v0x * ta
-        y = p0y + v0y * ta
-        z = p0z + v0z * ta - 0.5 * g * ta * ta
-        vz = v0z - g * ta
+        x, y, z, vz = _ballistic(p0x, p0y, p0z, v0x, v0y, v0z, g, ta)
         u0 = (x - x0) / h - px
         w0 = (y - y0) / h - py
         du, dw = v0x / h, v0y / h
@@ -119,26 +121,20 @@ def advance_flight(ids, p0, v0, tau, tf0, kx, ky, tnx, tny, stepx, stepy, pos, v
         r = 0.0 if below else _maximum(r, 0.0)
         end = r if hit else seg
         if end > 1e-12 and record:   # one sample at the highest point above ground, inside the sub-cell
-            ts = -Bq / (2 * A) if A < 0 else 0.5 * end
-            if ts != ts:
-                ts = 0.5
-            elif ts == np.inf:
-                ts = np.finfo(np.float64).max
-            elif ts == -np.inf:
-                ts = -np.finfo(np.float64).max
+            ts = _nan_to_num(-Bq / (2 * A) if A < 0 else 0.5 * end, 0.5)
             ts = _minimum(_maximum(ts, 0.05 * end), 0.95 * end)
             t_abs = ta + ts
             hgt = C + Bq * ts + A * (ts * ts)
-            rec_n = _record(rec_f, rec_blk, rec_c, rec_n, i, tf0[i] + t_abs, p0x + v0x * t_abs,
-                            p0y + v0y * t_abs, p0z + v0z * t_abs - 0.5 * g * t_abs * t_abs,
-                            v0x, v0y, v0z - g * t_abs, hgt, FLYING, E_FLIGHT)
+            sx, sy, sz, svz = _ballistic(p0x, p0y, p0z, v0x, v0y, v0z, g, t_abs)
+            rec_n = _record(rec_f, rec_blk, rec_c, rec_n, i, tf0[i] + t_abs, sx, sy, sz, v0x, v0y, svz, hgt,
+                            FLYING, E_FLIGHT)
         if hit:                      # exact point on the patch surface, normal from the same patch
             t_imp = ta + r
             uu, ww = u0 + du * r, w0 + dw * r
+            ix_, iy_, _, ivz = _ballistic(p0x, p0y, p0z, v0x, v0y, v0z, g, t_imp)
             imp_ids[n_imp] = i
-            imp_p[n_imp, 0], imp_p[n_imp, 1] = p0x + v0x * t_imp, p0y + v0y * t_imp
-            imp_p[n_imp, 2] = a + b * uu + c * ww + d * uu * ww
-            imp_v[n_imp, 0], imp_v[n_imp, 1], imp_v[n_imp, 2] = v0x, v0y, v0z - g * t_imp
+            imp_p[n_imp, 0], imp_p[n_imp, 1], imp_p[n_imp, 2] = ix_, iy_, a + b * uu + c * ww + d * uu * ww
+            imp_v[n_imp, 0], imp_v[n_imp, 1], imp_v[n_imp, 2] = v0x, v0y, ivz
             gx, gy = (b + d * ww) / h, (c + d * uu) / h
             nn = math.sqrt(gx * gx + gy * gy + 1.0)
             imp_n[n_imp, 0], imp_n[n_imp, 1], imp_n[n_imp, 2] = -gx / nn, -gy / nn, 1.0 / nn
@@ -155,8 +151,7 @@ def advance_flight(ids, p0, v0, tau, tf0, kx, ky, tnx, tny, stepx, stepy, pos, v
         out = kx[i] < 0 or kx[i] >= kx_max or ky[i] < 0 or ky[i] >= ky_max
         if out or tf0[i] + tau[i] > max_time:
             ta = tau[i]
-            ex, ey, ez = p0x + v0x * ta, p0y + v0y * ta, p0z + v0z * ta - 0.5 * g * ta * ta
-            evz = v0z - g * ta
+            ex, ey, ez, evz = _ballistic(p0x, p0y, p0z, v0x, v0y, v0z, g, ta)
             pos[i, 0], pos[i, 1], pos[i, 2] = ex, ey, ez
             vel[i, 0], vel[i, 1], vel[i, 2] = v0x, v0y, evz
             t[i] = tf0[i] + ta
@@ -237,9 +232,10 @@ def _surface_ahead(coef, valid, npx, npy, x0, y0, h, x, y, dx, dy):
 
 
 @njit(**_JIT)
-def _nan_to_num(x):
+def _nan_to_num(x, nan=0.0):
+    """np.nan_to_num for one value."""
     if x != x:
-        return 0.0
+        return nan
     if x == np.inf:
         return np.finfo(np.float64).max
     if x == -np.inf:

@@ -13,6 +13,9 @@ Every active block advances one event per iteration, all blocks together in nump
   of radius R), and flies from the edge; on a cliff it leaves at the edge.
 - faults stay local: a block reaching nodata stops there (reason "nodata"), one leaving the grid "left_grid".
 All impacts of an iteration go to the fragmentation model in one batch.
+
+Engines: this array code is the reference ("numpy"); "numba" runs the flight, rolling and impact steps and the
+point sort as the compiled kernels of kernels.py, which give bit-identical results ("auto": numba if installed).
 """
 from __future__ import annotations
 
@@ -201,7 +204,8 @@ def first_crossing(A: np.ndarray, V: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 
 class Tracer:
-    """Traces one batch of blocks from start to stop; `model` is a fragmentation model or None."""
+    """Traces one batch of blocks from start to stop; `model` is a fragmentation model or None; `engine` one of
+    ENGINES (the compiled kernels or the array code, bit-identical)."""
 
     def __init__(self, scene: Scene, cfg: RunConfig, model: Any = None, batch_cls: Callable | None = None,
                  engine: str = "auto"):
