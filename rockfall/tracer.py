@@ -13,6 +13,9 @@ Every active block advances one event per iteration, all blocks together in nump
   of radius R), and flies from the edge; on a cliff it leaves at the edge.
 - faults stay local: a block reaching nodata stops there (reason "nodata"), one leaving the grid "left_grid".
 All impacts of an iteration go to the fragmentation model in one batch.
+
+Engines: this array code is the reference ("numpy"); "numba" runs the flight, rolling and impact steps and the
+point sort as the compiled kernels of kernels.py, which give bit-identical results ("auto": numba if installed).
 """
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ import numpy as np
 
 from rockfrag.cli import IncompleteError
 
+from . import kernels
 from .config import RunConfig
 from .errors import RockfallInputError
 from .scene import Scene
@@ -44,6 +48,7 @@ _SEG_MIN = 1e-12    # s: shorter flight segments (on a sub-cell corner) are skip
 _ROOT_TOL = 1e-12   # s: roots this far before a segment start still count (rounding)
 _BELOW_TOL = 1e-7   # m: a block found this far below the surface impacts at once
 _START_TOL = 1e-6   # m: a start this far below the ground is refused; a rolling start must be this close to it
+ENGINES = ("auto", "numpy", "numba")   # auto: numba where it is installed, else the array code (the reference)
 
 
 class Blocks:
@@ -89,36 +94,70 @@ class Blocks:
 
 
 class Recorder:
-    """Trajectory points, appended per iteration as row blocks (float and int8 parts)."""
+    """Trajectory points in the order they happen, one row of 8 floats (FLOATS) per point plus its block and
+    (state, event) codes, in chunks that are filled and never copied; `arrays` groups them by block,
+    chronological within each (the float columns are views of one (n, 8) array). Chunks come from and go back
+    to `pool`, so a tracer reuses its memory from batch to batch (fresh pages cost more than filling them)."""
 
     FLOATS = ("t", "x", "y", "z", "vx", "vy", "vz", "height")
+    CHUNK = 1 << 20    # points per chunk
 
-    def __init__(self) -> None:
-        self.rows: list[np.ndarray] = []
-        self.blocks: list[np.ndarray] = []
-        self.codes: list[np.ndarray] = []
+    def __init__(self, pool: list | None = None, compiled: bool = False) -> None:
+        self.pool = [] if pool is None else pool
+        self.compiled = compiled
+        self.done: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
+        self._new_chunk(self.CHUNK)
+
+    def _new_chunk(self, cap: int) -> None:
+        self.n = 0
+        fits = [k for k, ch in enumerate(self.pool) if len(ch[1]) >= cap]
+        if fits:
+            self.f, self.blk, self.c = self.pool.pop(fits[0])
+        elif self.compiled:
+            self.f, self.blk, self.c = kernels.empty_points(cap)
+        else:
+            self.f = np.empty((cap, len(self.FLOATS)))
+            self.blk = np.empty(cap, dtype=np.int64)
+            self.c = np.empty((cap, 2), dtype=np.int8)
+
+    def reserve(self, m: int) -> None:
+        """Room for m more points in the current chunk (self.f, self.blk, self.c from row self.n)."""
+        if self.n + m > len(self.blk):
+            self.done.append((self.f, self.blk, self.c, self.n))
+            self._new_chunk(max(self.CHUNK, m))
 
     def add(self, block, t, pos, vel, height, state, event) -> None:
-        n = len(block)
-        if n:
-            f = np.empty((8, n))          # one row per quantity: the columns come out contiguous
-            f[0], f[1:4], f[4:7], f[7] = t, pos.T, vel.T, height
-            c = np.empty((2, n), dtype=np.int8)
-            c[0], c[1] = state, event
-            self.rows.append(f)
-            self.blocks.append(block)
-            self.codes.append(c)
+        m = len(block)
+        if m:
+            self.reserve(m)
+            k = slice(self.n, self.n + m)
+            self.f[k, 0], self.f[k, 1:4], self.f[k, 4:7], self.f[k, 7] = t, pos, vel, height
+            self.blk[k] = block
+            self.c[k, 0], self.c[k, 1] = state, event
+            self.n += m
 
-    def arrays(self) -> dict[str, np.ndarray]:
-        if not self.rows:
-            return {k: np.zeros(0) for k in ("block", *self.FLOATS, "state", "event")}
-        blk = np.concatenate(self.blocks)
-        order = np.argsort(blk, kind="stable")   # chronological within each block
-        f = np.concatenate(self.rows, axis=1)
-        c = np.concatenate(self.codes, axis=1)
-        out = {"block": blk[order]}
-        out.update({k: f[i][order] for i, k in enumerate(self.FLOATS)})
-        out["state"], out["event"] = c[0][order], c[1][order]
+    def arrays(self, n_blocks: int) -> dict[str, np.ndarray]:
+        chunks = [*self.done, (self.f, self.blk, self.c, self.n)]
+        if self.compiled:      # a counting sort: the order of the stable argsort, without a copy of the chunks
+            start = np.zeros(n_blocks + 1, dtype=np.int64)
+            for _, blk, _, n in chunks:
+                kernels.count_points(blk, n, start)
+            start = np.cumsum(start)[:-1]
+            total = int(sum(n for *_, n in chunks))
+            f, blk, c = kernels.empty_points(total)
+            for cf, cb, cc, n in chunks:
+                kernels.scatter_points(cf, cb, cc, n, start, f, blk, c)
+        else:
+            f = np.concatenate([f[:n] for f, _, _, n in chunks])
+            blk = np.concatenate([b[:n] for _, b, _, n in chunks])
+            c = np.concatenate([c[:n] for _, _, c, n in chunks])
+            order = np.argsort(blk, kind="stable")   # chronological within each block
+            blk, f, c = blk[order], f[order], c[order]
+        self.pool.extend((cf, cb, cc) for cf, cb, cc, _ in chunks)   # back to the tracer for its next batch
+        self.done = []
+        out = {"block": blk}
+        out.update({k: f[:, i] for i, k in enumerate(self.FLOATS)})
+        out["state"], out["event"] = np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1])
         return out
 
 
@@ -129,6 +168,12 @@ class BatchResult:
     n_impacts: int
     n_fragmenting: int
     iterations: int
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product of (n, 3) arrays, summed left to right (np.einsum's order depends on the CPU's SIMD
+    width, this one does not, and kernels.py sums the same way)."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
 def entering_root(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -159,9 +204,17 @@ def first_crossing(A: np.ndarray, V: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 
 class Tracer:
-    """Traces one batch of blocks from start to stop; `model` is a fragmentation model or None."""
+    """Traces one batch of blocks from start to stop; `model` is a fragmentation model or None; `engine` one of
+    ENGINES (the compiled kernels or the array code, bit-identical)."""
 
-    def __init__(self, scene: Scene, cfg: RunConfig, model: Any = None, batch_cls: Callable | None = None):
+    def __init__(self, scene: Scene, cfg: RunConfig, model: Any = None, batch_cls: Callable | None = None,
+                 engine: str = "auto"):
+        if engine not in ENGINES:
+            raise RockfallInputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        if engine == "numba" and not kernels.AVAILABLE:
+            raise RockfallInputError("engine 'numba' needs numba (Debian: apt-get install python3-numba); "
+                                     "use engine 'numpy' or 'auto'")
+        self.engine = "numba" if engine == "auto" and kernels.AVAILABLE else ("numpy" if engine == "auto" else engine)
         self.sc, self.cfg = scene, cfg
         self.ter = scene.terrain
         self.g = cfg.motion.gravity
@@ -172,6 +225,7 @@ class Tracer:
         self.model_takes_rng = model is not None and "rng" in inspect.signature(model.predict).parameters
         gy, gx = np.gradient(self.ter.z, self.ter.h)  # node gradients for the start direction
         self.node_grad = (gx, gy)
+        self._point_chunks: list = []   # the recorder's memory, reused from batch to batch
 
     # ------------------------------------------------------------------ helpers
     def _cell(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -208,6 +262,8 @@ class Tracer:
 
     def _advance_flight(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
         """One sub-cell of flight for each block; returns the impacts (ids, position, velocity, normal)."""
+        if self.engine == "numba":
+            return self._advance_flight_compiled(ids)
         B, ter, g, h = self.B, self.ter, self.g, self.ter.h
         p0, v0, tau = B.p0[ids], B.v0[ids], B.tau[ids]
         kx, ky, tnx, tny = B.kx[ids], B.ky[ids], B.tnx[ids], B.tny[ids]
@@ -286,6 +342,21 @@ class Tracer:
                 self._record(e, B.t[e], pos_e, vel_e, hgt, STOPPED, E_STOP)
         return ids[j], pos, vel, nrm
 
+    def _advance_flight_compiled(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
+        """_advance_flight by kernels.advance_flight (bit-identical)."""
+        B, ter, rec, m = self.B, self.ter, self.rec, len(ids)
+        rf, rb, rc, rn = self._record_buffers(2 * m)
+        imp_ids, imp_p, imp_v, imp_n = np.empty(m, dtype=np.int64), np.empty((m, 3)), np.empty((m, 3)), \
+            np.empty((m, 3))
+        k, rn = kernels.advance_flight(
+            ids, B.p0, B.v0, B.tau, B.tf0, B.kx, B.ky, B.tnx, B.tny, B.stepx, B.stepy, B.pos, B.vel, B.t,
+            B.state, B.reason, ter.coef, ter.valid, ter.npx, ter.npy, ter.grid.x0, ter.grid.y0, ter.h, self.s,
+            self.g, self.kx_max, self.ky_max, self.cfg.motion.max_time, ter.xmax, ter.ymax, rec is not None,
+            rf, rb, rc, rn, imp_ids, imp_p, imp_v, imp_n)
+        if rec is not None:
+            rec.n = rn
+        return imp_ids[:k], imp_p[:k], imp_v[:k], imp_n[:k]
+
     def _ballistic(self, p0: np.ndarray, v0: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         tt = t[:, None]
         pos = p0 + v0 * tt
@@ -305,6 +376,8 @@ class Tracer:
 
     def _roll(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
         """One rolling step per block; returns impacts on steep concave breaks (ids, pos, vel, normal)."""
+        if self.engine == "numba":
+            return self._roll_compiled(ids)
         B, ter, g, mo, h = self.B, self.ter, self.g, self.cfg.motion, self.ter.h
         p, v = B.pos[ids], B.vel[ids]
         speed = np.linalg.norm(v, axis=1)
@@ -347,7 +420,7 @@ class Tracer:
         vhat = np.where(speed[:, None] > 0, v / speed[:, None], g_t / gt_norm[:, None])
         vhat = np.nan_to_num(vhat)
         acc = g_t - (mu * g * cosb)[:, None] * vhat
-        a_par = np.einsum("ij,ij->i", acc, vhat)
+        a_par = _dot(acc, vhat)
         a_mag = np.linalg.norm(acc, axis=1)
         dt = 2 * h / (speed + np.sqrt(speed * speed + 2 * a_mag * h))     # at most one cell of path
         # the step ends on the first patch edge the horizontal path x(t) = x + v t + a t^2 / 2 reaches
@@ -366,7 +439,7 @@ class Tracer:
         p1 = p + v * dt[:, None] + 0.5 * acc * (dt * dt)[:, None]
         p1[on_x, 0], p1[on_y, 1] = ex[on_x], ey[on_y]    # exactly on the edge: the next step sees the patch ahead
         v1 = v + acc * dt[:, None]
-        v1[halt] -= np.einsum("ij,ij->i", v1[halt], vhat[halt])[:, None] * vhat[halt]
+        v1[halt] -= _dot(v1[halt], vhat[halt])[:, None] * vhat[halt]
         t1 = B.t[ids] + dt
         out = ~ter.inside(p1[:, 0], p1[:, 1])
         if out.any():
@@ -389,7 +462,7 @@ class Tracer:
         scale = np.where(sp1 > 0, np.sqrt(np.maximum(sp1 * sp1 - 2 * g * rise, 0.0)) / sp1, 0.0)
         v1 *= scale[:, None]
         p1[:, 2] = z1
-        vn = np.einsum("ij,ij->i", v1, n1)
+        vn = _dot(v1, n1)
         # time to cross the patch ahead (on an edge) or this step's time (inside a patch): the block leaves
         # the surface when gravity cannot turn its velocity onto the surface ahead within that time
         with np.errstate(divide="ignore"):
@@ -411,8 +484,40 @@ class Tracer:
         hit = wall & ~late
         return ids[hit], p1[hit], v1[hit], n1[hit]
 
+    def _roll_compiled(self, ids: np.ndarray) -> tuple[np.ndarray, ...]:
+        """_roll by kernels.roll_ahead and kernels.roll_step (bit-identical; the friction draws stay here)."""
+        B, ter, mo, rec, m = self.B, self.ter, self.cfg.motion, self.rec, len(ids)
+        rf, rb, rc, rn = self._record_buffers(m)
+        nrm, pxs, pys, ok = np.empty((m, 3)), np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64), \
+            np.empty(m, dtype=np.bool_)
+        geo = (ter.coef, ter.valid, ter.npx, ter.npy, ter.grid.x0, ter.grid.y0, ter.h)
+        rn = kernels.roll_ahead(ids, B.pos, B.vel, B.t, B.state, B.reason, *geo, rec is not None, rf, rb, rc, rn,
+                                nrm, pxs, pys, ok)
+        sd = self.cfg.stochastic.friction_sd
+        draws = self.rng.standard_normal(int(np.count_nonzero(ok))) if sd > 0 else np.empty(0)
+        imp = np.empty(m, dtype=np.int64), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
+        k, rn = kernels.roll_step(
+            ids, nrm, pxs, pys, ok, draws, sd, self.sc.rolling_friction, self.sc.grid.nx, self.sc.grid.ny,
+            B.pos, B.vel, B.t, B.state, B.reason, B.reversals, B.p0, B.v0, B.tf0, B.tau, B.kx, B.ky, B.stepx,
+            B.stepy, B.tnx, B.tny, *geo, self.s, self.g, self.kx_max, self.ky_max, ter.xmax, ter.ymax,
+            mo.stop_velocity, mo.pit_reversals, mo.rolling_transition_velocity, mo.max_time, rec is not None,
+            rf, rb, rc, rn, *imp)
+        if rec is not None:
+            rec.n = rn
+        return tuple(a[:k] for a in imp)
+
+    def _record_buffers(self, m: int) -> tuple:
+        """The recorder's buffers with room for m more points (empty ones when not recording)."""
+        rec = self.rec
+        if rec is None:
+            return np.empty((0, 8)), np.empty(0, dtype=np.int64), np.empty((0, 2), dtype=np.int8), 0
+        rec.reserve(m)
+        return rec.f, rec.blk, rec.c, rec.n
+
     # ------------------------------------------------------------------ impacts
     def _impact(self, ids: np.ndarray, p: np.ndarray, v: np.ndarray, n: np.ndarray) -> None:
+        if self.engine == "numba" and self.model is None:
+            return self._impact_compiled(ids, p, v, n)
         B, st, mo = self.B, self.cfg.stochastic, self.cfg.motion
         self.n_impacts += len(ids)
         B.n_impacts[ids] += 1
@@ -431,8 +536,8 @@ class Tracer:
                 broken[ask] = self._fragment(ids[ask], p[ask], v[ask], n[ask], cor_n[ask], cor_t[ask], young[ask])
         keep = ~broken
         ids, p, v, n, cor_n, cor_t = ids[keep], p[keep], v[keep], n[keep], cor_n[keep], cor_t[keep]
-        vn = np.minimum(np.einsum("ij,ij->i", v, n), 0.0)     # into the ground
-        vt = v - np.einsum("ij,ij->i", v, n)[:, None] * n
+        vn = np.minimum(_dot(v, n), 0.0)     # into the ground
+        vt = v - _dot(v, n)[:, None] * n
         vn_out = -cor_n * vn
         v_out = cor_t[:, None] * vt + vn_out[:, None] * n
         roll = vn_out < mo.rolling_transition_velocity
@@ -450,6 +555,24 @@ class Tracer:
                 e = ids[over]
                 self._stop(e, reason)
                 self._record(e, B.t[e], p[over], B.vel[e], 0.0, STOPPED, E_STOP)
+
+    def _impact_compiled(self, ids: np.ndarray, p: np.ndarray, v: np.ndarray, n: np.ndarray) -> None:
+        """_impact by kernels.impact (no fragmentation model; bit-identical, the draws stay here and in order)."""
+        B, st, mo, ter, m = self.B, self.cfg.stochastic, self.cfg.motion, self.ter, len(ids)
+        self.n_impacts += m
+        sd = st.restitution_sd
+        draws_n, draws_t = (self.rng.standard_normal(m), self.rng.standard_normal(m)) if sd > 0 else \
+            (np.empty(0), np.empty(0))
+        if st.young_sd > 0:
+            self.rng.standard_normal(m)      # the ground's Young's modulus: only a model uses it; same stream
+        rf, rb, rc, rn = self._record_buffers(3 * m)
+        rn = kernels.impact(ids, p, v, n, draws_n, draws_t, sd, self.sc.cor_n, self.sc.cor_t, self.sc.grid.nx,
+                            self.sc.grid.ny, B.pos, B.vel, B.t, B.state, B.reason, B.n_impacts, B.omega, B.radius,
+                            B.p0, B.v0, B.tf0, B.tau, B.kx, B.ky, B.stepx, B.stepy, B.tnx, B.tny, ter.grid.x0,
+                            ter.grid.y0, ter.h, self.s, self.kx_max, self.ky_max, mo.rolling_transition_velocity,
+                            mo.max_time, mo.max_impacts, self.rec is not None, rf, rb, rc, rn)
+        if self.rec is not None:
+            self.rec.n = rn
 
     def _fragment(self, ids, p, v, n, cor_n, cor_t, young) -> np.ndarray:
         """Ask the model about all these impacts in one call; replace broken blocks by their fragments."""
@@ -578,7 +701,7 @@ class Tracer:
                progress: Callable[[int], None] | None) -> BatchResult:
         self.rng = rng
         self.frag_rng = np.random.default_rng(rng.integers(2 ** 63)) if self.model is not None else None
-        self.rec = Recorder() if record else None
+        self.rec = Recorder(self._point_chunks, self.engine == "numba") if record else None
         self.n_impacts = self.n_fragmenting = 0
         n0 = len(p)
         B = self.B = Blocks(2 * n0)
@@ -599,7 +722,7 @@ class Tracer:
             self._loop(max_iterations, n0, progress)
         finally:
             np.seterr(**err)
-        points = self.rec.arrays() if record else {}
+        points = self.rec.arrays(B.n) if record else {}
         return BatchResult(blocks=B.table(), points=points, n_impacts=self.n_impacts,
                            n_fragmenting=self.n_fragmenting, iterations=self.iterations)
 
