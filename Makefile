@@ -9,7 +9,7 @@ APT_PACKAGES := yade python3-venv python3-numba python3-numpy python3-scipy pyth
 	python3-rasterio python3-tqdm python3-pytest python3-optuna \
 	python3-nbclient python3-nbformat python3-ipykernel
 
-.PHONY: setup test demo rockfall-demo impact-demo db-reduced db-offgrid fragmentation-models validation \
+.PHONY: setup test demo rockfall-demo impact-demo fragmentation-models validation \
 	calibrate-granite clean-cache materials calibrations database models maps pipeline-status \
 	case-california case-rossing case-argyle cases
 
@@ -44,12 +44,6 @@ impact-demo: setup
 
 # The pipeline behind the bundled data: impact database (committed in database/data/), fragmentation models
 # (committed in fragmentation/models/). Each step resumes where it stopped.
-db-reduced: setup
-	$(PY) -m database run database/specs/reduced_grid_250.toml --out database/data/reduced_grid_250.h5 -j 2
-
-db-offgrid: setup
-	$(PY) -m database run database/specs/offgrid_lhs40_250.toml --out database/data/offgrid_lhs40_250.h5 -j 2
-
 fragmentation-models: setup
 	$(PY) -m fragmentation train --database database/data/reduced_grid_250.h5 \
 		--test-database database/data/offgrid_lhs40_250.h5 --out fragmentation/models
