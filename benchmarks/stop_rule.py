@@ -78,7 +78,6 @@ def replay_one(r: dict, **rule) -> tuple[dict, float, float]:
     p = r["parameters"]
     window = rule.pop("window")
     orule = OutputRule(window, 1.0, r["block_mass"], p["velocity"], **rule)
-    c0 = r["monitor"][0]["cpu"] - 0.0
     e = r["energy"]
     for k, m in enumerate(r["monitor"]):
         s = Sample(**{f: m[f] for f in Sample.__dataclass_fields__ if f not in ("mass", "velocity")},

@@ -94,8 +94,7 @@ class GroundEngine:
         prev, prev_inside = self.active, self.inside
         # candidates: the particles crossing z = 0 now, those inside the ground or with a ground force in the
         # previous step (a particle below z = −r has no wall interaction but is still in the ground)
-        seen = set(touching)
-        need = touching + [i for i in self.inside.tolist() + prev.tolist() if not (i in seen or seen.add(i))]
+        need = list(dict.fromkeys(touching + self.inside.tolist() + prev.tolist()))   # unique, in order
         bodies = O.bodies
         states = [bodies[i].state for i in need]
         v = np.array([tuple(st.vel) for st in states]).reshape(-1, 3)
