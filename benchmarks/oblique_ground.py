@@ -3,8 +3,8 @@
     .venv/bin/python benchmarks/oblique_ground.py run --seeds 1 2 3 4 5 --out out/oblique
     .venv/bin/python benchmarks/oblique_ground.py table out/oblique
 
-600-sphere granite block of Table 3-3 at 60 m/s on 20 GPa, incidence 5-60°, dt_safety 0.3 (the default when the
-study was run), under each ground variant:
+600-sphere granite block of Table 3-3 at 60 m/s on 20 GPa, incidence 5-60°, dt_safety 0.3 and a 0.2 ms stop
+window (the defaults when the study was begun), under each ground variant:
 where the tangential force acts (centre or contact point with its moment), when the tangential spring forgets
 its elongation (loss of grip or leaving the ground) and a Coulomb limit from a measured rock-rock friction
 (basic friction angle ≈ 31° of sawn granite, μ = 0.6). Each run is one JSON file: the sweep resumes.
@@ -22,7 +22,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK = ["--block-radius", "0.1", "--young-c", "27.2e9", "--ks-kn", "0.098", "--cohesion", "385e6",
          "--friction", "60", "--tensile", "110.2e6", "--density", "2600", "--velocity", "60",
-         "--ground-young", "20e9", "--particles", "600", "--dt-safety", "0.3"]
+         "--ground-young", "20e9", "--particles", "600", "--dt-safety", "0.3", "--stop-window", "2e-4"]
 CENTRE, CONTACT = ["--ground-tangential-at", "centre"], ["--ground-tangential-at", "contact"]
 GRIP, LEAVE = ["--ground-tangential-history", "grip"], ["--ground-tangential-history", "contact"]
 NO_LIMIT = ["--ground-friction", "none"]
