@@ -7,13 +7,12 @@ import os
 import shutil
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.provenance import record, write_json_atomic
-from rockfrag.validation import InputError, check_integer, check_number
+from rockfrag.validation import InputError, check_integer, check_number, read_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 MICRO = ("young_c", "ks_kn", "cohesion", "friction_deg", "tensile")
@@ -23,12 +22,7 @@ OPTION = {"young_c": "--young-c", "ks_kn": "--ks-kn", "cohesion": "--cohesion", 
 
 def load_case(path: str | Path) -> dict:
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"case file '{path}' not found")
-    try:
-        case = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"case file '{path}': {exc}") from None
+    case = read_toml(path, "case file")
     case["_path"] = path
     return case
 

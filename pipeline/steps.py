@@ -7,31 +7,21 @@ import re
 import shutil
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 from rockfrag.cli import IncompleteError
-from rockfrag.validation import InputError
+from rockfrag.validation import InputError, read_toml
+from rockfrag.version import file_sha256
 
-from .provenance import record, sha256, sidecar, write_if_changed, write_json_atomic
+from .provenance import record, sidecar, write_if_changed, write_json_atomic
 from .tomlout import dumps
 
 MATERIAL_KEYS = ("young_c", "cohesion", "friction_deg", "tensile")     # the fragmentation module's material inputs
 
 
-def _toml(path: str | Path, what: str) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{what}: file '{path}' not found")
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{what}: '{path}' is not valid TOML: {exc}") from None
-
-
 def database_resolution(spec_path: str | Path) -> int:
     """Spheres per block of a sweep spec (`[fixed] n_particles`): the resolution every material must share."""
-    spec = _toml(spec_path, "--spec")
+    spec = read_toml(spec_path, "--spec")
     n = spec.get("fixed", {}).get("n_particles")
     if not isinstance(n, int) or n < 1:
         raise InputError(f"--spec {spec_path}: [fixed] n_particles must be one positive integer (the block "
@@ -65,7 +55,7 @@ def calibration_result(run_dir: Path, material: Path, source: Path, out: Path) -
     if not results:
         raise IncompleteError(f"{run_dir}: no result_*.json (the calibration did not finish; run again to resume)")
     res = json.loads(results[-1].read_text())
-    want = _toml(material, "--material")["specimen"]["particles"]
+    want = read_toml(material, "--material")["specimen"]["particles"]
     got = res.get("scene", {}).get("particles")
     if got != want:
         raise IncompleteError(f"{results[-1]}: calibrated at {got} particles, the database needs {want}")
@@ -140,11 +130,11 @@ def check_material(result: dict, model_meta: dict, spec: dict, name: str, ks_kn_
 def map_config(scene_config: Path, calibration: Path, model: Path, spec: Path, out: Path,
                fragmentation: bool, ks_kn_rtol: float = 0.05) -> Path:
     """A rockfall run configuration of a scene with the calibrated material and the trained model."""
-    raw = _toml(scene_config, "--scene-config")
+    raw = read_toml(scene_config, "--scene-config")
     res = json.loads(calibration.read_text())
     meta_path = model.with_suffix(".json")
     meta = json.loads(meta_path.read_text())
-    material = check_material(res, meta, _toml(spec, "--spec"), res.get("material", calibration.parent.name),
+    material = check_material(res, meta, read_toml(spec, "--spec"), res.get("material", calibration.parent.name),
                               ks_kn_rtol)
     base = scene_config.parent.resolve()
     for table, keys in (("terrain", ("dtm",)), ("sources", ("raster",)),
@@ -197,4 +187,4 @@ def is_current(target: Path, inputs: list[Path]) -> bool:
             return False
     except (KeyError, ValueError, TypeError):
         return False
-    return all(p.is_file() and recorded.get(str(p)) == sha256(p) for p in inputs)
+    return all(p.is_file() and recorded.get(str(p)) == file_sha256(p) for p in inputs)

@@ -6,12 +6,11 @@ message names the section, the key and its allowed range.
 """
 from __future__ import annotations
 
-import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
-from rockfrag.validation import Field, InputError, check_choice, check_keys, check_number, check_section
+from rockfrag.validation import Field, InputError, check_choice, check_keys, check_number, check_section, read_toml
 
 from .errors import RockfallInputError
 
@@ -211,13 +210,7 @@ def validate(cfg: RunConfig) -> RunConfig:
 def load_config(path: str | Path) -> RunConfig:
     """Read and check a run configuration; relative paths are relative to the config file."""
     path = Path(path)
-    if not path.is_file():
-        raise RockfallInputError(f"config file '{path}' not found")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise RockfallInputError(f"config file '{path}': {e}") from None
-    return config_from_dict(raw, path.parent.resolve())
+    return config_from_dict(read_toml(path, "config file", RockfallInputError), path.parent.resolve())
 
 
 def config_from_dict(raw: dict, base: Path) -> RunConfig:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -86,6 +87,17 @@ def check_path(name: str, value: Any, base: Path | None = None, *, must_exist: b
     if must_exist and not path.exists():
         raise InputError(f"{name} = {str(value)!r}: no such file ({path})")
     return path
+
+
+def read_toml(path: str | Path, what: str, error: type[InputError] = InputError) -> dict[str, Any]:
+    """The table of a TOML file; `error` (an InputError) naming `what` and the file if it is missing or invalid."""
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{what} '{path}' not found")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what} '{path}': not valid TOML ({exc})") from None
 
 
 def check_keys(section: str, mapping: Mapping[str, Any], allowed: Iterable[str]) -> None:
