@@ -96,9 +96,3 @@ def read_database(path: str | Path) -> pd.DataFrame:
     raise ValueError(f"database file {path}: expected .h5/.hdf5 (database.store) or .csv")
 
 
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()

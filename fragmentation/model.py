@@ -15,8 +15,9 @@ import numpy as np
 
 from rockfrag import code_version
 from rockfrag.validation import InputError
+from rockfrag.version import file_sha256
 
-from .dataset import Dataset, file_sha256
+from .dataset import Dataset
 from .distribution import ResamplingEstimator
 from .frames import local_frames, to_global
 from .interp import InterpolationEstimator

@@ -1,7 +1,6 @@
 """What a pipeline result was made from: input hashes, command and code version, in `<target>.provenance.json`."""
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import sys
@@ -9,17 +8,9 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Iterable
 
-from rockfrag.version import __version__, code_version, source_version
+from rockfrag.version import __version__, code_version, file_sha256, source_version
 
 SUFFIX = ".provenance.json"
-
-
-def sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def sidecar(target: str | Path) -> Path:
@@ -36,7 +27,7 @@ def _this_command() -> str:
 
 def record(inputs: Iterable[str | Path], command: str = "", **extra) -> dict:
     """Hashes of the input files (paths as given, relative to the repository) and the versions."""
-    files = {str(p): sha256(p) for p in inputs if Path(p).is_file()}
+    files = {str(p): file_sha256(p) for p in inputs if Path(p).is_file()}
     return {"inputs": files, "command": command or _this_command(), "rockfrag": __version__,
             "code_version": code_version(), "simulator_version": source_version(),
             "made_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), **extra}

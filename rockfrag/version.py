@@ -54,6 +54,15 @@ def source_version(paths: tuple[str, ...] = SIMULATOR_PATHS, root: Path = ROOT) 
     return digest + ("-dirty" if status else "")
 
 
+def file_sha256(path: str | Path) -> str:
+    """sha256 of a file's bytes, read in 1 MiB chunks: what a result records of the files it was made from."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def is_dirty(version: str) -> bool:
     """Whether a recorded version was made from uncommitted sources (or cannot be told)."""
     return version == "unknown" or version.endswith("-dirty")

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from pipeline import steps
-from pipeline.provenance import sha256, sidecar
+from pipeline.provenance import sidecar
+from rockfrag.version import file_sha256
 from rockfrag.validation import InputError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -28,7 +29,7 @@ def test_material_is_set_to_the_database_resolution_and_records_its_source(tmp_p
     derived["specimen"].pop("particles"), original["specimen"].pop("particles")
     assert derived == original                                  # nothing else changed
     prov = json.loads(sidecar(out).read_text())
-    assert prov["inputs"][str(src)] == sha256(src) and prov["particles"] == 250
+    assert prov["inputs"][str(src)] == file_sha256(src) and prov["particles"] == 250
     mtime = out.stat().st_mtime_ns
     assert not steps.material_at_resolution(src, spec, out) and out.stat().st_mtime_ns == mtime
 
@@ -73,7 +74,7 @@ def test_calibration_result_records_its_inputs_and_refuses_another_resolution(tm
     steps.material_at_resolution(src, spec, tmp_path / "m.toml")
     out = tmp_path / "results/sandstone/result.json"
     res = steps.calibration_result(_calibrated(tmp_path), tmp_path / "m.toml", src, out)
-    assert json.loads(out.read_text())["pipeline"]["inputs"][str(src)] == sha256(src)
+    assert json.loads(out.read_text())["pipeline"]["inputs"][str(src)] == file_sha256(src)
     assert res["pipeline"]["code_version"]
     from rockfrag.cli import IncompleteError
     other = tmp_path / "other"
