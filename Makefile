@@ -77,6 +77,8 @@ CAL_RUNS     := out/calibration
 CAL_OPTS     := --workers 1 --optimiser optuna-tpe --max-evaluations 30 --local-evaluations 10
 MATERIALS    := $(basename $(notdir $(wildcard calibration/materials/*.toml)))
 MAP_MATERIAL := sandstone
+CAL_WARM     := $(wildcard $(CAL_RESULTS)/*/result.json) $(wildcard $(CAL_RESULTS)/granite_ksfree/result_optuna-tpe.json \
+	$(CAL_RESULTS)/granite/result_optuna-tpe.json)
 SCENE        := $(PIPE)/scene/quarry
 MAPS         := $(PIPE)/maps
 PIPELINE     := $(PY) -m pipeline
@@ -93,12 +95,16 @@ MATERIAL_AT  := $(PIPE)/materials/$(DB_PARTICLES)
 $(MATERIAL_AT)/%.toml: calibration/materials/%.toml | $(STAMP) $(DB_SPEC)
 	$(PIPELINE) material $< --spec $(DB_SPEC) --out $@
 
-# 2. calibration (resumable: its cache is in $(CAL_RUNS)/<N>/<material>/cache); result.json is committed. A
+# 2. calibration (resumable: its cache is in $(CAL_RUNS)/<N>/<material>/cache); result.json is committed. It is
+# warm-started (calibration/warm.py) from the results already there, the pipeline's first: their deformability
+# fit (same packing and scene) and envelopes, scaled; they are not prerequisites (a finished material does not
+# make the others stale). A
 # result whose recorded input hashes are those of the present inputs is kept (a fresh clone's file times are
 # arbitrary): only a changed input re-runs a calibration.
 $(CAL_RESULTS)/%/result.json: $(MATERIAL_AT)/%.toml | $(STAMP)
 	if $(PIPELINE) is-current $@ --inputs calibration/materials/$*.toml $<; then touch $@; else \
-		$(PY) -m calibration run $< --out $(CAL_RUNS)/$(DB_PARTICLES)/$* $(CAL_OPTS) && \
+		$(PY) -m calibration run $< --out $(CAL_RUNS)/$(DB_PARTICLES)/$* $(CAL_OPTS) \
+			$(if $(CAL_WARM),--warm-start $(CAL_WARM)) && \
 		$(PIPELINE) calibration-result $(CAL_RUNS)/$(DB_PARTICLES)/$* --material $< \
 			--source calibration/materials/$*.toml --out $@; fi
 

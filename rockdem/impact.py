@@ -261,7 +261,8 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
         "skipped": ["gravity (impact lasts milliseconds, §4.3.5)",
                     *(["integration once the stored outputs were stable (late cracks inside flying fragments "
                        "are not followed; stop_rule 'strict' follows them)"] if p.stop_rule == "outputs" else []),
-                    "particle rotation at ground contacts (tangential ground force at particle centres)"],
+                    *(["the moment of the tangential ground force (applied at particle centres)"]
+                      if ground_par.tangential_at == "centre" else [])],
         "parameters": asdict(p),
         "seed": p.seed,
         "code_version": code_version(),
