@@ -167,6 +167,19 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         log.info("E_c = %.2f GPa, K_s/K_n = %.4f", deform["young_c"] / 1e9, deform["ks_kn"])
         if previous:
             warm_info["deformability_reused"] = False
+            # earlier materials' failing runs on this scene (another code version: their sweep is not reused,
+            # but their nu offset of a failing run, +0.05 to +0.11, still sets the first K_s/K_n)
+            prior_obs = [o for cand in previous if warm.same_scene(cand, base_spec(mat))
+                         for o in warm.failing_runs(cand)]
+            if prior_obs and deform.get("fit_object") is not None:
+                deform["young_c"], deform["ks_kn"] = refine_deformability(
+                    deform["fit_object"], prior_obs, tg.young, tg.poisson, ks_kn_range(mat))
+                fit = deform["fit_object"]
+                deform["predicted"] = {"young": float(fit.young(deform["young_c"], deform["ks_kn"])),
+                                       "poisson": float(fit.poisson(deform["ks_kn"]))}
+                warm_info["failing_runs_used"] = len(prior_obs)
+                log.info("warm start: %d earlier failing runs; E_c = %.2f GPa, K_s/K_n = %.4f", len(prior_obs),
+                         deform["young_c"] / 1e9, deform["ks_kn"])
 
     bounds = np.array([scfg.get(k, d) for k, d in zip(PARAMS, ([10e6, 500e6], [10.0, 80.0], [10e6, 150e6]))], float)
     base = dict(base_spec(mat), young_c=deform["young_c"], ks_kn=deform["ks_kn"])

@@ -39,12 +39,15 @@ def load_previous(path: str | Path) -> dict:
     return prev
 
 
+def same_scene(prev: dict, scene: dict) -> bool:
+    """Whether a previous result was calibrated on this packing and lab scene (any code version)."""
+    return all(prev["scene"].get(k) == scene.get(k) for k in SCENE_KEYS)
+
+
 def reusable_fit(prev: dict, scene: dict, made_by: dict) -> DeformabilityFit | None:
     """The previous deformability fit if it was made by the same simulator on the same packing and scene."""
     fit = prev["deformability"].get("fit")
-    if fit is None or prev.get("made_by") != made_by:
-        return None
-    if any(prev["scene"].get(k) != scene.get(k) for k in SCENE_KEYS):
+    if fit is None or prev.get("made_by") != made_by or not same_scene(prev, scene):
         return None
     return DeformabilityFit(tuple(fit["p"]), tuple(fit["q"]), tuple(fit["r_range"]), fit["e_rel_rms"],
                             fit["nu_abs_rms"], fit["n_points"])

@@ -193,3 +193,23 @@ def test_reported_envelope_when_targets_are_missed():
     assert choose_reported(recs, 24e9, 0.24, 0.05, 0.02)["f"] == 0.08          # E and nu met
     assert choose_reported(recs[:2], 24e9, 0.24, 0.05, 0.02)["f"] == 0.06      # E met, nu's gap reported
     assert choose_reported(recs[:1], 24e9, 0.24, 0.05, 0.02)["f"] == 0.03      # nothing met: lowest f
+
+
+def test_failing_runs_of_another_code_version_set_the_first_ks_kn():
+    """A result of another code version on the same scene gives no deformability fit, only its failing runs."""
+    from calibration.deformability import fit_deformability, refine_deformability
+    from calibration.warm import SCENE_KEYS, failing_runs, reusable_fit, same_scene
+    scene = {k: 1 for k in SCENE_KEYS}
+    prev = {"scene": dict(scene), "made_by": {"source": "old"},
+            "deformability": {"fit": {"p": (1, 1, 1), "q": (1, 1, 1), "r_range": (0.05, 0.8), "e_rel_rms": 0,
+                                      "nu_abs_rms": 0, "n_points": 5},
+                              "rounds": [{"young_c": 40e9, "ks_kn": 0.15, "young": 24e9, "poisson": 0.29}]}}
+    assert same_scene(prev, scene) and not same_scene(prev, dict(scene, particles=300))
+    assert reusable_fit(prev, scene, {"source": "new"}) is None
+    r = np.array([0.05, 0.1, 0.2, 0.4, 0.8])
+    fit = fit_deformability(np.full(5, 10e9), r, 10e9 * (0.25 + 2.4 * r) / (1 + 2.6 * r),
+                            (0.35 - 0.18 * r) / (1 + 2.8 * r))
+    bare = fit.solve(24e9, 0.24, (0.1, 0.45))[1]
+    # the failing run's nu lies above the sweep's: the earlier run's offset moves K_s/K_n up
+    ks = refine_deformability(fit, failing_runs(prev), 24e9, 0.24, (0.1, 0.45))[1]
+    assert ks > bare + 0.05
