@@ -22,6 +22,13 @@ from .stopping import OutputRule, Sample, StopRule
 
 STOP_RULES = ("outputs", "strict")
 MAX_PARTICLES = 200_000
+BALANCE_LIMIT = 0.02          # the energy balance error the package promises (a warning above it)
+
+
+def default_dt_safety(particles: int) -> float:
+    """Δt / critical Δt that keeps the energy balance within 2 % at 60 m/s: 0.25 up to 1,000 spheres (600: at most
+    1.69 % over 5 seeds), 0.2 above (2,500 at 0.25: 1.95-2.17 %; BENCHMARKS.md)."""
+    return 0.25 if particles <= 1000 else 0.2
 
 
 class BlowUp(RuntimeError):
@@ -60,7 +67,8 @@ class ImpactParams:
     fractures: Optional[str] = None   # JSON file: list of {centre (from the block centre), normal, radius,
     #                                   aperture, friction_deg}; see rockdem/fractures.py for the patterns
     seed: int = 0
-    dt_safety: float = 0.25           # Δt = dt_safety × critical time step (0.25: balance ≤ 2 % at 60 m/s, BENCHMARKS.md)
+    dt_safety: Optional[float] = None  # Δt = dt_safety × critical time step; default 0.25 up to 1,000 spheres, 0.2
+    #                                    above (energy balance ≤ 2 % at 60 m/s, BENCHMARKS.md)
     time_cap: Optional[float] = None  # s; default 0.02 s × block_radius / 0.1 m
     quiet_time: Optional[float] = None  # s without ground force and new cracks before stopping;
     #                                     default 0.25 ms × block_radius / 0.1 m (times scale with size)
@@ -91,7 +99,8 @@ class ImpactParams:
         check_range("stop_compared", self.stop_compared, 1, 10)
         check_range("block_radius", self.block_radius, 0, 100, lo_open=True)
         check_range("porosity", self.porosity, 0.2, 1, hi_open=True)
-        check_range("dt_safety", self.dt_safety, 0, 1, lo_open=True)
+        if self.dt_safety is not None:
+            check_range("dt_safety", self.dt_safety, 0, 1, lo_open=True)
         if self.time_cap is not None:
             check_range("time_cap", self.time_cap, 0, 10, lo_open=True)
         if self.quiet_time is not None:
@@ -174,7 +183,8 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
     # stiffer one); a ground dashpot of damping ratio ζ lowers the limit by (√(1+ζ²) − ζ)
     kn_g, ks_g, cn_g, _ = richart_constants(ground_par, rad)
     dt_crit = spec.critical_time_step(kn_g + ks_g, damping_ratio=cn_g / (2.0 * np.sqrt(kn_g * mass)))
-    dt = p.dt_safety * dt_crit
+    safety = p.dt_safety if p.dt_safety is not None else default_dt_safety(p.particles)
+    dt = safety * dt_crit
     O.dt = dt
     ground = GroundEngine(ground_par, spec.ids, rad, dt)
     spec.add_hook(ground.step)
@@ -212,7 +222,7 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
                          f"{p.velocity:g} m/s); a linear spring-dashpot ground does not hold so far")
         if en["total"] > (1.0 + p.blowup_tolerance) * e0:
             raise BlowUp(f"total energy grew by {100 * (en['total'] / e0 - 1):.1f} % at t = {t:.3e} s "
-                         f"(step {O.iter}): reduce dt_safety (now {p.dt_safety})")
+                         f"(step {O.iter}): reduce dt_safety (now {safety})")
         cracks = sum(spec.cracks().values())
         if progress:
             progress(t, en, cracks)
@@ -228,6 +238,9 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
     fr = spec.fragments()
     totals = np.array(series["total"])
     balance = float(np.max(np.abs(totals - e0)) / e0)
+    warnings = [f"energy balance error {100 * balance:.2f} % is above {100 * BALANCE_LIMIT:g} %: the time step is "
+                f"too coarse for this block (dt_safety {safety:g}; try {0.8 * safety:.2g})"] \
+        if balance > BALANCE_LIMIT else []
     return {
         "n_fragments": len(fr),
         "n_broken_off": len(fr) - 1,
@@ -248,10 +261,12 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
                            "last": ground.last_contact_time if ground.ever_touched else None},
         "energy": {**series, "initial": e0, "final": {k: series[k][-1] for k in series if k != "time"}},
         "balance_error": balance,
+        "warnings": warnings,
         "rolling_dissipation": spec.rolling_dissipation(),      # part of E_F (0 without rolling stiffness)
         **({"softening": spec.softening.record()} if spec.softening else {}),
         "steps": int(O.iter),
         "dt": dt,
+        "dt_safety": safety,
         "dt_critical": dt_crit,
         "wall_time_s": time.time() - t0,
         "stop_reason": stop_reason,

@@ -20,6 +20,7 @@ FIELDS = {f.name: f for f in dataclasses.fields(ImpactParams)}
 
 _NONE = object()      # "--ground-friction none": an optional setting switched off
 TEXT_FIELDS = ("fractures", "stop_rule", "ground_tangential_at", "ground_tangential_history")
+AUTO_FIELDS = ("dt_safety", "time_cap", "quiet_time", "stop_window")   # None: a default from the block (impact.py)
 
 
 def _number(text: str):
@@ -38,7 +39,8 @@ def parse(argv) -> tuple[ImpactParams, str, str]:
     for name, f in FIELDS.items():
         kind = str if name in TEXT_FIELDS else _number
         ap.add_argument("--" + name.replace("_", "-"), type=kind, default=None,
-                        help=f"default {f.default!r}" + (" ('none' switches it off)" if f.default is None
+                        help="default: from the block size and resolution (rockdem/impact.py)" if name in AUTO_FIELDS
+                        else f"default {f.default!r}" + (" ('none' switches it off)" if f.default is None
                                                          or name == "ground_friction" else ""))
     ap.add_argument("--out", default=None, help="result JSON file")
     ap.add_argument("--plots", default=None, help="directory for energy and fragment plots")
@@ -71,6 +73,8 @@ def main(argv) -> int:
         return 2
     summary = {k: result[k] for k in ("n_fragments", "balance_error", "steps", "wall_time_s", "stop_reason")}
     print(json.dumps(summary))
+    for w in result["warnings"]:
+        print(f"impact.py: warning: {w}", file=sys.stderr)
     if out:
         tmp = out + ".tmp"
         Path(out).parent.mkdir(parents=True, exist_ok=True)

@@ -82,7 +82,7 @@ def test_agreement_names_each_miss() -> None:
 def test_rossing_case_runs_end_to_end_at_small_resolution(tmp_path: Path) -> None:
     """One scenario, one seed, 60 spheres: the case script runs a DEM impact, summarises and writes its table."""
     text = (ROOT / "cases/rossing.toml").read_text()
-    text = text.replace("particles = 250", "particles = 60").replace("seeds = [1, 2, 3, 4, 5]", "seeds = [1]")
+    text = text.replace("particles = 600", "particles = 60").replace("seeds = [1, 2, 3, 4, 5]", "seeds = [1]")
     head, scenarios = text.split("[[scenarios]]", 1)
     text = head + "[[scenarios]]" + scenarios.split("[[scenarios]]")[0]          # the first scenario only
     case = tmp_path / "rossing_small.toml"

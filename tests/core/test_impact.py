@@ -20,6 +20,7 @@ def test_600_sphere_block_at_60_m_s_balances_energy():
     assert r["n_fragments"] > 10                       # it breaks (Table 4-1)
     assert r["stop_reason"].startswith("outputs_stable")
     assert r["stop_rule"] == "outputs" and r["seed"] == 0
+    assert r["dt_safety"] == 0.25 and r["warnings"] == []
     fin = r["energy"]["final"]
     assert all(fin[k] >= 0 for k in ("kinetic", "strain", "friction", "damping", "cracking"))
     assert sum(f["mass"] for f in r["fragments"]) == pytest.approx(r["block_mass"], rel=1e-12)
@@ -88,6 +89,14 @@ def test_hard_cases_stay_stable_and_balanced(kw):
     assert r["balance_error"] < 0.03
     assert np.isfinite(r["energy"]["final"]["total"])
     assert not r["stop_reason"].startswith("time_cap")
+
+
+def test_time_step_default_follows_the_resolution_and_a_poor_balance_is_reported():
+    from rockdem.impact import default_dt_safety
+    assert default_dt_safety(600) == 0.25 and default_dt_safety(1000) == 0.25 and default_dt_safety(2500) == 0.2
+    r = run_impact(ImpactParams(velocity=60, particles=100, dt_safety=0.95))     # balance error 3.4 % here
+    assert r["dt_safety"] == 0.95 and r["balance_error"] > 0.02
+    assert len(r["warnings"]) == 1 and "energy balance error" in r["warnings"][0] and "dt_safety 0.95" in r["warnings"][0]
 
 
 def test_energy_growth_stops_the_run_with_a_clear_message():
