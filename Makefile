@@ -78,7 +78,7 @@ CAL_OPTS     := --workers 1 --optimiser optuna-tpe --max-evaluations 30 --local-
 MATERIALS    := $(basename $(notdir $(wildcard calibration/materials/*.toml)))
 MAP_MATERIAL := sandstone
 CAL_WARM     := $(wildcard $(CAL_RESULTS)/*/result.json) $(wildcard $(CAL_RESULTS)/granite_ksfree/result_optuna-tpe.json \
-	$(CAL_RESULTS)/granite/result_optuna-tpe.json)
+	$(CAL_RESULTS)/granite_ks0.15/result_optuna-tpe.json)
 SCENE        := $(PIPE)/scene/quarry
 MAPS         := $(PIPE)/maps
 PIPELINE     := $(PY) -m pipeline
