@@ -238,9 +238,12 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> dict:
     fr = spec.fragments()
     totals = np.array(series["total"])
     balance = float(np.max(np.abs(totals - e0)) / e0)
-    warnings = [f"energy balance error {100 * balance:.2f} % is above {100 * BALANCE_LIMIT:g} %: the time step is "
-                f"too coarse for this block (dt_safety {safety:g}; try {0.8 * safety:.2g})"] \
-        if balance > BALANCE_LIMIT else []
+    warnings = []
+    if balance > BALANCE_LIMIT:
+        cause = ("fractures with an aperture keep broken bonds as JCFpm contacts (neverErase), whose sliding "
+                 "friction YADE does not report, so E_F misses it" if spec.neverErase else
+                 f"the time step is too coarse for this block (dt_safety {safety:g}; try {0.8 * safety:.2g})")
+        warnings.append(f"energy balance error {100 * balance:.2f} % is above {100 * BALANCE_LIMIT:g} %: {cause}")
     return {
         "n_fragments": len(fr),
         "n_broken_off": len(fr) - 1,

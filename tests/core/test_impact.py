@@ -99,6 +99,16 @@ def test_time_step_default_follows_the_resolution_and_a_poor_balance_is_reported
     assert len(r["warnings"]) == 1 and "energy balance error" in r["warnings"][0] and "dt_safety 0.95" in r["warnings"][0]
 
 
+def test_the_unclosed_balance_of_an_open_fracture_names_its_cause(tmp_path):
+    """An aperture keeps broken bonds as JCFpm contacts whose sliding friction YADE does not report (VALIDATION.md)."""
+    from rockdem.fractures import pattern
+    path = tmp_path / "x80_ap.json"
+    path.write_text(json.dumps(pattern("X", 0.8, 0.1, 0.01)))
+    r = run_impact(ImpactParams(velocity=30, particles=100, fractures=str(path), seed=1))    # 21 % here
+    assert r["balance_error"] > 0.05
+    assert len(r["warnings"]) == 1 and "neverErase" in r["warnings"][0] and "dt_safety" not in r["warnings"][0]
+
+
 def test_energy_growth_stops_the_run_with_a_clear_message():
     from rockdem.impact import BlowUp
     with pytest.raises(BlowUp, match="total energy grew .* reduce dt_safety"):
