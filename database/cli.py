@@ -78,7 +78,10 @@ def cmd_table(a) -> int:
 
 def spec_info(spec: SweepSpec) -> str:
     lines = [f"spec {spec.name}: {spec.design}, {spec.n_points} impacts, hash {spec.hash[:12]}",
-             f"  packing seed: {spec.seed_policy} {spec.seed}"]
+             f"  packing seed: {spec.seed_policy} {spec.seed}" if spec.seed is not None else
+             f"  packing seed: per point, the seed column of {spec.points_file}"]
+    if spec.points_file is not None:
+        lines.append(f"  points: {len(spec.point_rows)} rows of {spec.points_file}, inside the ranges below")
     for ax in spec.axes:
         if spec.design == "grid":
             lines.append(f"  {ax.name}: {len(ax.grid_levels())} levels {[float(f'{v:.6g}') for v in ax.grid_levels()]}")

@@ -1,12 +1,14 @@
 """Sweep specification: which impacts a database holds (TOML or JSON file, see database/README.md).
 
-A spec names the varied inputs (levels, or a range), the design (full grid as the dissertation's Table 5-2, or a
-seeded Latin hypercube / Sobol set inside the ranges), the fixed values and the packing-seed policy.
-Points are numbered in a canonical order (grid: first varied parameter slowest; samples: draw order); the
-number is the point's identity in the spool, the store and the yade-batch table.
+A spec names the varied inputs (levels, or a range), the design (full grid as the dissertation's Table 5-2, a
+seeded Latin hypercube / Sobol set inside the ranges, or explicit points read from a CSV file inside them),
+the fixed values and the packing-seed policy.
+Points are numbered in a canonical order (grid: first varied parameter slowest; samples: draw order; points:
+the file's row order); the number is the point's identity in the spool, the store and the yade-batch table.
 """
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import tomllib
@@ -16,12 +18,14 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import qmc
 
-from rockfrag.validation import InputError, check_integer
+from rockfrag.validation import InputError, check_integer, check_path
 
 from .parameters import PARAMETERS, REQUIRED
 
-DESIGNS = ("grid", "lhs", "sobol")
+DESIGNS = ("grid", "lhs", "sobol", "points")
 SEED_POLICIES = ("fixed", "per_point")
+SEED_COLUMN = "seed"          # optional column of a points file: the packing seed of each point
+MAX_SEED = 2 ** 31 - 1
 _TOP_KEYS = {"name", "description", "design", "seed", "fixed", "varied"}
 MAX_POINTS = 10_000_000      # a sweep larger than this is a typo, not a plan
 
@@ -74,18 +78,24 @@ class SweepSpec:
     design: str
     n_samples: int | None
     design_seed: int | None
-    seed_policy: str
-    seed: int
+    seed_policy: str          # fixed | per_point | points_file (a points design's seed column)
+    seed: int | None          # None with points_file
     fixed: dict[str, float | int]
     axes: tuple[Axis, ...]
     source_text: str = ""
     source_format: str = "toml"
     repeats: int = 1          # packing seeds per design point (held-out sets: the DEM's scatter at each point)
+    point_rows: tuple[tuple[float, ...], ...] = ()   # points design: the varied values of each row (axes order)
+    point_seeds: tuple[int, ...] = ()                # points design with a seed column: each row's packing seed
+    points_file: Path | None = None                  # points design: the file read (its content is in the hash)
 
     def canonical(self) -> dict:
-        """Content that defines the points (description and formatting excluded)."""
-        return {"name": self.name, "design": {"kind": self.design, "n_samples": self.n_samples,
-                                              "seed": self.design_seed},
+        """Content that defines the points (description, formatting and the points file's path excluded)."""
+        design = {"kind": self.design, "n_samples": self.n_samples, "seed": self.design_seed}
+        if self.design == "points":
+            rows = {"inputs": [a.name for a in self.axes], "rows": self.point_rows, "seeds": self.point_seeds}
+            design["points_sha256"] = hashlib.sha256(json.dumps(rows).encode()).hexdigest()
+        return {"name": self.name, "design": design,
                 "seed": {"policy": self.seed_policy, "value": self.seed,
                          **({"repeats": self.repeats} if self.repeats != 1 else {})},
                 "fixed": dict(sorted(self.fixed.items())),
@@ -106,6 +116,8 @@ class SweepSpec:
         if self.design == "grid":
             mesh = np.meshgrid(*[a.grid_levels() for a in self.axes], indexing="ij")
             return np.repeat(np.stack([m.ravel() for m in mesh], axis=1), self.repeats, axis=0)
+        if self.design == "points":
+            return np.repeat(np.array(self.point_rows, dtype=float), self.repeats, axis=0)
         d = len(self.axes)
         if self.design == "lhs":
             u = qmc.LatinHypercube(d, seed=self.design_seed).random(self.n_samples)
@@ -122,7 +134,10 @@ class SweepSpec:
         for i, row in enumerate(x):
             vals = dict(self.fixed) | {n: (int(v) if PARAMETERS[n].integer else float(v))
                                        for n, v in zip(names, row)}
-            seed = self.seed if self.seed_policy == "fixed" else self.seed + i
+            if self.point_seeds:
+                seed = self.point_seeds[i]
+            else:
+                seed = self.seed if self.seed_policy == "fixed" else self.seed + i
             pts.append(Point(i, seed, {k: vals[k] for k in order}))
         return pts
 
@@ -202,8 +217,10 @@ def _axis(name: str, d: object, design: str) -> Axis:
     return Axis(name, low=low, high=high, n=n, scale=scale)
 
 
-def parse_spec(data: dict, source_text: str = "", source_format: str = "toml") -> SweepSpec:
-    """Validate a spec given as a dict; errors name the field (e.g. 'varied.velocity.high: ...')."""
+def parse_spec(data: dict, source_text: str = "", source_format: str = "toml",
+               base: Path | None = None) -> SweepSpec:
+    """Validate a spec given as a dict; errors name the field (e.g. 'varied.velocity.high: ...').
+    base: the directory a points design's file is relative to (the spec file's; None: the working one)."""
     if not isinstance(data, dict):
         raise SpecError("spec: expected a table at top level")
     _unknown(data, _TOP_KEYS, "")
@@ -217,14 +234,21 @@ def parse_spec(data: dict, source_text: str = "", source_format: str = "toml") -
     des = data.get("design", {"kind": "grid"})
     if not isinstance(des, dict):
         raise SpecError("design: expected a table with 'kind'")
-    _unknown(des, {"kind", "n_samples", "seed"}, "design")
+    _unknown(des, {"kind", "n_samples", "seed", "points"}, "design")
     kind = des.get("kind", "grid")
     if kind not in DESIGNS:
         raise SpecError(f"design.kind: {kind!r} is not one of {', '.join(DESIGNS)}")
     n_samples = design_seed = None
-    if kind == "grid":
-        if set(des) - {"kind"}:
-            raise SpecError(f"design.{sorted(set(des) - {'kind'})[0]}: not used by a grid design")
+    if kind in ("grid", "points"):
+        extra = sorted(set(des) - {"kind", "points"} if kind == "points" else set(des) - {"kind"})
+        if extra:
+            raise SpecError(f"design.{extra[0]}: not used by a {kind} design"
+                            + (" (its points are the rows of design.points)" if kind == "points" else ""))
+        if kind == "points" and "points" not in des:
+            raise SpecError("design.points: required for design.kind = 'points' (a CSV file, relative to the "
+                            "spec file, whose header holds the varied inputs and optionally 'seed')")
+    elif "points" in des:
+        raise SpecError("design.points: only for design.kind = 'points'")
     else:
         for k in ("n_samples", "seed"):
             if k not in des:
@@ -234,19 +258,9 @@ def parse_spec(data: dict, source_text: str = "", source_format: str = "toml") -
         if kind == "sobol" and n_samples & (n_samples - 1):
             raise SpecError(f"design.n_samples: Sobol needs a power of 2 for its balance (got {n_samples})")
 
+    # a points file with a seed column gives the seeds instead: [seed] is then absent (checked below)
     sd = data.get("seed")
-    if not isinstance(sd, dict):
-        raise SpecError("seed: required table with 'policy' (fixed | per_point) and 'value'")
-    _unknown(sd, {"policy", "value", "repeats"}, "seed")
-    policy = sd.get("policy")
-    if policy not in SEED_POLICIES:
-        raise SpecError(f"seed.policy: {policy!r} is not one of {', '.join(SEED_POLICIES)}")
-    if "value" not in sd:
-        raise SpecError("seed.value: required (packing seed, or base seed for per_point)")
-    seed = _integer(sd["value"], "seed.value", 0, 2 ** 31 - 1)
-    repeats = _integer(sd.get("repeats", 1), "seed.repeats", 1, 1000)
-    if repeats > 1 and policy != "per_point":
-        raise SpecError("seed.repeats: needs seed.policy = 'per_point' (each repeat is another packing)")
+    policy, seed, repeats = _seed_policy(sd) if sd is not None or kind != "points" else ("points_file", None, 1)
 
     fixed_in = data.get("fixed", {})
     varied_in = data.get("varied")
@@ -265,8 +279,96 @@ def parse_spec(data: dict, source_text: str = "", source_format: str = "toml") -
         if r not in fixed and r not in varied_in:
             p = PARAMETERS[r]
             raise SpecError(f"fixed.{r}: required (a database column), allowed range {p.range_text()}")
+    rows: tuple[tuple[float, ...], ...] = ()
+    seeds: tuple[int, ...] = ()
+    points_file = None
+    if kind == "points":
+        try:
+            points_file = check_path("design.points", des["points"], base)
+        except InputError as e:
+            raise SpecError(str(e)) from None
+        rows, seeds = _read_points(points_file, axes)
+        n_samples = len(rows)
+    if seeds and sd is not None:
+        raise SpecError(f"seed: the points file {points_file.name} gives each point's packing seed (its "
+                        f"'{SEED_COLUMN}' column); remove the [seed] table or that column")
+    if kind == "points" and not seeds and sd is None:
+        _seed_policy(sd)                      # the error: a [seed] table is required
     return SweepSpec(name, description, kind, n_samples, design_seed, policy, seed, fixed, axes,
-                     source_text, source_format, repeats)
+                     source_text, source_format, repeats, rows, seeds, points_file)
+
+
+def _seed_policy(sd: object) -> tuple[str, int, int]:
+    """(policy, value, repeats) of the [seed] table."""
+    if not isinstance(sd, dict):
+        raise SpecError("seed: required table with 'policy' (fixed | per_point) and 'value'")
+    _unknown(sd, {"policy", "value", "repeats"}, "seed")
+    policy = sd.get("policy")
+    if policy not in SEED_POLICIES:
+        raise SpecError(f"seed.policy: {policy!r} is not one of {', '.join(SEED_POLICIES)}")
+    if "value" not in sd:
+        raise SpecError("seed.value: required (packing seed, or base seed for per_point)")
+    seed = _integer(sd["value"], "seed.value", 0, MAX_SEED)
+    repeats = _integer(sd.get("repeats", 1), "seed.repeats", 1, 1000)
+    if repeats > 1 and policy != "per_point":
+        raise SpecError("seed.repeats: needs seed.policy = 'per_point' (each repeat is another packing)")
+    return policy, seed, repeats
+
+
+def _number_or_text(cell: str) -> int | float | str:
+    """A CSV cell as a number when it reads as one (the checks then give the range), else the text."""
+    for number in (int, float):
+        try:
+            return number(cell)
+        except ValueError:
+            pass
+    return cell
+
+
+def _read_points(path: Path, axes: tuple[Axis, ...]) -> tuple[tuple[tuple[float, ...], ...], tuple[int, ...]]:
+    """The rows of a points file (varied values in axes order) and, if it has a seed column, their seeds.
+    Every value must lie in its [varied] range: the ranges state the design's box."""
+    where = f"design.points ({path.name})"
+    try:
+        with path.open(newline="") as fh:
+            table = [r for r in csv.reader(fh) if any(c.strip() for c in r)]     # blank lines skipped
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise SpecError(f"{where}: cannot be read as CSV ({e})") from None
+    names = [a.name for a in axes]
+    if not table:
+        raise SpecError(f"{where}: empty; expected a header with {', '.join(names)} (and optionally "
+                        f"{SEED_COLUMN})")
+    header = [c.strip() for c in table[0]]
+    for c in header:
+        if c not in names and c != SEED_COLUMN:
+            raise SpecError(f"{where}: column {c!r} is not a varied input (allowed: {', '.join(names)}, "
+                            f"{SEED_COLUMN})")
+        if header.count(c) > 1:
+            raise SpecError(f"{where}: column {c!r} appears twice")
+    missing = [n for n in names if n not in header]
+    if missing:
+        raise SpecError(f"{where}: no column {missing[0]!r}; the header must hold every [varied] input "
+                        f"({', '.join(names)})")
+    if not 1 <= len(table) - 1 <= MAX_POINTS:
+        raise SpecError(f"{where}: {len(table) - 1} points; expected 1 to {MAX_POINTS}")
+    col = {c: j for j, c in enumerate(header)}
+    rows, seeds = [], []
+    for r, line in enumerate(table[1:], 1):
+        if len(line) != len(header):
+            raise SpecError(f"{where} row {r}: {len(line)} values, the header has {len(header)}")
+        values = []
+        for a in axes:
+            field = f"{where} row {r} {a.name}"
+            v = _check_value(a.name, _number_or_text(line[col[a.name]].strip()), field)
+            if not a.low <= v <= a.high:
+                raise SpecError(f"{field} = {v!r}: outside its [varied] range [{a.low:g}, {a.high:g}] "
+                                f"{PARAMETERS[a.name].unit}".rstrip())
+            values.append(v)
+        rows.append(tuple(values))
+        if SEED_COLUMN in col:
+            seeds.append(_integer(_number_or_text(line[col[SEED_COLUMN]].strip()), f"{where} row {r} seed",
+                                  0, MAX_SEED))
+    return tuple(rows), tuple(seeds)
 
 
 def load_spec(path: str | Path) -> SweepSpec:
@@ -291,4 +393,4 @@ def load_spec(path: str | Path) -> SweepSpec:
             raise SpecError(f"{path.name}: not valid JSON ({e})") from None
     else:
         raise SpecError(f"{path.name}: spec files end in .toml or .json")
-    return parse_spec(data, text, path.suffix[1:])
+    return parse_spec(data, text, path.suffix[1:], path.parent)

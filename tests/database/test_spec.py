@@ -152,3 +152,115 @@ def test_repeats_run_each_design_point_with_its_own_packing_seeds(tmp_path):
     with pytest.raises(SpecError, match="seed.repeats: needs seed.policy"):
         parse_spec_text('name = "t"\n[design]\nkind = "lhs"\nn_samples = 3\nseed = 1\n[seed]\npolicy = "fixed"\nvalue = 1\n'
                        'repeats = 2\n[varied.velocity]\nlow = 1\nhigh = 60\n', tmp_path)
+
+
+# --- explicit points (design.kind = "points"): the active-learning batches of fragmentation/design.py ---
+
+POINTS_SPEC = {k: v for k, v in SMALL.items() if k != "varied"} | {
+    "name": "points-test",
+    "fixed": SMALL["fixed"] | {"ground_young": 20e9, "incidence_deg": 60.0},
+    "design": {"kind": "points", "points": "points.csv"},
+    "seed": {"policy": "per_point", "value": 210000},
+    "varied": {"tensile": {"low": 10e6, "high": 110.2e6, "scale": "log"},
+               "velocity": {"low": 30.0, "high": 60.0}}}
+POINTS_CSV = "velocity,tensile\n30,10e6\n45.25,2.5e7\n60.0,110.2e6\n"
+
+
+def _points_spec(tmp_path, csv_text=POINTS_CSV, name="spec.json", **over):
+    (tmp_path / "points.csv").write_text(csv_text)
+    d = json.loads(json.dumps(POINTS_SPEC)) | over
+    (tmp_path / name).write_text(json.dumps({k: v for k, v in d.items() if v is not None}))
+    return tmp_path / name
+
+
+def test_points_design_runs_the_rows_of_its_file(tmp_path):
+    spec = load_spec(_points_spec(tmp_path))
+    pts = spec.points()
+    assert spec.design == "points" and spec.n_points == len(pts) == 3
+    # the file's row order, columns in any order, the seed policy of [seed], the fixed values
+    assert [(p.values["velocity"], p.values["tensile"]) for p in pts] == [(30.0, 10e6), (45.25, 25e6),
+                                                                         (60.0, 110.2e6)]
+    assert [p.seed for p in pts] == [210000, 210001, 210002]
+    assert all(p.values["young_c"] == 27.2e9 and p.values["n_particles"] == 100 for p in pts)
+    np.testing.assert_array_equal(spec.varied_matrix(), [[10e6, 30.0], [25e6, 45.25], [110.2e6, 60.0]])
+
+
+def test_points_file_content_not_its_path_or_formatting_is_the_spec_identity(tmp_path):
+    base = load_spec(_points_spec(tmp_path))
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    same = load_spec(_points_spec(other, "tensile , velocity\n1e7,30.000\n\n25000000,45.25\n1.102e8,6e1\n"))
+    assert same.hash == base.hash and same.points_hash() == base.points_hash()
+    moved = load_spec(_points_spec(other, POINTS_CSV.replace("45.25", "45.26")))
+    assert moved.hash != base.hash                        # one changed value: another spec (a store refuses it)
+
+
+def test_points_file_seed_column_gives_each_point_its_packing_seed(tmp_path):
+    csv_text = "velocity,tensile,seed\n30,10e6,7\n45.25,2.5e7,200003\n60.0,110.2e6,5\n"
+    spec = load_spec(_points_spec(tmp_path, csv_text, seed=None))
+    assert [p.seed for p in spec.points()] == [7, 200003, 5] and spec.seed_policy == "points_file"
+    d = json.loads(json.dumps(POINTS_SPEC))
+    del d["seed"]
+    (tmp_path / "noseed.json").write_text(json.dumps(d))
+    assert [p.seed for p in load_spec(tmp_path / "noseed.json").points()] == [7, 200003, 5]
+    with pytest.raises(SpecError, match=r"^seed: the points file points.csv gives each point's packing seed"):
+        load_spec(_points_spec(tmp_path, csv_text))      # and a [seed] table too: which one is meant?
+    # without the column the [seed] policy holds, repeats included
+    rep = load_spec(_points_spec(tmp_path, seed={"policy": "per_point", "value": 50, "repeats": 2}))
+    assert [p.seed for p in rep.points()] == list(range(50, 56)) and rep.n_points == 6
+    assert [p.values["velocity"] for p in rep.points()] == [30.0, 30.0, 45.25, 45.25, 60.0, 60.0]
+
+
+def test_points_spec_in_toml_resolves_its_file_beside_the_spec(tmp_path, monkeypatch):
+    (tmp_path / "batch").mkdir()
+    _points_spec(tmp_path / "batch")
+    toml = (f'name = "points-toml"\n[design]\nkind = "points"\npoints = "points.csv"\n[seed]\npolicy = "fixed"\n'
+            f'value = 4\n[fixed]\n' + "".join(f"{k} = {v!r}\n" for k, v in POINTS_SPEC["fixed"].items())
+            + "[varied.tensile]\nlow = 10e6\nhigh = 110.2e6\n[varied.velocity]\nlow = 30.0\nhigh = 60.0\n")
+    (tmp_path / "batch/spec.toml").write_text(toml)
+    monkeypatch.chdir(tmp_path)                          # not the spec's directory
+    spec = load_spec("batch/spec.toml")
+    assert spec.n_points == 3 and {p.seed for p in spec.points()} == {4}
+    assert spec.points_file == Path("batch/points.csv")
+
+
+@pytest.mark.parametrize("csv_text,message", [
+    ("velocity,tensile\n30,10e6\n61,2.5e7\n",
+     r"^design.points \(points.csv\) row 2 velocity = 61.0: outside its \[varied\] range \[30, 60\] m/s$"),
+    ("velocity,tensile\n30,9.9e6\n", r"^design.points \(points.csv\) row 1 tensile = 9900000.0: outside its "
+                                     r"\[varied\] range \[1e\+07, 1.102e\+08\] Pa$"),
+    ("velocity,tensile\n30,fast\n", r"^design.points \(points.csv\) row 1 tensile = 'fast': must be a number"),
+    ("velocity,tensile\n30,nan\n", r"^design.points \(points.csv\) row 1 tensile = nan: must be a number"),
+    ("velocity\n30\n", r"^design.points \(points.csv\): no column 'tensile'; the header must hold every"),
+    ("velocity,tensile,colour\n30,1e7,red\n", r"^design.points \(points.csv\): column 'colour' is not a varied "
+                                              r"input \(allowed: tensile, velocity, seed\)"),
+    ("velocity,tensile,velocity\n30,1e7,30\n", r"column 'velocity' appears twice"),
+    ("velocity,tensile\n30\n", r"^design.points \(points.csv\) row 1: 1 values, the header has 2"),
+    ("velocity,tensile\n", r"^design.points \(points.csv\): 0 points; expected 1 to"),
+    ("", r"^design.points \(points.csv\): empty; expected a header with tensile, velocity"),
+    ("velocity,tensile,seed\n30,1e7,-1\n", r"^design.points \(points.csv\) row 1 seed = -1: must be an "
+                                           r"integer in \[0, 2.14748e\+09\]"),
+    ("velocity,tensile,seed\n30,1e7,2.5\n", r"row 1 seed = 2.5: must be an integer"),
+])
+def test_points_file_errors_name_the_row_the_input_and_the_range(tmp_path, csv_text, message):
+    with pytest.raises(SpecError, match=message):
+        load_spec(_points_spec(tmp_path, csv_text, seed=None) if "seed" in csv_text
+                  else _points_spec(tmp_path, csv_text))
+
+
+@pytest.mark.parametrize("design,varied,message", [
+    ({"kind": "points"}, None, r"^design.points: required for design.kind = 'points'"),
+    ({"kind": "points", "points": "points.csv", "n_samples": 3}, None,
+     r"^design.n_samples: not used by a points design \(its points are the rows of design.points\)"),
+    ({"kind": "lhs", "n_samples": 3, "seed": 1, "points": "points.csv"}, None,
+     r"^design.points: only for design.kind = 'points'"),
+    ({"kind": "points", "points": "nowhere.csv"}, None, r"^design.points = 'nowhere.csv': no such file"),
+    (None, {"tensile": {"levels": [10e6, 20e6]}, "velocity": {"low": 30.0, "high": 60.0}},
+     r"^varied.tensile.levels: explicit levels need design.kind = 'grid'"),
+    (None, {"tensile": {"low": 10e6, "high": 110.2e6}, "velocity": {"low": 30.0, "high": 60.0, "n": 3}},
+     r"^varied.velocity.n: only for design.kind = 'grid'"),
+])
+def test_points_design_table_is_validated(tmp_path, design, varied, message):
+    over = {k: v for k, v in (("design", design), ("varied", varied)) if v is not None}
+    with pytest.raises(SpecError, match=message):
+        load_spec(_points_spec(tmp_path, **over))

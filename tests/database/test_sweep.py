@@ -177,3 +177,22 @@ def test_scale_check_report(tmp_path):
     text, ok = compare(tmp_path / "s.h5", tolerance=0.1)
     assert "λ = 4: fragment count differs by 0.0%" in text               # the stand-in ignores R in its count
     assert ok == ("PASS" in text)
+
+
+def test_points_spec_sweeps_its_rows_and_its_store_refuses_another_points_file(tmp_path):
+    """A batch of explicit points (database/spec.py design.kind = "points") is one spec and one store; the store
+    holds the file's inputs and seeds, and a changed file is another spec (not resumed into the same store)."""
+    import json
+    from database.store import StoreError
+    from tests.database.test_spec import POINTS_CSV, POINTS_SPEC
+    (tmp_path / "points.csv").write_text(POINTS_CSV)
+    (tmp_path / "spec.json").write_text(json.dumps(POINTS_SPEC))
+    spec = load_spec(tmp_path / "spec.json")
+    s = run_sweep(spec, tmp_path / "batch.h5", LocalExecutor(2), CMD, progress=False)
+    assert s.complete and s.n_run == 3
+    df = read_frame(tmp_path / "batch.h5")
+    assert df.velocity.tolist() == [30.0, 45.25, 60.0] and df.tensile.tolist() == [10e6, 25e6, 110.2e6]
+    assert df.seed.tolist() == [210000, 210001, 210002] and (df.status == "ok").all()
+    (tmp_path / "points.csv").write_text(POINTS_CSV.replace("45.25", "45.5"))
+    with pytest.raises(StoreError, match="built from another sweep spec"):
+        check_store(tmp_path / "batch.h5", load_spec(tmp_path / "spec.json"))
