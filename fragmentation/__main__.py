@@ -41,7 +41,10 @@ def _parser() -> argparse.ArgumentParser:
                        help="train the models and write the evaluation report on a held-out set")
     t.add_argument("--database", type=Path, required=True, nargs="+",
                    help="training database(s) (.h5 via database.store, or .csv); several are concatenated")
-    t.add_argument("--test-database", type=Path, required=True, help="held-out test database (>= 40 impacts)")
+    t.add_argument("--test-database", type=Path, help="held-out test database (>= 40 impacts)")
+    t.add_argument("--no-evaluation", action="store_true",
+                   help="instead of --test-database: no held-out set, no report (a design step's model, which "
+                        "must not see the held-out set)")
     t.add_argument("--out", type=Path, required=True, help="output directory for model files and report")
     t.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {', '.join(METHODS)}")
     t.add_argument("--threshold", type=float, default=FRAGMENTED_THRESHOLD,
@@ -138,6 +141,9 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         bad = sorted(set(methods) - set(METHODS))
         if bad or not methods:
             raise InputError(f"--methods = {args.methods!r}: unknown {bad}; choose from {', '.join(METHODS)}")
+        if (args.test_database is None) == (not args.no_evaluation):
+            raise InputError("train needs either --test-database (the held-out set the report is made on) or "
+                             "--no-evaluation (a model for a design step), not both or neither")
         check_integer("--folds", args.folds, 2)
         check_integer("--max-iter", args.max_iter, 1)
         nn = {"sizes": tuple(args.hidden), "folds": args.folds, "seed": args.seed, "max_iter": args.max_iter}

@@ -3,7 +3,8 @@
 A model already in the output directory that was trained on the same data with the same options is
 reused, so a killed run resumes where it stopped (use --force to re-train). A method that cannot be trained
 (too few impacts, data not on a grid for interp) is reported, the others are written, and the command ends
-with exit code 1 (rockfrag.cli.IncompleteError).
+with exit code 1 (rockfrag.cli.IncompleteError). Without a test set (`--no-evaluation`) no report is written:
+the model of an active-learning design step, which must never see the held-out set.
 """
 from __future__ import annotations
 
@@ -73,18 +74,21 @@ def write_reports(models: dict[str, FragmentationModel], train: Dataset, test: D
     return res
 
 
-def run_train(database: list[Path] | Path, test_database: Path, out: Path, methods: list[str], threshold: float,
-              nn_options: dict, scattered: bool, force: bool, resample_options: dict | None = None,
-              note: str | None = None) -> dict:
+def run_train(database: list[Path] | Path, test_database: Path | None, out: Path, methods: list[str],
+              threshold: float, nn_options: dict, scattered: bool, force: bool,
+              resample_options: dict | None = None, note: str | None = None) -> dict:
+    """Train `methods` on the database(s) and report on the held-out test_database; test_database None: no
+    report (a design step's model, which must not see the held-out set)."""
     databases = [database] if isinstance(database, (str, Path)) else list(database)
     train = read_datasets(databases, "--database")
-    test = read_datasets([test_database], "--test-database")
-    check_test_set(test)
+    test = None if test_database is None else read_datasets([test_database], "--test-database")
+    if test is not None:
+        check_test_set(test)
     out.mkdir(parents=True, exist_ok=True)
     _log(f"training set {', '.join(Path(d).name for d in databases)}: {len(train.X)} usable impacts; "
-         f"test set {Path(test_database).name}: {len(test.X)}")
+         + (f"test set {Path(test_database).name}: {len(test.X)}" if test is not None else "no test set"))
     notes = [note] if note else []
-    shared = _overlap(train, test)
+    shared = 0 if test is None else _overlap(train, test)
     if shared:
         notes.append(f"{shared} test impacts coincide with training impacts (not held out)")
     models: dict[str, FragmentationModel] = {}
@@ -117,9 +121,11 @@ def run_train(database: list[Path] | Path, test_database: Path, out: Path, metho
         model.save(path)
         _log(f"{method}: {model.metadata['description']} → {path}")
         models[method] = model
-    report = write_reports(models, train, test, out, notes) if models else {}
-    _log(f"evaluation → {out / 'evaluation.md'}, {out / 'evaluation.json'}")
+    report = write_reports(models, train, test, out, notes) if models and test is not None else {}
+    if report:
+        _log(f"evaluation → {out / 'evaluation.md'}, {out / 'evaluation.json'}")
     if failed:
-        raise IncompleteError(f"{', '.join(failed)} not trained (see {out / 'evaluation.md'}): "
+        raise IncompleteError(f"{', '.join(failed)} not trained"
+                              + (f" (see {out / 'evaluation.md'}): " if report else ": ")
                               + "; ".join(n for n in notes if "not trained" in n))
     return report
