@@ -90,13 +90,16 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("kind", choices=("space-filling", "next-batch"))
     d.add_argument("--template", type=Path, required=True,
                    help="a database spec (.toml/.json) whose [fixed] values (block, particles, ...) the design keeps")
-    d.add_argument("--out", type=Path, required=True, help="space-filling: the spec file; next-batch: a directory")
-    d.add_argument("--n", type=int, default=1024, help="impacts (space-filling Sobol: a power of 2)")
+    d.add_argument("--out", type=Path, required=True,
+                   help="space-filling: the spec file; next-batch: a directory (spec.toml + points.csv)")
+    d.add_argument("--n", type=int, default=1024,
+                   help="impacts (space-filling Sobol: a power of 2; next-batch: at most 10000)")
     d.add_argument("--design", choices=("sobol", "lhs"), default="sobol", help="space-filling design")
-    d.add_argument("--seed", type=int, default=1, help="design seed; next-batch: first packing seed offset")
-    d.add_argument("--model", type=Path, help="next-batch: the current resample model")
-    d.add_argument("--database", type=Path, nargs="+", help="next-batch: the stores trained on so far")
-    d.add_argument("--name", default="batch", help="next-batch: name prefix of the point specs")
+    d.add_argument("--seed", type=int, default=1, help="design seed (next-batch: of the candidate pool)")
+    d.add_argument("--model", type=Path, help="next-batch: the resample model of the stores so far")
+    d.add_argument("--database", type=Path, nargs="+", help="next-batch: the stores that model was trained on")
+    d.add_argument("--batch", type=int, help="next-batch: the batch number k (1, 2, ...); its packing seeds are "
+                                             "200000 + 10000 k + i")
 
     lc = sub.add_parser("learning-curve", formatter_class=_FMT,
                         help="synthetic database: error against training impacts, space-filling vs adaptive")

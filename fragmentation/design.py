@@ -14,25 +14,26 @@ over the uncertain region instead of piling on its peak (weighted maximin). Wher
 the shattering threshold) the interval is widest, so that region gets the impacts; far from data the
 distance term does.
 
-Specs (`write_batch_specs`): database/spec.py has no design of explicit points (grid, lhs, sobol only). A
-batch is written in the format it accepts today: one spec per point, a one-sample Latin hypercube in a box
-of ± 1e-9 of each input's span around the point (so the impact runs at the point within 1e-9 of the span),
-its own packing seed, the fixed values of a template spec; plus points.csv and a run script. The minimal
-database change that would make this one spec per batch is in docs/benchmarks/fragmentation.md.
+A batch is one database spec of explicit points (database/spec.py design.kind = "points"; written by
+design_cli), so one store. Packing seeds (`batch_first_seed`): batch k's impacts get 200000 + 10000·k + i,
+disjoint from the space-filling training set's (v2_train.toml: per_point from 100000) and the held-out set's
+(v2_test.toml: 900000 and up) for every batch k ≤ 69 of at most 10,000 impacts.
 """
 from __future__ import annotations
-
-import json
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import qmc
 
+from rockfrag.validation import check_integer
+
 from .schema import INPUTS, TABLE_5_2
 
 LOG_INPUTS = ("young_c", "cohesion", "tensile", "ground_young")
-_POINT_HALF_WIDTH = 1e-9        # of the span: a one-point spec's box
+BATCH_SEED_BASE = 200_000       # batch k's packing seeds start at BATCH_SEED_BASE + BATCH_SEED_STRIDE·k
+BATCH_SEED_STRIDE = 10_000      # so a batch holds at most this many impacts
+HELDOUT_SEED_BASE = 900_000     # the held-out set's first seed (database/specs/v2_test.toml): never reached
+MAX_BATCH = (HELDOUT_SEED_BASE - BATCH_SEED_BASE) // BATCH_SEED_STRIDE - 1
 
 
 def table_5_2_box() -> dict[str, tuple[float, float, str]]:
@@ -103,38 +104,8 @@ def propose_batch(model, n: int, X_train: np.ndarray, seed: int = 0, n_candidate
     return cand[chosen], np.array(scores)
 
 
-def point_spec(name: str, values: dict[str, float], seed: int, fixed: dict, box: dict) -> dict:
-    """A database sweep spec (database/spec.py format) that runs one impact at `values` with packing seed
-    `seed`: a one-sample Latin hypercube in ± 1e-9 of each input's span around the point."""
-    varied = {}
-    for k, x in values.items():
-        lo, hi, _ = box[k]
-        h = _POINT_HALF_WIDTH * (hi - lo)
-        a, b = max(lo, x - h), min(hi, x + h)
-        if b <= a:
-            a, b = x - h, x + h
-        varied[k] = {"low": float(a), "high": float(b)}
-    return {"name": name, "description": f"active-learning point {name}",
-            "design": {"kind": "lhs", "n_samples": 1, "seed": int(seed)},
-            "seed": {"policy": "fixed", "value": int(seed)}, "fixed": dict(fixed), "varied": varied}
-
-
-def write_batch_specs(out: Path, X: np.ndarray, box: dict, fixed: dict, batch_name: str,
-                      first_seed: int) -> list[Path]:
-    """One JSON spec per point (point_spec), points.csv (inputs and seeds) and run_batch.sh in `out`."""
-    out.mkdir(parents=True, exist_ok=True)
-    names = list(box)
-    paths, lines = [], [",".join(["point", *names, "seed"])]
-    for i, x in enumerate(np.asarray(X, dtype=float)):
-        name = f"{batch_name}-{i:04d}"
-        spec = point_spec(name, dict(zip(names, x)), first_seed + i, fixed, box)
-        path = out / f"{name}.json"
-        path.write_text(json.dumps(spec, indent=1) + "\n")
-        paths.append(path)
-        lines.append(",".join([name, *(f"{v:.17g}" for v in x), str(first_seed + i)]))
-    (out / "points.csv").write_text("\n".join(lines) + "\n")
-    script = ["#!/bin/sh", "# Runs every point of this batch into its own store (each resumes when re-run).",
-              "set -e", 'PY=${PY:-.venv/bin/python}', f'OUT=${{OUT:-{out.as_posix()}/stores}}', 'mkdir -p "$OUT"']
-    script += [f'"$PY" -m database run {p.as_posix()} --out "$OUT/{p.stem}.h5"' for p in paths]
-    (out / "run_batch.sh").write_text("\n".join(script) + "\n")
-    return paths
+def batch_first_seed(batch: int, n: int) -> int:
+    """The first packing seed of active-learning batch `batch` (1, 2, ...) of n impacts (module doc)."""
+    check_integer("--batch", batch, 1, MAX_BATCH)
+    check_integer("--n", n, 1, BATCH_SEED_STRIDE)
+    return BATCH_SEED_BASE + BATCH_SEED_STRIDE * batch

@@ -1,10 +1,12 @@
 """The `design` command: a space-filling database spec over the input box, or the next active-learning batch
-as specs the database runs today (fragmentation.design). Specs are checked with database.spec.parse_spec
-before they are written, so a file that would be refused is never left behind."""
+as one database spec of explicit points (`spec.toml` + `points.csv`, fragmentation.design). Specs are checked
+with database.spec before they are written, so a file that would be refused is never left behind."""
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import tempfile
 import tomllib
 from pathlib import Path
 
@@ -12,8 +14,10 @@ import numpy as np
 
 from rockfrag.validation import InputError, check_integer
 
-from .design import LOG_INPUTS, propose_batch, write_batch_specs
+from .design import LOG_INPUTS, batch_first_seed, propose_batch
 from .schema import INPUTS
+
+BATCH_SPEC, BATCH_POINTS = "spec.toml", "points.csv"
 
 
 def _template(path: Path) -> dict:
@@ -58,9 +62,9 @@ def to_toml(data: dict, comment: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def space_filling_spec(template: dict, n: int, design: str, seed: int) -> dict:
-    """The template's fixed values and varied ranges, as a Sobol/LHS design with one packing seed per impact
-    (seed policy per_point) and the moduli and strengths on a log scale."""
+def template_box(template: dict) -> dict[str, dict]:
+    """The template's varied ranges (low/high, or its levels' extremes), the moduli and strengths on a log
+    scale; the seven inputs must be among them."""
     varied = {}
     for k, ax in template.get("varied", {}).items():
         if "low" in ax and "high" in ax:
@@ -73,6 +77,13 @@ def space_filling_spec(template: dict, n: int, design: str, seed: int) -> dict:
     missing = [k for k in INPUTS if k not in varied]
     if missing:
         raise InputError(f"--template: the seven inputs must be varied; missing {', '.join(missing)}")
+    return varied
+
+
+def space_filling_spec(template: dict, n: int, design: str, seed: int) -> dict:
+    """The template's fixed values and varied ranges, as a Sobol/LHS design with one packing seed per impact
+    (seed policy per_point) and the moduli and strengths on a log scale."""
+    varied = template_box(template)
     name = f"{template.get('name', 'design')}-{design}{n}"
     return {"name": name, "description": f"{design} design of {n} impacts over the template's ranges, "
                                          "each impact its own packing seed",
@@ -81,35 +92,87 @@ def space_filling_spec(template: dict, n: int, design: str, seed: int) -> dict:
             "fixed": dict(template.get("fixed", {})), "varied": varied}
 
 
+def batch_spec(template: dict, inputs: tuple[str, ...], batch: int, n: int) -> dict:
+    """Spec of active-learning batch `batch`: n explicit points (points.csv) in the template's box, its fixed
+    values, packing seeds from batch_first_seed (per_point)."""
+    box = template_box(template)
+    others = [k for k in box if k not in inputs]
+    if others:
+        raise InputError(f"--template varies {', '.join(others)}, which the model does not take as input: "
+                         f"a batch cannot place it (give it in [fixed] or train on stores that vary it)")
+    first = batch_first_seed(batch, n)
+    name = f"{template.get('name', 'design')}-batch{batch}"
+    return {"name": name, "description": f"active-learning batch {batch}: {n} impacts where the model of the "
+                                         f"stores before it is most uncertain, each its own packing seed",
+            "design": {"kind": "points", "points": BATCH_POINTS},
+            "seed": {"policy": "per_point", "value": first},
+            "fixed": {k: v for k, v in template.get("fixed", {}).items() if k not in inputs},
+            "varied": {k: box[k] for k in inputs}}
+
+
+def write_batch(out: Path, spec: dict, X: np.ndarray, comment: str) -> Path:
+    """out/spec.toml and out/points.csv (the rows of X in the order of spec's [varied], exact round trip),
+    checked by database.spec.load_spec before they replace any earlier ones."""
+    from database.spec import SpecError, load_spec
+    names = list(spec["varied"])
+    rows = [",".join(names)] + [",".join(repr(float(v)) for v in x) for x in np.asarray(X, dtype=float)]
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out, prefix=".design-") as tmp:
+        staged = Path(tmp)
+        (staged / BATCH_POINTS).write_text("\n".join(rows) + "\n")
+        (staged / BATCH_SPEC).write_text(to_toml(spec, comment))
+        try:
+            load_spec(staged / BATCH_SPEC)
+        except SpecError as exc:
+            raise InputError(f"{out / BATCH_SPEC}: the database would refuse this spec: {exc}") from None
+        os.replace(staged / BATCH_POINTS, out / BATCH_POINTS)
+        os.replace(staged / BATCH_SPEC, out / BATCH_SPEC)        # last: the file make waits for
+    return out / BATCH_SPEC
+
+
+def next_batch(args: argparse.Namespace, template: dict) -> str:
+    """Propose batch args.batch with the resample model args.model of the stores args.database."""
+    from .dataset import read_database
+    from .model import load_model
+    from .train import read_datasets
+    if args.model is None or not args.database or args.batch is None:
+        raise InputError("design next-batch needs --model (a resample model), --database (the stores it was "
+                         "trained on) and --batch (the batch number, 1, 2, ...)")
+    first = batch_first_seed(args.batch, args.n)
+    model = load_model(args.model)
+    train = read_datasets(args.database, "--database")
+    if model.metadata["database"]["content_sha256"] != train.content_sha256:
+        raise InputError(f"--model {args.model} was trained on other data than --database "
+                         f"{' '.join(map(str, args.database))}: give the stores it was trained on")
+    seeds = np.concatenate([read_database(p)["seed"].to_numpy() for p in args.database])
+    taken = seeds[(seeds >= first) & (seeds < first + args.n)]
+    if taken.size:
+        raise InputError(f"--batch {args.batch}: its packing seeds {first} … {first + args.n - 1} include "
+                         f"{int(taken.min())}, already in --database (is this batch in there already?)")
+    X = np.column_stack([train.X, train.ks_kn]) if len(model.inputs) > len(INPUTS) else train.X
+    spec = batch_spec(template, model.inputs, args.batch, args.n)
+    pts, scores = propose_batch(model, args.n, X, seed=args.seed)        # columns: model.inputs, as spec's
+    path = write_batch(args.out, spec, pts, (
+        f"Written by `python -m fragmentation design next-batch --batch {args.batch}` from {args.template.name}, "
+        f"the model {args.model.name} and {', '.join(Path(p).name for p in args.database)}.\n"
+        f"Scores (uncertainty × distance) {scores.max():.3g} … {scores.min():.3g}; packing seeds "
+        f"{first} … {first + args.n - 1} (fragmentation.design.batch_first_seed)."))
+    return (f"wrote {path} and {BATCH_POINTS} ({args.n} points, scores {scores.max():.3g} … {scores.min():.3g}; "
+            f"packing seeds {first} … {first + args.n - 1})")
+
+
 def run_design(args: argparse.Namespace) -> str:
     template = _template(args.template)
     check_integer("--n", args.n, 1)
     check_integer("--seed", args.seed, 0)
-    if args.kind == "space-filling":
-        if args.design == "sobol" and args.n & (args.n - 1):
-            raise InputError(f"--n = {args.n}: a Sobol design needs a power of 2 (e.g. {1 << args.n.bit_length()})")
-        spec = space_filling_spec(template, args.n, args.design, args.seed)
-        _check_spec(spec, str(args.out))
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        text = (to_toml(spec, f"Written by `python -m fragmentation design space-filling` from {args.template.name}.")
-                if args.out.suffix == ".toml" else json.dumps(spec, indent=1) + "\n")
-        args.out.write_text(text)
-        return f"wrote {args.out} ({args.n} impacts, {args.design})"
-    from .dataset import read_database
-    from .model import load_model
-    from .train import read_datasets
-    if args.model is None or not args.database:
-        raise InputError("design next-batch needs --model (the current resample model) and --database (its stores)")
-    model = load_model(args.model)
-    train = read_datasets(args.database, "--database")
-    X = np.column_stack([train.X, train.ks_kn]) if len(model.inputs) > len(INPUTS) else train.X
-    seeds = np.concatenate([read_database(p)["seed"].to_numpy() for p in args.database])
-    first_seed = int(seeds.max()) + 1 + args.seed
-    fixed = {k: v for k, v in template.get("fixed", {}).items() if k not in model.inputs}
-    pts, scores = propose_batch(model, args.n, X, seed=args.seed)
-    from .design import box_of_model
-    box = box_of_model(model.metadata)
-    paths = write_batch_specs(args.out, pts, box, fixed, args.name, first_seed)
-    _check_spec(json.loads(paths[0].read_text()), str(paths[0]))
-    return (f"wrote {len(paths)} point specs, points.csv and run_batch.sh to {args.out} (scores "
-            f"{scores.max():.3g} … {scores.min():.3g}; packing seeds {first_seed} … {first_seed + len(paths) - 1})")
+    if args.kind == "next-batch":
+        return next_batch(args, template)
+    if args.design == "sobol" and args.n & (args.n - 1):
+        raise InputError(f"--n = {args.n}: a Sobol design needs a power of 2 (e.g. {1 << args.n.bit_length()})")
+    spec = space_filling_spec(template, args.n, args.design, args.seed)
+    _check_spec(spec, str(args.out))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    text = (to_toml(spec, f"Written by `python -m fragmentation design space-filling` from {args.template.name}.")
+            if args.out.suffix == ".toml" else json.dumps(spec, indent=1) + "\n")
+    args.out.write_text(text)
+    return f"wrote {args.out} ({args.n} impacts, {args.design})"

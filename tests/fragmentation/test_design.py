@@ -1,5 +1,5 @@
-"""Design code (issue 13 item 1): space-filling designs over the input box, active-learning batches, and
-specs the database accepts as they are."""
+"""Design code (issue 13 item 1): space-filling designs over the input box, active-learning batches as one
+database spec of explicit points each, with packing seeds apart from the training and held-out sets'."""
 import json
 import tomllib
 
@@ -10,7 +10,9 @@ from database.spec import load_spec, parse_spec
 from fragmentation import train_model
 from fragmentation.__main__ import main
 from fragmentation.dataset import from_frame
-from fragmentation.design import propose_batch, space_filling, table_5_2_box, to_unit, write_batch_specs
+from fragmentation.design import (BATCH_SEED_STRIDE, MAX_BATCH, batch_first_seed, propose_batch, space_filling,
+                                   table_5_2_box, to_unit)
+from fragmentation.model import load_model
 from fragmentation.schema import INPUTS
 from fragmentation.synthetic import space_filling_inputs, synthetic_frame
 
@@ -46,18 +48,76 @@ def test_active_learning_goes_where_the_model_is_uncertain_and_spreads():
     assert (np.diff(scores) <= 1e-12).all()                  # greedy: each pick scores no more than the last
 
 
-def test_batch_specs_run_in_the_database_as_it_is(tmp_path):
-    box = table_5_2_box()
-    X = space_filling(box, 4, seed=5)
-    fixed = tomllib.loads(open(TEMPLATE).read())["fixed"]
-    paths = write_batch_specs(tmp_path, X, box, fixed, "al1", first_seed=500)
-    assert len(paths) == 4 and (tmp_path / "points.csv").is_file() and (tmp_path / "run_batch.sh").is_file()
-    for i, p in enumerate(paths):
-        spec = load_spec(p)
-        (pt,) = spec.points()
-        assert pt.seed == 500 + i and pt.values["n_particles"] == fixed["n_particles"]
-        for j, k in enumerate(INPUTS):       # the impact runs at the proposed point within 1e-9 of the span
-            assert abs(pt.values[k] - X[i, j]) <= 1.01e-9 * (box[k][1] - box[k][0])
+@pytest.fixture(scope="module")
+def design_model(tmp_path_factory):
+    """A synthetic 256-impact store (CSV) and the resample model `train --no-evaluation` makes of it."""
+    d = tmp_path_factory.mktemp("design")
+    synthetic_frame(space_filling_inputs(256, seed=0), seed=0, scatter=1.0).to_csv(d / "train.csv", index=False)
+    assert main(["train", "--database", str(d / "train.csv"), "--no-evaluation", "--methods", "resample",
+                 "--out", str(d / "model")]) == 0
+    assert sorted(p.name for p in (d / "model").iterdir()) == ["resample.joblib", "resample.json"]  # no report
+    return d / "train.csv", d / "model" / "resample.joblib"
+
+
+def _next_batch(model, store, out, *extra):
+    return main(["design", "next-batch", "--template", TEMPLATE, "--model", str(model), "--database", str(store),
+                 "--out", str(out), *extra])
+
+
+def test_next_batch_is_one_points_spec_at_the_proposed_points(design_model, tmp_path):
+    store, model = design_model
+    out = tmp_path / "adaptive_2"
+    assert _next_batch(model, store, out, "--batch", "2", "--n", "32", "--seed", "5") == 0
+    assert sorted(p.name for p in out.iterdir()) == ["points.csv", "spec.toml"]     # nothing else left behind
+    spec = load_spec(out / "spec.toml")
+    pts = spec.points()
+    assert spec.design == "points" and spec.n_points == 32
+    assert [p.seed for p in pts] == list(range(220000, 220032))                   # 200000 + 10000·2 + i
+    template = tomllib.loads(open(TEMPLATE).read())
+    assert all(p.values[k] == v for p in pts for k, v in template["fixed"].items())
+    assert {a.name: (a.low, a.high) for a in spec.axes} == {k: (v["low"], v["high"])
+                                                           for k, v in template["varied"].items()}
+    # exactly the points propose_batch chooses (written with 17 digits: they round-trip)
+    ds = from_frame(synthetic_frame(space_filling_inputs(256, seed=0), seed=0, scatter=1.0))
+    want, _ = propose_batch(load_model(model), 32, ds.X, seed=5)
+    np.testing.assert_array_equal(spec.varied_matrix(), want)
+    # the same command again writes the same spec (so its store resumes instead of starting anew)
+    first = spec.hash
+    assert _next_batch(model, store, out, "--batch", "2", "--n", "32", "--seed", "5") == 0
+    assert load_spec(out / "spec.toml").hash == first
+
+
+def test_next_batch_refusals_name_the_option(design_model, tmp_path, capsys):
+    store, model = design_model
+    out = tmp_path / "b"
+    assert _next_batch(model, store, out, "--batch", str(MAX_BATCH + 1), "--n", "8") == 2
+    assert f"--batch = {MAX_BATCH + 1}: must be an integer in [1, {MAX_BATCH}]" in capsys.readouterr().err
+    assert _next_batch(model, store, out, "--batch", "1", "--n", str(BATCH_SEED_STRIDE + 1)) == 2
+    assert f"--n = {BATCH_SEED_STRIDE + 1}: must be an integer in [1, {BATCH_SEED_STRIDE}]" in capsys.readouterr().err
+    assert _next_batch(model, store, out, "--n", "8") == 2
+    assert "--batch (the batch number" in capsys.readouterr().err
+    other = tmp_path / "other.csv"
+    synthetic_frame(space_filling_inputs(128, seed=1), seed=1, scatter=1.0).to_csv(other, index=False)
+    assert _next_batch(model, other, out, "--batch", "1", "--n", "8") == 2
+    assert "was trained on other data than --database" in capsys.readouterr().err
+    taken = tmp_path / "taken.csv"             # same impacts, one of them run with a seed of batch 1
+    df = synthetic_frame(space_filling_inputs(256, seed=0), seed=0, scatter=1.0)
+    df.loc[0, "seed"] = 210003
+    df.to_csv(taken, index=False)
+    assert _next_batch(model, taken, out, "--batch", "1", "--n", "8") == 2
+    assert "its packing seeds 210000 … 210007 include 210003, already in --database" in capsys.readouterr().err
+    assert not out.exists()
+    assert main(["train", "--database", str(store), "--methods", "resample", "--out", str(out)]) == 2
+    assert "either --test-database" in capsys.readouterr().err
+
+
+def test_batch_seeds_stay_apart_from_the_v2_training_and_heldout_seeds():
+    train = [p.seed for p in load_spec("database/specs/v2_train.toml").points()]
+    heldout = [p.seed for p in load_spec("database/specs/v2_test.toml").points()]
+    assert max(train) < batch_first_seed(1, 1) == 210000
+    assert batch_first_seed(MAX_BATCH, BATCH_SEED_STRIDE) + BATCH_SEED_STRIDE <= min(heldout) == 900000
+    # consecutive batches of the largest size do not overlap
+    assert batch_first_seed(2, BATCH_SEED_STRIDE) - batch_first_seed(1, BATCH_SEED_STRIDE) == BATCH_SEED_STRIDE
 
 
 def test_design_command_writes_a_space_filling_spec(tmp_path, capsys):
