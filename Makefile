@@ -10,7 +10,7 @@ APT_PACKAGES := yade python3-venv python3-numba python3-numpy python3-scipy pyth
 	python3-nbclient python3-nbformat python3-ipykernel
 
 .PHONY: setup test demo rockfall-demo impact-demo fragmentation-models validation \
-	calibrate-granite clean-cache materials calibrations database models maps pipeline-status \
+	calibrate-granite clean-cache materials calibrations database adaptive models maps pipeline-status \
 	case-california case-rossing case-argyle cases
 
 setup: $(STAMP)
@@ -114,10 +114,43 @@ $(STORE).provenance.json: $(DB_SPEC) | $(STAMP)
 $(TEST_STORE).provenance.json: $(DB_TEST_SPEC) | $(STAMP)
 	$(PIPELINE) store $(DB_TEST_SPEC) --out $(TEST_STORE) -j $(DB_JOBS)
 
-# 4. fragmentation models (fragmentation train reuses a model trained on the same data)
-$(MODELS)/nn.joblib.provenance.json: $(STORE).provenance.json $(TEST_STORE).provenance.json | $(STAMP)
-	$(PY) -m fragmentation train --database $(STORE) --test-database $(TEST_STORE) --out $(MODELS)
-	$(PIPELINE) stamp $(MODELS)/nn.joblib --inputs $(STORE) $(TEST_STORE) --command "fragmentation train"
+# 3b. adaptive stage (active learning): batch k of N_ADAPT impacts goes where a resample model of $(STORE) and
+# the batches before k is most uncertain (fragmentation design next-batch; packing seeds 200000 + 10000 k + i),
+# as a points spec adaptive_k/spec.toml (+ points.csv), run into its own store v2_adaptive_k.h5 (resumes).
+# The design models are trained without a held-out set: no design step reads $(TEST_STORE).
+N_ADAPT       := 512
+ADAPT_BATCHES := 1 2
+ifneq ($(strip $(ADAPT_BATCHES)),$(wordlist 1,$(words $(ADAPT_BATCHES)),1 2 3 4 5 6 7 8 9 10 11 12))
+$(error ADAPT_BATCHES = "$(ADAPT_BATCHES)": must count 1, 2, ... (at most 12 batches))
+endif
+adapt_store   = $(PIPE)/db/v2_adaptive_$(1).h5
+# the stores batch k learns from: $(STORE) and batches 1 ... k-1 (word k of "0 1 2 ..." is k-1)
+adapt_from    = $(strip $(STORE) $(foreach b,$(wordlist 2,$(1),0 $(ADAPT_BATCHES)),$(call adapt_store,$(b))))
+ADAPT_STORES := $(foreach b,$(ADAPT_BATCHES),$(call adapt_store,$(b)))
+ADAPT_SPECS  := $(ADAPT_BATCHES:%=$(PIPE)/db/adaptive_%/spec.toml)
+ADAPT_MODELS := $(ADAPT_BATCHES:%=$(PIPE)/db/adaptive_%/model/resample.joblib.provenance.json)
+
+.SECONDEXPANSION:
+$(PIPE)/db/adaptive_%/model/resample.joblib.provenance.json: \
+		$$(addsuffix .provenance.json,$$(call adapt_from,$$*)) | $(STAMP)
+	$(PY) -m fragmentation train --methods resample --no-evaluation --database $(call adapt_from,$*) --out $(@D)
+	$(PIPELINE) stamp $(@D)/resample.joblib --inputs $(call adapt_from,$*) \
+		--command "fragmentation train --methods resample --no-evaluation"
+
+$(PIPE)/db/adaptive_%/spec.toml: $(PIPE)/db/adaptive_%/model/resample.joblib.provenance.json $(DB_SPEC) | $(STAMP)
+	$(PY) -m fragmentation design next-batch --template $(DB_SPEC) --model $(@D)/model/resample.joblib \
+		--database $(call adapt_from,$*) --batch $* --n $(N_ADAPT) --seed $* --out $(@D)
+	$(PIPELINE) stamp $@ --inputs $(DB_SPEC) $(@D)/model/resample.joblib $(@D)/points.csv \
+		--command "fragmentation design next-batch --batch $* --n $(N_ADAPT)"
+
+$(PIPE)/db/v2_adaptive_%.h5.provenance.json: $(PIPE)/db/adaptive_%/spec.toml | $(STAMP)
+	$(PIPELINE) store $< --out $(call adapt_store,$*) -j $(DB_JOBS)
+
+# 4. fragmentation models on the space-filling and the adaptive stores (train reuses a model of the same data)
+TRAIN_STORES := $(STORE) $(ADAPT_STORES)
+$(MODELS)/nn.joblib.provenance.json: $(TRAIN_STORES:%=%.provenance.json) $(TEST_STORE).provenance.json | $(STAMP)
+	$(PY) -m fragmentation train --database $(TRAIN_STORES) --test-database $(TEST_STORE) --out $(MODELS)
+	$(PIPELINE) stamp $(MODELS)/nn.joblib --inputs $(TRAIN_STORES) $(TEST_STORE) --command "fragmentation train"
 
 # 5. the quarry scene, run configurations with the calibrated material, rockfall runs and the comparison
 # `rockfall scene` writes the rasters, quarry_intact.toml, then quarry_fragmentation.toml: the last one stands
@@ -147,7 +180,8 @@ $(MAPS)/comparison/comparison.json: $(MAPS)/quarry_without/summary.json $(MAPS)/
 # named here, so make keeps them (they are not intermediate files)
 materials: $(MATERIALS:%=$(MATERIAL_AT)/%.toml)
 calibrations: $(MATERIALS:%=$(CAL_RESULTS)/%/result.json)
-database: $(STORE).provenance.json $(TEST_STORE).provenance.json
+database: $(STORE).provenance.json $(TEST_STORE).provenance.json adaptive
+adaptive: $(ADAPT_MODELS) $(ADAPT_SPECS) $(ADAPT_STORES:%=%.provenance.json)
 models: $(MODELS)/nn.joblib.provenance.json
 maps: $(MAPS)/comparison/comparison.json
 

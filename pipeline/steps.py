@@ -71,7 +71,8 @@ def calibration_result(run_dir: Path, material: Path, source: Path, out: Path) -
 
 def store(spec: Path, out: Path, jobs: int, extra: list[str]) -> dict:
     """Run (or resume) a sweep; a store of another spec is moved aside, never deleted. Writes the store's
-    provenance only once it is complete, so that make runs the sweep again (resuming) until then."""
+    provenance (the spec's hash, and its points file's for a points design) only once it is complete, so that
+    make runs the sweep again (resuming) until then."""
     from database import load_spec
     from database.store import StoreError, check_store
     sp = load_spec(spec)
@@ -89,7 +90,8 @@ def store(spec: Path, out: Path, jobs: int, extra: list[str]) -> dict:
     info = check_store(out, sp)
     if not info.complete:
         raise IncompleteError(f"{out}: {info.n_stored}/{info.n_points_total} points stored; run again to resume")
-    prov = record([spec], command=" ".join(cmd), spec_hash=sp.hash, n_points=info.n_points_total,
+    inputs = [spec, *([sp.points_file] if sp.points_file else [])]
+    prov = record(inputs, command=" ".join(cmd), spec_hash=sp.hash, n_points=info.n_points_total,
                   n_ok=info.n_ok, n_failed=info.n_failed)
     write_json_atomic(sidecar(out), prov)
     return prov

@@ -55,7 +55,8 @@ def box(tmp_path: Path) -> Path:
         (tmp_path / f"database/specs/{name}.toml").write_text(SPEC.format(n=250))
     (tmp_path / ".venv").mkdir()
     (tmp_path / ".venv/.setup-done").touch()
-    for d in ("out/pipeline/materials/250", "out/pipeline/db", "out/pipeline/models", "out/pipeline/scene/quarry",
+    for d in ("out/pipeline/materials/250", "out/pipeline/db/adaptive_1/model", "out/pipeline/db/adaptive_2/model",
+              "out/pipeline/models", "out/pipeline/scene/quarry",
               "out/pipeline/maps/quarry_with", "out/pipeline/maps/quarry_without", "out/pipeline/maps/comparison",
               "calibration/results/granite", "calibration/results/sandstone"):
         (tmp_path / d).mkdir(parents=True, exist_ok=True)
@@ -63,15 +64,36 @@ def box(tmp_path: Path) -> Path:
     return tmp_path
 
 
+DB = "out/pipeline/db"
+ADAPTIVE = [  # the adaptive stage of the default ADAPT_BATCHES = 1 2, in the order it must run
+    f"fragmentation train --methods resample --no-evaluation --database {DB}/v2_train.h5 --out {DB}/adaptive_1/model",
+    f"design next-batch --template database/specs/v2_train.toml --model {DB}/adaptive_1/model/resample.joblib",
+    f"--database {DB}/v2_train.h5 --batch 1 --n 512 --seed 1 --out {DB}/adaptive_1",
+    f"pipeline store {DB}/adaptive_1/spec.toml --out {DB}/v2_adaptive_1.h5",
+    f"--no-evaluation --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 --out {DB}/adaptive_2/model",
+    f"--database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 --batch 2 --n 512 --seed 2 --out {DB}/adaptive_2",
+    f"pipeline store {DB}/adaptive_2/spec.toml --out {DB}/v2_adaptive_2.h5"]
+FINAL_TRAIN = (f"fragmentation train --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 {DB}/v2_adaptive_2.h5 "
+               f"--test-database {DB}/v2_test.h5")
+
+
+def _steps(lines: list[str]) -> list[str]:
+    return [" ".join(r.split(" -m ")[1].split()[0:2]) for r in _runs(lines)]
+
+
 def test_fresh_clone_dry_run_shows_the_whole_chain() -> None:
     lines = _make(ROOT, "-n", "-W", "calibration/materials/sandstone.toml", "maps")
-    text = "\n".join(lines)
+    text = " ".join(line.strip().rstrip("\\").strip() for line in lines)     # continued recipe lines joined
     order = ["pipeline material calibration/materials/sandstone.toml", "pipeline is-current", "calibration run",
-             "calibration-result", "pipeline store database/specs/v2_train.toml", "fragmentation train",
+             "calibration-result", "pipeline store database/specs/v2_train.toml", *ADAPTIVE, FINAL_TRAIN,
              "pipeline map-config", "rockfall run out/pipeline/maps/quarry_with.toml", "rockfall compare"]
     positions = [text.find(step) for step in order]
     assert -1 not in positions, [s for s, p in zip(order, positions) if p < 0]
     assert positions == sorted(positions)
+    # the held-out store is read by the final training only: no design step sees it
+    assert [line for line in lines if "v2_test.h5" in line and "--test-database" not in line
+            and "pipeline store database/specs/v2_test.toml" not in line and " stamp " not in line] == []
+    assert text.count("v2_test.h5 --out out/pipeline/models") == 1
 
 
 def test_up_to_date_pipeline_runs_nothing(box: Path) -> None:
@@ -96,10 +118,10 @@ def test_touched_material_reruns_only_its_dependants(box: Path) -> None:
 def test_changed_sweep_spec_resumes_it_and_retrains_without_recalibrating(box: Path) -> None:
     _newer(box / "database/specs/v2_train.toml")
     runs = _runs(_make(box, "-n", "maps", "calibrations"))
-    steps = [" ".join(r.split(" -m ")[1].split()[0:2]) for r in runs]
-    assert steps == ["pipeline store", "fragmentation train", "pipeline map-config", "rockfall run",
-                     "rockfall compare"], runs
-    assert "v2_train.toml" in runs[0]
+    batch = ["fragmentation train", "fragmentation design", "pipeline store"]    # model, design, store
+    assert _steps(runs) == ["pipeline store", *batch, *batch, "fragmentation train", "pipeline map-config",
+                            "rockfall run", "rockfall compare"], runs
+    assert "v2_train.toml" in runs[0] and "adaptive_2/spec.toml" in runs[6] and "--test-database" in runs[7]
 
 
 def test_new_resolution_recalibrates_every_material(box: Path) -> None:
@@ -114,6 +136,27 @@ def test_changed_store_retrains(box: Path) -> None:
     _newer(box / "out/pipeline/db/v2_test.h5.provenance.json")
     steps = [" ".join(r.split(" -m ")[1].split()[0:2]) for r in _runs(_make(box, "-n", "maps"))]
     assert steps == ["fragmentation train", "pipeline map-config", "rockfall run", "rockfall compare"]
+
+
+def test_changed_adaptive_store_redesigns_only_the_later_batches(box: Path) -> None:
+    _newer(box / f"{DB}/v2_adaptive_1.h5.provenance.json")
+    runs = _runs(_make(box, "-n", "maps"))
+    assert _steps(runs) == ["fragmentation train", "fragmentation design", "pipeline store", "fragmentation train",
+                            "pipeline map-config", "rockfall run", "rockfall compare"], runs
+    assert runs[0].endswith(f"--out {DB}/adaptive_2/model") and f"--model {DB}/adaptive_2/model/" in runs[1]
+
+
+def test_more_batches_learn_from_every_store_before_them(box: Path) -> None:
+    lines = _make(box, "-n", "maps", "ADAPT_BATCHES=1 2 3", "N_ADAPT=64")
+    runs = _runs(lines)
+    assert _steps(runs)[:3] == ["fragmentation train", "fragmentation design", "pipeline store"], runs
+    assert runs[0].endswith(f"--database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 {DB}/v2_adaptive_2.h5 "
+                            f"--out {DB}/adaptive_3/model")
+    assert "--batch 3 --n 64" in " ".join(lines) and FINAL_TRAIN.replace(
+        "v2_adaptive_2.h5", f"v2_adaptive_2.h5 {DB}/v2_adaptive_3.h5") in runs[3]
+    out = subprocess.run(["make", "-C", str(box), "-n", "maps", "ADAPT_BATCHES=1 3"], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2 and 'ADAPT_BATCHES = "1 3": must count 1, 2, ...' in out.stderr
 
 
 def test_changed_scene_reruns_both_maps_only(box: Path) -> None:

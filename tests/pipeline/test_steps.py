@@ -97,3 +97,28 @@ def test_map_config_gives_rockfall_the_calibrated_material_and_the_model(tmp_pat
     assert Path(fc.model) == (ROOT / "fragmentation/models/nn.joblib").resolve()
     assert (fc.young_c, fc.cohesion, fc.friction_deg, fc.tensile) == (59e9, 108.5e6, 57.0, 26.2e6)
     assert Path(cfg.dtm).resolve() == (tmp_path / "scene/dtm.asc").resolve()
+
+
+def test_store_of_a_points_spec_records_its_points_file_and_sets_a_changed_one_aside(tmp_path: Path,
+                                                                                    monkeypatch) -> None:
+    """`pipeline store` on an adaptive batch (a points spec, stand-in impacts): the provenance holds the points
+    file's sha256 beside the spec's; a batch whose points changed is another spec, so its old store is moved
+    aside (not resumed into, not deleted) and the sweep starts anew."""
+    from database.store import read_frame
+    from tests.database.conftest import FAKE_CMD
+    from tests.database.test_spec import POINTS_CSV, POINTS_SPEC
+    monkeypatch.chdir(ROOT)                                   # `python -m database` of this checkout
+    spec, points, out = tmp_path / "spec.json", tmp_path / "points.csv", tmp_path / "batch.h5"
+    spec.write_text(json.dumps(POINTS_SPEC))
+    points.write_text(POINTS_CSV)
+    extra = ["--impact-cmd", FAKE_CMD, "--allow-dirty", "--quiet"]
+    prov = steps.store(spec, out, 1, extra)
+    assert prov["inputs"] == {str(spec): file_sha256(spec), str(points): file_sha256(points)}
+    assert (prov["n_points"], prov["n_ok"], prov["n_failed"]) == (3, 3, 0)
+    assert json.loads(sidecar(out).read_text()) == prov
+    assert read_frame(out).seed.tolist() == [210000, 210001, 210002]
+    points.write_text(POINTS_CSV.replace("45.25", "50.0"))
+    again = steps.store(spec, out, 1, extra)
+    assert again["spec_hash"] != prov["spec_hash"] and again["inputs"][str(points)] == file_sha256(points)
+    assert read_frame(out).velocity.tolist() == [30.0, 50.0, 60.0]
+    assert [p.name for p in tmp_path.glob("batch.h5.other-*")] == [f"batch.h5.other-{prov['spec_hash'][:12]}"]
