@@ -240,7 +240,7 @@ def parse_spec(data: dict, source_text: str = "", source_format: str = "toml",
         raise SpecError(f"design.kind: {kind!r} is not one of {', '.join(DESIGNS)}")
     n_samples = design_seed = None
     if kind in ("grid", "points"):
-        extra = sorted(set(des) - {"kind", "points"} if kind == "points" else set(des) - {"kind"})
+        extra = sorted(set(des) - ({"kind", "points"} if kind == "points" else {"kind"}))
         if extra:
             raise SpecError(f"design.{extra[0]}: not used by a {kind} design"
                             + (" (its points are the rows of design.points)" if kind == "points" else ""))
@@ -293,7 +293,8 @@ def parse_spec(data: dict, source_text: str = "", source_format: str = "toml",
         raise SpecError(f"seed: the points file {points_file.name} gives each point's packing seed (its "
                         f"'{SEED_COLUMN}' column); remove the [seed] table or that column")
     if kind == "points" and not seeds and sd is None:
-        _seed_policy(sd)                      # the error: a [seed] table is required
+        raise SpecError(f"seed: required table with 'policy' (fixed | per_point) and 'value', or a "
+                        f"'{SEED_COLUMN}' column in the points file {points_file.name}")
     return SweepSpec(name, description, kind, n_samples, design_seed, policy, seed, fixed, axes,
                      source_text, source_format, repeats, rows, seeds, points_file)
 

@@ -92,20 +92,23 @@ def space_filling_spec(template: dict, n: int, design: str, seed: int) -> dict:
             "fixed": dict(template.get("fixed", {})), "varied": varied}
 
 
-def batch_spec(template: dict, inputs: tuple[str, ...], batch: int, n: int) -> dict:
+def batch_spec(template: dict, inputs: tuple[str, ...], batch: int, n: int, first_seed: int) -> dict:
     """Spec of active-learning batch `batch`: n explicit points (points.csv) in the template's box, its fixed
-    values, packing seeds from batch_first_seed (per_point)."""
+    values, packing seeds first_seed + i (per_point; design.batch_first_seed)."""
     box = template_box(template)
     others = [k for k in box if k not in inputs]
     if others:
         raise InputError(f"--template varies {', '.join(others)}, which the model does not take as input: "
                          f"a batch cannot place it (give it in [fixed] or train on stores that vary it)")
-    first = batch_first_seed(batch, n)
+    unvaried = [k for k in inputs if k not in box]
+    if unvaried:
+        raise InputError(f"--template does not vary {', '.join(unvaried)}, an input of the model: the batch's "
+                         f"box needs its range")
     name = f"{template.get('name', 'design')}-batch{batch}"
     return {"name": name, "description": f"active-learning batch {batch}: {n} impacts where the model of the "
                                          f"stores before it is most uncertain, each its own packing seed",
             "design": {"kind": "points", "points": BATCH_POINTS},
-            "seed": {"policy": "per_point", "value": first},
+            "seed": {"policy": "per_point", "value": first_seed},
             "fixed": {k: v for k, v in template.get("fixed", {}).items() if k not in inputs},
             "varied": {k: box[k] for k in inputs}}
 
@@ -150,7 +153,7 @@ def next_batch(args: argparse.Namespace, template: dict) -> str:
         raise InputError(f"--batch {args.batch}: its packing seeds {first} … {first + args.n - 1} include "
                          f"{int(taken.min())}, already in --database (is this batch in there already?)")
     X = np.column_stack([train.X, train.ks_kn]) if len(model.inputs) > len(INPUTS) else train.X
-    spec = batch_spec(template, model.inputs, args.batch, args.n)
+    spec = batch_spec(template, model.inputs, args.batch, args.n, first)
     pts, scores = propose_batch(model, args.n, X, seed=args.seed)        # columns: model.inputs, as spec's
     path = write_batch(args.out, spec, pts, (
         f"Written by `python -m fragmentation design next-batch --batch {args.batch}` from {args.template.name}, "

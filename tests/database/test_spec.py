@@ -205,6 +205,8 @@ def test_points_file_seed_column_gives_each_point_its_packing_seed(tmp_path):
     assert [p.seed for p in load_spec(tmp_path / "noseed.json").points()] == [7, 200003, 5]
     with pytest.raises(SpecError, match=r"^seed: the points file points.csv gives each point's packing seed"):
         load_spec(_points_spec(tmp_path, csv_text))      # and a [seed] table too: which one is meant?
+    with pytest.raises(SpecError, match=r"^seed: required table .* or a 'seed' column in the points file points.csv"):
+        load_spec(_points_spec(tmp_path, seed=None))     # neither
     # without the column the [seed] policy holds, repeats included
     rep = load_spec(_points_spec(tmp_path, seed={"policy": "per_point", "value": 50, "repeats": 2}))
     assert [p.seed for p in rep.points()] == list(range(50, 56)) and rep.n_points == 6
