@@ -41,7 +41,10 @@ def _parser() -> argparse.ArgumentParser:
                        help="train the models and write the evaluation report on a held-out set")
     t.add_argument("--database", type=Path, required=True, nargs="+",
                    help="training database(s) (.h5 via database.store, or .csv); several are concatenated")
-    t.add_argument("--test-database", type=Path, required=True, help="held-out test database (>= 40 impacts)")
+    t.add_argument("--test-database", type=Path, help="held-out test database (>= 40 impacts)")
+    t.add_argument("--no-evaluation", action="store_true",
+                   help="instead of --test-database: no held-out set, no report (a design step's model, which "
+                        "must not see the held-out set)")
     t.add_argument("--out", type=Path, required=True, help="output directory for model files and report")
     t.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {', '.join(METHODS)}")
     t.add_argument("--threshold", type=float, default=FRAGMENTED_THRESHOLD,
@@ -87,13 +90,16 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("kind", choices=("space-filling", "next-batch"))
     d.add_argument("--template", type=Path, required=True,
                    help="a database spec (.toml/.json) whose [fixed] values (block, particles, ...) the design keeps")
-    d.add_argument("--out", type=Path, required=True, help="space-filling: the spec file; next-batch: a directory")
-    d.add_argument("--n", type=int, default=1024, help="impacts (space-filling Sobol: a power of 2)")
+    d.add_argument("--out", type=Path, required=True,
+                   help="space-filling: the spec file; next-batch: a directory (spec.toml + points.csv)")
+    d.add_argument("--n", type=int, default=1024,
+                   help="impacts (space-filling Sobol: a power of 2; next-batch: at most 10000)")
     d.add_argument("--design", choices=("sobol", "lhs"), default="sobol", help="space-filling design")
-    d.add_argument("--seed", type=int, default=1, help="design seed; next-batch: first packing seed offset")
-    d.add_argument("--model", type=Path, help="next-batch: the current resample model")
-    d.add_argument("--database", type=Path, nargs="+", help="next-batch: the stores trained on so far")
-    d.add_argument("--name", default="batch", help="next-batch: name prefix of the point specs")
+    d.add_argument("--seed", type=int, default=1, help="design seed (next-batch: of the candidate pool)")
+    d.add_argument("--model", type=Path, help="next-batch: the resample model of the stores so far")
+    d.add_argument("--database", type=Path, nargs="+", help="next-batch: the stores that model was trained on")
+    d.add_argument("--batch", type=int, help="next-batch: the batch number k (1, 2, ...); its packing seeds are "
+                                             "200000 + 10000 k + i")
 
     lc = sub.add_parser("learning-curve", formatter_class=_FMT,
                         help="synthetic database: error against training impacts, space-filling vs adaptive")
@@ -138,6 +144,9 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         bad = sorted(set(methods) - set(METHODS))
         if bad or not methods:
             raise InputError(f"--methods = {args.methods!r}: unknown {bad}; choose from {', '.join(METHODS)}")
+        if (args.test_database is None) == (not args.no_evaluation):
+            raise InputError("train needs either --test-database (the held-out set the report is made on) or "
+                             "--no-evaluation (a model for a design step), not both or neither")
         check_integer("--folds", args.folds, 2)
         check_integer("--max-iter", args.max_iter, 1)
         nn = {"sizes": tuple(args.hidden), "folds": args.folds, "seed": args.seed, "max_iter": args.max_iter}
