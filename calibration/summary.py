@@ -1,5 +1,5 @@
 """python -m calibration.summary RESULT.json ... : one markdown row per calibration result — targets met,
-inside the database's input box (Table 5-2), and what it cost (docs/benchmarks/calibration.md)."""
+inside the fragmentation database's input box (its sweep spec), and what it cost (docs/benchmarks/calibration.md)."""
 from __future__ import annotations
 
 import argparse
@@ -8,20 +8,28 @@ import sys
 from pathlib import Path
 
 from rockfrag.cli import run_main
-from rockfrag.validation import check_path
+from rockfrag.validation import InputError, check_path, read_toml
 
-#: K_s/K_n of the database (Table 5-2 holds it fixed; database/specs/*.toml: ks_kn = 0.15)
-DATABASE_KS_KN = 0.15
+MICRO = ("young_c", "ks_kn", "cohesion", "friction_deg", "tensile")
+DEFAULT_SPEC = "database/specs/v2_train.toml"
 HEADER = ("| material | E target / sim (GPa) | ΔE | ν target / sim | Δν | f | E_c (GPa) | K_s/K_n | c (MPa) | φ (°) "
-          "| T (MPa) | in Table 5-2? | met? | envelopes | simulation time (s) | warm start |\n|" + "---|" * 16)
+          "| T (MPa) | in the database's box? | met? | envelopes | simulation time (s) | warm start |\n|" + "---|" * 16)
 
 
-def outside_box(mp: dict) -> list[str]:
-    """The micro-parameters outside the fragmentation database's input box (names), K_s/K_n included."""
-    from fragmentation.schema import TABLE_5_2
-    out = [k for k in ("young_c", "cohesion", "friction_deg", "tensile")
-           if not TABLE_5_2[k][0] <= mp[k] <= TABLE_5_2[k][1]]
-    return out + ([] if abs(mp["ks_kn"] - DATABASE_KS_KN) < 1e-9 else ["ks_kn"])
+def database_box(spec_path: str | Path) -> dict[str, tuple[float, float]]:
+    """[low, high] of each micro-parameter in a database sweep spec: its [varied] range or its [fixed] value."""
+    spec = read_toml(spec_path, "--spec")
+    varied, fixed = spec.get("varied", {}), spec.get("fixed", {})
+    box = {k: (float(varied[k]["low"]), float(varied[k]["high"])) if k in varied
+           else (float(fixed[k]), float(fixed[k])) for k in MICRO if k in varied or k in fixed}
+    if missing := [k for k in MICRO if k not in box]:
+        raise InputError(f"--spec {spec_path}: no [varied] range or [fixed] value for {', '.join(missing)}")
+    return box
+
+
+def outside_box(mp: dict, box: dict[str, tuple[float, float]]) -> list[str]:
+    """The micro-parameters outside the fragmentation database's input box (names)."""
+    return [k for k in MICRO if not box[k][0] * (1 - 1e-9) <= mp[k] <= box[k][1] * (1 + 1e-9)]
 
 
 def _seconds(res: dict) -> str:
@@ -30,10 +38,10 @@ def _seconds(res: dict) -> str:
     return f"{t:.0f}" if t is not None else f"{res['wall_time_s']:.0f} (wall)"
 
 
-def row(res: dict) -> str:
+def row(res: dict, box: dict[str, tuple[float, float]]) -> str:
     t, s, mp = res["targets"], res["simulated"], res["micro_parameters"]
     dE, dnu = s.get("young_error_rel"), s.get("poisson_error")
-    out = outside_box(mp)
+    out = outside_box(mp, box)
     warm = res.get("warm_start") or {}
     src = ", ".join(Path(p).parent.name for p in warm.get("from") or []) or "—"
     reused = " (sweep reused)" if warm.get("deformability_reused") else ""
@@ -49,10 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m calibration.summary", description=__doc__,
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("results", nargs="+", help="result JSON files of `python -m calibration run`")
+    ap.add_argument("--spec", default=DEFAULT_SPEC, help="the database sweep spec whose box the materials must be in")
     a = ap.parse_args(argv)
+    box = database_box(check_path("--spec", a.spec))
     print(HEADER)
     for p in a.results:
-        print(row(json.loads(check_path("results", p).read_text())))
+        print(row(json.loads(check_path("results", p).read_text()), box))
     return 0
 
 

@@ -213,3 +213,12 @@ def test_failing_runs_of_another_code_version_set_the_first_ks_kn():
     # the failing run's nu lies above the sweep's: the earlier run's offset moves K_s/K_n up
     ks = refine_deformability(fit, failing_runs(prev), 24e9, 0.24, (0.1, 0.45))[1]
     assert ks > bare + 0.05
+
+
+def test_summary_checks_a_material_against_the_database_box():
+    from calibration.summary import database_box, outside_box
+    box = database_box(Path(__file__).resolve().parents[2] / "database/specs/v2_train.toml")
+    assert box["cohesion"] == (20e6, 500e6) and box["tensile"] == (4e6, 150e6) and box["ks_kn"] == (0.1, 0.45)
+    mp = {"young_c": 89.7e9, "ks_kn": 0.45, "cohesion": 60.5e6, "friction_deg": 56.2, "tensile": 5.46e6}
+    assert outside_box(mp, box) == []
+    assert outside_box(dict(mp, tensile=3e6, ks_kn=0.5), box) == ["ks_kn", "tensile"]
