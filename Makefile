@@ -82,11 +82,6 @@ CAL_WARM     := $(wildcard $(CAL_RESULTS)/*/result.json) $(wildcard $(CAL_RESULT
 SCENE        := $(PIPE)/scene/quarry
 MAPS         := $(PIPE)/maps
 PIPELINE     := $(PY) -m pipeline
-# in a dry run these show as commands; for real, a missing input stops make with the reason
-MISSING       = echo "$@ is missing: $(1)" >&2; exit 2
-
-$(DB_SPEC) $(DB_TEST_SPEC):
-	@$(call MISSING,the database v2 sweep specs are to be written in database/ (Table 5-2 box, block at the calibrations' resolution; CASE_STUDIES.md "Still to run"))
 
 # 1. the lab-data input at the database's resolution. The resolution (spheres per block, [fixed] n_particles of
 # the training spec) is in the path, so a spec edit that keeps it re-runs no calibration and a new one re-runs all.
