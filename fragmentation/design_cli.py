@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rockfrag.tomlout import dumps
 from rockfrag.validation import InputError, check_integer
 
 from .design import LOG_INPUTS, batch_first_seed, propose_batch
@@ -36,30 +37,6 @@ def _check_spec(data: dict, where: str) -> None:
         parse_spec(data)
     except SpecError as exc:
         raise InputError(f"{where}: the database would refuse this spec: {exc}") from None
-
-
-def _toml_value(v: object) -> str:
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    return repr(v)
-
-
-def to_toml(data: dict, comment: str) -> str:
-    """A spec dict (two levels of tables at most, as database specs are) as TOML text."""
-    lines = [f"# {c}" for c in comment.splitlines()]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
-    for k, v in data.items():
-        if not isinstance(v, dict):
-            continue
-        flat = {a: b for a, b in v.items() if not isinstance(b, dict)}
-        if flat or not v:
-            lines += ["", f"[{k}]"] + [f"{a} = {_toml_value(b)}" for a, b in flat.items()]
-        for a, b in v.items():
-            if isinstance(b, dict):
-                lines += ["", f"[{k}.{a}]"] + [f"{c} = {_toml_value(d)}" for c, d in b.items()]
-    return "\n".join(lines) + "\n"
 
 
 def template_box(template: dict) -> dict[str, dict]:
@@ -123,7 +100,7 @@ def write_batch(out: Path, spec: dict, X: np.ndarray, comment: str) -> Path:
     with tempfile.TemporaryDirectory(dir=out, prefix=".design-") as tmp:
         staged = Path(tmp)
         (staged / BATCH_POINTS).write_text("\n".join(rows) + "\n")
-        (staged / BATCH_SPEC).write_text(to_toml(spec, comment))
+        (staged / BATCH_SPEC).write_text(dumps(spec, comment))
         try:
             load_spec(staged / BATCH_SPEC)
         except SpecError as exc:
@@ -175,7 +152,7 @@ def run_design(args: argparse.Namespace) -> str:
     spec = space_filling_spec(template, args.n, args.design, args.seed)
     _check_spec(spec, str(args.out))
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    text = (to_toml(spec, f"Written by `python -m fragmentation design space-filling` from {args.template.name}.")
+    text = (dumps(spec, f"Written by `python -m fragmentation design space-filling` from {args.template.name}.")
             if args.out.suffix == ".toml" else json.dumps(spec, indent=1) + "\n")
     args.out.write_text(text)
     return f"wrote {args.out} ({args.n} impacts, {args.design})"

@@ -14,7 +14,7 @@ from rockfrag.validation import InputError, read_toml
 from rockfrag.version import file_sha256
 
 from .provenance import record, sidecar, write_if_changed, write_json_atomic
-from .tomlout import dumps
+from rockfrag.tomlout import dumps
 
 MATERIAL_KEYS = ("young_c", "cohesion", "friction_deg", "tensile")     # the fragmentation module's material inputs
 

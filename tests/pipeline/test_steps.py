@@ -122,3 +122,13 @@ def test_store_of_a_points_spec_records_its_points_file_and_sets_a_changed_one_a
     assert again["spec_hash"] != prov["spec_hash"] and again["inputs"][str(points)] == file_sha256(points)
     assert read_frame(out).velocity.tolist() == [30.0, 50.0, 60.0]
     assert [p.name for p in tmp_path.glob("batch.h5.other-*")] == [f"batch.h5.other-{prov['spec_hash'][:12]}"]
+
+
+def test_toml_writer_round_trips_nested_tables_lists_and_strings():
+    import tomllib
+    from rockfrag.tomlout import dumps
+    data = {"name": 'a "quoted" \\ name', "n": 3, "on": True,
+            "design": {"kind": "points", "points": "points.csv", "empty": {}},
+            "varied": {"velocity": {"low": 1.0, "high": 60.0}, "ks_kn": {"levels": [0.1, 0.45]}},
+            "model": {"bands": {"count": [2, 30]}, "labels": ["a", "b"]}}
+    assert tomllib.loads(dumps(data, "header\ntwo lines")) == data
