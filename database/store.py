@@ -1,7 +1,8 @@
 """The impact database: one HDF5 file, written whole by the single writer, read as a pandas table.
 
 Layout (N stored points, sorted by point index; M fragments in all):
-  attrs         format, format_version, spec_name, spec_text, spec_format, spec_hash, points_hash,
+  attrs         format, format_version, spec_name, spec_text, spec_format, points_text (a points design's CSV),
+                spec_hash, points_hash,
                 n_points_total, n_stored, n_ok, n_failed, complete, simulator_version (the one simulator of
                 the results, database/versions.py), simulator_versions (JSON list), allow_dirty, allow_mixed
   points/       index, seed (N,) int64; status, error, code_version, parameters (impact JSON's option values) str
@@ -253,6 +254,8 @@ def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict], pro
         a["simulator_versions"] = json.dumps(list(provenance.versions))
         a["allow_dirty"], a["allow_mixed"] = provenance.allow_dirty, provenance.allow_mixed
         a["spec_name"], a["spec_text"], a["spec_format"] = spec.name, spec.source_text, spec.source_format
+        # a points design's CSV too, so that the store alone rebuilds its spec
+        a["points_text"] = spec.points_file.read_text() if spec.points_file is not None else ""
         a["spec_hash"], a["points_hash"] = spec.hash, spec.points_hash()
         a["n_points_total"], a["n_stored"] = spec.n_points, n
         a["n_ok"], a["n_failed"] = sum(ok), n - sum(ok)

@@ -193,6 +193,9 @@ def test_points_spec_sweeps_its_rows_and_its_store_refuses_another_points_file(t
     df = read_frame(tmp_path / "batch.h5")
     assert df.velocity.tolist() == [30.0, 45.25, 60.0] and df.tensile.tolist() == [10e6, 25e6, 110.2e6]
     assert df.seed.tolist() == [210000, 210001, 210002] and (df.status == "ok").all()
+    import h5py
+    with h5py.File(tmp_path / "batch.h5", "r") as f:          # the store alone rebuilds its spec
+        assert f.attrs["points_text"] == POINTS_CSV
     (tmp_path / "points.csv").write_text(POINTS_CSV.replace("45.25", "45.5"))
     with pytest.raises(StoreError, match="built from another sweep spec"):
         check_store(tmp_path / "batch.h5", load_spec(tmp_path / "spec.json"))
