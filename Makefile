@@ -95,11 +95,12 @@ $(MATERIAL_AT)/%.toml: calibration/materials/%.toml | $(STAMP) $(DB_SPEC)
 # fit (same packing and scene) and envelopes, scaled; they are not prerequisites (a finished material does not
 # make the others stale). A
 # result whose recorded input hashes are those of the present inputs is kept (a fresh clone's file times are
-# arbitrary): only a changed input re-runs a calibration.
+# arbitrary): only a changed input re-runs a calibration. A calibration that misses a target (exit 1) is recorded
+# as it is, its gap in result.json ("converged": false) and said on stderr; a refused input (exit 2) stops make.
 $(CAL_RESULTS)/%/result.json: $(MATERIAL_AT)/%.toml | $(STAMP)
 	if $(PIPELINE) is-current $@ --inputs calibration/materials/$*.toml $<; then touch $@; else \
 		$(PY) -m calibration run $< --out $(CAL_RUNS)/$(DB_PARTICLES)/$* $(CAL_OPTS) \
-			$(if $(CAL_WARM),--warm-start $(CAL_WARM)) && \
+			$(if $(CAL_WARM),--warm-start $(CAL_WARM)); rc=$$?; [ $$rc -le 1 ] || exit $$rc; \
 		$(PIPELINE) calibration-result $(CAL_RUNS)/$(DB_PARTICLES)/$* --material $< \
 			--source calibration/materials/$*.toml --out $@; fi
 
