@@ -210,7 +210,9 @@ def refine_least_squares(evaluate: EnvelopeEvaluator, sigma1_exp: list[float], x
     bounds = np.asarray(bounds, float)
     t0 = time.time()
     history: list[dict] = list(prior or [])
-    centre, half = np.asarray(x0, float), box * np.abs(np.asarray(x0, float))
+    # a start outside the bounds (a warm start's scaled strengths can be) moves onto them: the boxes stay inside
+    centre = np.clip(np.asarray(x0, float), bounds[:, 0], bounds[:, 1])
+    half = box * np.abs(centre)
 
     def add(x: np.ndarray, stage: str) -> bool:
         """Evaluate x into the history; True if it meets the stop condition."""

@@ -60,3 +60,13 @@ def test_scene_commands():
         ys.command({"scene": "triaxial", "ramp_steps": 500}, "r.json")
     with pytest.raises(ValueError, match="scene"):
         ys.command({"scene": "shear"}, "r.json")
+
+
+def test_a_start_below_the_bounds_keeps_every_evaluation_inside_them(tmp_path):
+    """A warm start's scaled strengths can land below the lower bounds (the marble_low run of issue 14 crashed)."""
+    ev = EnvelopeEvaluator(rough, {"scene": "triaxial"}, S3, EvaluationCache(tmp_path), workers=1)
+    target = [r["peak_stress"] for r in ev(TRUTH * np.array([0.5, 1.0, 0.5]))]
+    bounds = np.column_stack([TRUTH * np.array([0.8, 0.5, 0.8]), 1.5 * TRUTH])
+    res = refine_least_squares(ev, target, TRUTH * np.array([0.6, 1.0, 0.6]), bounds, seed=1, iterations=2)
+    x = np.array([[h[p] for p in ("cohesion", "friction_deg", "tensile")] for h in res.history])
+    assert np.all(x >= bounds[:, 0] * (1 - 1e-12)) and np.all(x <= bounds[:, 1] * (1 + 1e-12))
