@@ -294,7 +294,8 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         evaluator = EnvelopeEvaluator(simulate, base, tg.sigma3, cache, workers=workers, tension=tension)
         start = [evaluate_record(evaluator, res.x, exp, "previous best", meets)]
         lam = strength_scale(exp, start[0]["sigma1_sim"])
-        start.append(evaluate_record(evaluator, res.x * np.array([lam, 1.0, lam]), exp, "strengths scaled", meets))
+        start.append(evaluate_record(evaluator, np.clip(res.x * np.array([lam, 1.0, lam]), bounds[:, 0], bounds[:, 1]),
+                                     exp, "strengths scaled", meets))
         centre = np.array([min(start, key=lambda h: h["f"])[p] for p in PARAMS])
         res = least_squares(centre, start, k)
         for h in res.history:

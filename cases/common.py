@@ -2,6 +2,7 @@
 packing seeds (one YADE process each, resumable), medians and ranges, the results table."""
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -66,7 +67,11 @@ def run_impacts(out_dir: Path, tag: str, mat: dict, dem: dict, **scene: float) -
         raise InputError("dem.seeds: give at least one packing seed (the issue asks for 5 or more)")
     results = []
     for i, seed in enumerate(seeds):
-        out = out_dir / "impacts" / f"{tag}_seed{seed}.json"
+        # the file name holds a hash of the impact's options: a changed material or scene is run again,
+        # never answered by an impact of other inputs
+        options = impact_command(Path("x.json"), mat, dem, seed, **scene)[6:-2]   # after the script path
+        key = hashlib.sha256(" ".join(options).encode()).hexdigest()[:10]
+        out = out_dir / "impacts" / f"{tag}_{key}_seed{seed}.json"
         if not out.is_file():
             out.parent.mkdir(parents=True, exist_ok=True)
             cmd = impact_command(out.with_suffix(".part.json"), mat, dem, seed, **scene)

@@ -94,3 +94,24 @@ def test_rossing_case_runs_end_to_end_at_small_resolution(tmp_path: Path) -> Non
     assert sc["stats"]["balance_error"]["median"] <= 0.02
     assert "| marble_high" in (tmp_path / "out/results.md").read_text()
     assert (tmp_path / "out/summary.json").is_file()
+
+
+def test_a_case_impact_is_keyed_by_its_inputs(tmp_path: Path, monkeypatch) -> None:
+    """A finished impact is reused only for the same material, resolution and scene (a recalibrated material runs
+    again)."""
+    import json as _json
+    from cases import common
+    calls = []
+
+    def fake_call(cmd, **kw):
+        calls.append(cmd)
+        Path(cmd[cmd.index("--out") + 1]).write_text(_json.dumps({"n_fragments": 1}))
+        return 0
+    monkeypatch.setattr(common.subprocess, "call", fake_call)
+    dem = {"particles": 60, "seeds": [1]}
+    mat = {"young_c": 50e9, "ks_kn": 0.2, "cohesion": 100e6, "friction_deg": 50.0, "tensile": 20e6}
+    common.run_impacts(tmp_path, "m_rock", mat, dem, velocity=13.7)
+    common.run_impacts(tmp_path, "m_rock", mat, dem, velocity=13.7)            # kept: no new run
+    assert len(calls) == 1
+    common.run_impacts(tmp_path, "m_rock", dict(mat, tensile=10e6), dem, velocity=13.7)
+    assert len(calls) == 2 and len(list((tmp_path / "impacts").glob("m_rock_*_seed1.json"))) == 2
