@@ -104,10 +104,16 @@ $(CAL_RESULTS)/%/result.json: $(MATERIAL_AT)/%.toml | $(STAMP)
 		$(PIPELINE) calibration-result $(CAL_RUNS)/$(DB_PARTICLES)/$* --material $< \
 			--source calibration/materials/$*.toml --out $@; fi
 
-# 3. impact databases (a sweep resumes; its provenance is written once it is complete)
+# 3. impact databases (a sweep resumes; its provenance is written once it is complete). A sweep that spans
+# sittings starts from the committed copy in $(DB_COMMITTED) when there is no store in $(PIPE) yet (the sweep
+# checks that it was made by this spec and simulator version, and refuses it otherwise).
+DB_COMMITTED := database/data/v2
+RESUME_FROM   = test -f $(1) || ! test -f $(DB_COMMITTED)/$(notdir $(1)) || cp $(DB_COMMITTED)/$(notdir $(1)) $(1)
 $(STORE).provenance.json: $(DB_SPEC) | $(STAMP)
+	@mkdir -p $(dir $(STORE)); $(call RESUME_FROM,$(STORE))
 	$(PIPELINE) store $(DB_SPEC) --out $(STORE) -j $(DB_JOBS)
 $(TEST_STORE).provenance.json: $(DB_TEST_SPEC) | $(STAMP)
+	@mkdir -p $(dir $(TEST_STORE)); $(call RESUME_FROM,$(TEST_STORE))
 	$(PIPELINE) store $(DB_TEST_SPEC) --out $(TEST_STORE) -j $(DB_JOBS)
 
 # 3b. adaptive stage (active learning): batch k of N_ADAPT impacts goes where a resample model of $(STORE) and

@@ -92,7 +92,8 @@ def test_fresh_clone_dry_run_shows_the_whole_chain() -> None:
     assert positions == sorted(positions)
     # the held-out store is read by the final training only: no design step sees it
     assert [line for line in lines if "v2_test.h5" in line and "--test-database" not in line
-            and "pipeline store database/specs/v2_test.toml" not in line and " stamp " not in line] == []
+            and "pipeline store database/specs/v2_test.toml" not in line and " stamp " not in line
+            and "database/data/v2/v2_test.h5" not in line] == []    # its own resumption from the committed copy
     assert text.count("v2_test.h5 --out out/pipeline/models") == 1
 
 
