@@ -69,7 +69,8 @@ def run_impacts(out_dir: Path, tag: str, mat: dict, dem: dict, **scene: float) -
     for i, seed in enumerate(seeds):
         # the file name holds a hash of the impact's options: a changed material or scene is run again,
         # never answered by an impact of other inputs
-        options = impact_command(Path("x.json"), mat, dem, seed, **scene)[6:-2]   # after the script path
+        options = [o for o in impact_command(Path("x.json"), mat, dem, seed, **scene)[6:-2]   # after the script
+                   if not o.startswith("--seed=")]                                          # (the seed is in the name)
         key = hashlib.sha256(" ".join(options).encode()).hexdigest()[:10]
         out = out_dir / "impacts" / f"{tag}_{key}_seed{seed}.json"
         if not out.is_file():

@@ -115,3 +115,6 @@ def test_a_case_impact_is_keyed_by_its_inputs(tmp_path: Path, monkeypatch) -> No
     assert len(calls) == 1
     common.run_impacts(tmp_path, "m_rock", dict(mat, tensile=10e6), dem, velocity=13.7)
     assert len(calls) == 2 and len(list((tmp_path / "impacts").glob("m_rock_*_seed1.json"))) == 2
+    common.run_impacts(tmp_path, "m_rock", mat, dict(dem, seeds=[1, 2]), velocity=13.7)     # seed 2 only is new
+    assert len(calls) == 3 and {p.name.split("_")[2] for p in (tmp_path / "impacts").glob("m_rock_*.json")} == \
+        {p.name.split("_")[2] for p in (tmp_path / "impacts").glob("m_rock_*_seed1.json")}
