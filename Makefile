@@ -48,11 +48,6 @@ fragmentation-models: setup
 	$(PY) -m fragmentation train --database database/data/reduced_grid_250.h5 \
 		--test-database database/data/offgrid_lhs40_250.h5 --out fragmentation/models
 
-# Granite of Table 3-2 end to end (resumable; results in calibration/results/ were made this way).
-calibrate-granite: setup
-	$(PY) -m calibration run calibration/materials/granite.toml --out out/calibration/granite --workers 1 \
-		--optimiser optuna-tpe --max-evaluations 26 --local-evaluations 10
-
 # Impact runs beside the reference's Tables 4-1...4-3 (VALIDATION.md).
 validation: setup
 	$(PY) benchmarks/validate_impacts.py --out out/validation
@@ -182,6 +177,8 @@ $(MAPS)/comparison/comparison.json: $(MAPS)/quarry_without/summary.json $(MAPS)/
 # named here, so make keeps them (they are not intermediate files)
 materials: $(MATERIALS:%=$(MATERIAL_AT)/%.toml)
 calibrations: $(MATERIALS:%=$(CAL_RESULTS)/%/result.json)
+# the granite of Table 3-2 alone (database resolution, warm start, resumable)
+calibrate-granite: $(CAL_RESULTS)/granite/result.json
 database: $(STORE).provenance.json $(TEST_STORE).provenance.json adaptive
 adaptive: $(ADAPT_MODELS) $(ADAPT_SPECS) $(ADAPT_STORES:%=%.provenance.json)
 models: $(MODELS)/nn.joblib.provenance.json
