@@ -5,7 +5,8 @@ Box: each input's [low, high] and scale; the moduli and strengths on a log scale
 multiplicatively, dataset.features), the angles, the speed and K_s/K_n linear. Designs are drawn in the unit
 cube (scipy.stats.qmc, scrambled Sobol or Latin hypercube) and mapped to the box as database/spec.py does.
 
-Active learning (`propose_batch`): a pool of Sobol candidates in the box; each scored by
+Active learning (`propose_batch`: a pool of Sobol candidates in the box; `choose_batch`: the scoring, also of
+any other candidate set, e.g. a store's unused points in learning_pool): each candidate scored by
     uncertainty(x) × distance(x) / median distance,
 uncertainty = the model's 10-90 % interval width of its moved neighbour outcomes (standardised, mean over the
 41 outputs; ResamplingEstimator.uncertainty), distance = to the nearest training or already chosen impact in
@@ -80,28 +81,49 @@ def space_filling(box: dict, n: int, seed: int = 0, kind: str = "sobol") -> np.n
     return from_unit(box, U)
 
 
-def propose_batch(model, n: int, X_train: np.ndarray, seed: int = 0, n_candidates: int = 8192
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """(n new inputs, their scores) where `model` (a resample FragmentationModel) is most uncertain, spread
-    apart from each other and from the training inputs X_train (module doc)."""
+def _require_distributional(model) -> None:
     if not getattr(model, "distributional", False):
         raise ValueError("active learning needs the distributional model (method 'resample'): its interval "
                          "width is the uncertainty")
+
+
+def choose_batch(model, candidates: np.ndarray, X_train: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(indices of the n candidates chosen, their scores): greedy weighted maximin of uncertainty × distance
+    (module doc) over the given candidate inputs, in the columns of model.inputs. The one scoring of
+    propose_batch (a Sobol pool over the model's box) and of the pool-based learning curve (the points of a
+    store not yet used, learning_pool)."""
+    _require_distributional(model)
+    candidates = np.asarray(candidates, dtype=float)
+    if not 1 <= n <= len(candidates):
+        raise ValueError(f"a batch of {n} needs 1 to {len(candidates)} (the candidates) impacts")
     box = box_of_model(model.metadata)
-    m = int(np.ceil(np.log2(max(n_candidates, 2 * n))))
-    cand = from_unit(box, qmc.Sobol(len(box), scramble=True, seed=seed).random_base2(m))
-    width = model.estimator.uncertainty(cand)
-    Uc, Ut = to_unit(box, cand), to_unit(box, np.asarray(X_train, dtype=float))
+    width = model.estimator.uncertainty(candidates)
+    Uc, Ut = to_unit(box, candidates), to_unit(box, np.asarray(X_train, dtype=float))
     dist, _ = cKDTree(Ut).query(Uc)
     scale = float(np.median(dist)) or 1.0
+    taken = np.zeros(len(candidates), dtype=bool)
     chosen, scores = [], []
     for _ in range(n):
-        score = width * dist / scale
+        score = np.where(taken, -np.inf, width * dist / scale)       # a candidate is chosen at most once
         i = int(np.argmax(score))
         chosen.append(i)
         scores.append(float(score[i]))
+        taken[i] = True
         dist = np.minimum(dist, np.linalg.norm(Uc - Uc[i], axis=1))
-    return cand[chosen], np.array(scores)
+    return np.array(chosen, dtype=np.int64), np.array(scores)
+
+
+def propose_batch(model, n: int, X_train: np.ndarray, seed: int = 0, n_candidates: int = 8192
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(n new inputs, their scores) where `model` (a resample FragmentationModel) is most uncertain, spread
+    apart from each other and from the training inputs X_train (module doc): choose_batch over a scrambled
+    Sobol pool of at least n_candidates points in the model's box."""
+    _require_distributional(model)
+    box = box_of_model(model.metadata)
+    m = int(np.ceil(np.log2(max(n_candidates, 2 * n))))
+    cand = from_unit(box, qmc.Sobol(len(box), scramble=True, seed=seed).random_base2(m))
+    chosen, scores = choose_batch(model, cand, X_train, n)
+    return cand[chosen], scores
 
 
 def batch_first_seed(batch: int, n: int) -> int:
