@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from rockfrag.cli import IncompleteError
 from rockfrag.validation import InputError
@@ -28,10 +29,22 @@ def _log(msg: str) -> None:
     print(f"[fragmentation] {msg}", file=sys.stderr, flush=True)
 
 
-def _overlap(train: Dataset, test: Dataset) -> int:
-    """Test impacts whose 7 inputs coincide with a training impact (they must be off-grid)."""
-    a = {tuple(np.round(x, 9)) for x in train.X}
-    return sum(tuple(np.round(x, 9)) in a for x in test.X)
+def shared_inputs(A: np.ndarray, B: np.ndarray) -> int:
+    """Rows of B whose inputs coincide with a row of A (rounded to 9 decimals): a test impact that is a
+    training impact is not held out."""
+    a = {tuple(np.round(x, 9)) for x in np.asarray(A, float)}
+    return sum(tuple(np.round(x, 9)) in a for x in np.asarray(B, float))
+
+
+def read_store(path: Path, option: str) -> pd.DataFrame:
+    """A database file's §2 frame (dataset.read_database); a missing or unreadable file refused naming
+    `option`."""
+    if not Path(path).is_file():
+        raise InputError(f"{option} {path}: no such file")
+    try:
+        return read_database(path)
+    except (OSError, ValueError, KeyError, RuntimeError) as exc:
+        raise InputError(f"{option} {path}: not a usable impact database ({exc})") from None
 
 
 def read_datasets(paths: list[Path], option: str) -> Dataset:
@@ -39,11 +52,10 @@ def read_datasets(paths: list[Path], option: str) -> Dataset:
     an active-learning design), concatenated. Missing or unreadable files are refused naming `option`."""
     ds = None
     for path in paths:
-        if not Path(path).is_file():
-            raise InputError(f"{option} {path}: no such file")
+        frame = read_store(path, option)
         try:
-            part = from_frame(read_database(path))
-        except (OSError, ValueError, KeyError, RuntimeError) as exc:
+            part = from_frame(frame)
+        except (ValueError, KeyError) as exc:
             raise InputError(f"{option} {path}: not a usable impact database ({exc})") from None
         ds = part if ds is None else ds.concat(part)
     return ds
@@ -88,7 +100,7 @@ def run_train(database: list[Path] | Path, test_database: Path | None, out: Path
     _log(f"training set {', '.join(Path(d).name for d in databases)}: {len(train.X)} usable impacts; "
          + (f"test set {Path(test_database).name}: {len(test.X)}" if test is not None else "no test set"))
     notes = [note] if note else []
-    shared = 0 if test is None else _overlap(train, test)
+    shared = 0 if test is None else shared_inputs(train.X, test.X)
     if shared:
         notes.append(f"{shared} test impacts coincide with training impacts (not held out)")
     models: dict[str, FragmentationModel] = {}
