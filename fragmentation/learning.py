@@ -29,6 +29,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 SCATTER = 1.0
+SYNTHETIC_TITLE = "synthetic database with seed scatter, resample model; medians over repeats"
+TARGET_FRACTION = 0.6     # issue 13: adaptive reaches the space-filling final error with ≤ 60 % of its impacts
 
 
 def _log(msg: str) -> None:
@@ -95,7 +97,7 @@ def run_learning_curve(out: Path, start: int, batch: int, largest: int, repeats:
                 model = record(key, "adaptive", r, ds, time.process_time())
     state["reach"] = reach(state)
     path.write_text(json.dumps(state, indent=1) + "\n")
-    _plot(state, out / "learning_curve.png")
+    plot(state, out / "learning_curve.png", SYNTHETIC_TITLE)
     return state
 
 
@@ -112,19 +114,42 @@ def medians(state: dict) -> dict[str, list[dict]]:
 
 
 def reach(state: dict, key: str = "crps_over_floor") -> dict:
-    """Impacts the adaptive design needs to reach the space-filling design's final error (median curves)."""
+    """Impacts the adaptive design needs to reach the space-filling design's final error (median curves; the
+    first adaptive size at or below it), as a fraction of the space-filling design's impacts, against the
+    issue's target (TARGET_FRACTION); and the adaptive error at the largest size within that fraction over
+    the space-filling final error (reported either way)."""
     med = medians(state)
     sf, ad = med.get("space-filling", []), med.get("adaptive", [])
     if not sf or not ad:
         return {}
-    target = sf[-1][key]
+    target, n_sf = sf[-1][key], sf[-1]["n_train"]
     hit = [r["n_train"] for r in ad if r[key] <= target]
-    return {"metric": key, "space_filling_final": target, "space_filling_n": sf[-1]["n_train"],
+    within = [r for r in ad if r["n_train"] / n_sf <= TARGET_FRACTION]
+    return {"metric": key, "space_filling_final": target, "space_filling_n": n_sf,
             "adaptive_n": hit[0] if hit else None,
-            "fraction": (hit[0] / sf[-1]["n_train"]) if hit else None}
+            "fraction": (hit[0] / n_sf) if hit else None,
+            "target_fraction": TARGET_FRACTION,
+            "meets_target": bool(hit and hit[0] / n_sf <= TARGET_FRACTION),
+            "adaptive_n_within_target": within[-1]["n_train"] if within else None,
+            "adaptive_within_target_over_final": (within[-1][key] / target) if within else None}
 
 
-def _plot(state: dict, path: Path) -> None:
+def reach_text(rc: dict, label: str = "CRPS/floor") -> str:
+    """One line: where adaptive reaches the space-filling final error, and the issue's 60 % target."""
+    if not rc:
+        return ""
+    out = (f"Space-filling final {label} {rc['space_filling_final']:.3f} at {rc['space_filling_n']} impacts; "
+           "adaptive reaches it at " + (f"{rc['adaptive_n']} impacts ({rc['fraction']:.0%})" if rc["adaptive_n"]
+                                        else "no size measured"))
+    if rc.get("adaptive_n_within_target"):
+        out += (f"; at {rc['adaptive_n_within_target']} impacts (≤ {rc['target_fraction']:.0%}) adaptive's error is "
+                f"{rc['adaptive_within_target_over_final']:.3f} × that final error")
+    if "meets_target" in rc:
+        out += f" — target ≤ {rc['target_fraction']:.0%}: {'met' if rc['meets_target'] else 'NOT met'}"
+    return out
+
+
+def plot(state: dict, path: Path, title: str) -> None:
     med = medians(state)
     panels = [("crps_over_floor", "CRPS / floor (mean of 13 outputs)"),
               ("median_mae_over_seed_mad", "median error / seed MAD (mean)"),
@@ -133,10 +158,15 @@ def _plot(state: dict, path: Path) -> None:
     for ax, (key, label) in zip(axes, panels):
         for design, rows in med.items():
             ax.plot([r["n_train"] for r in rows], [r[key] for r in rows], "o-", label=design)
+        rc = reach(state, key) if key in ("crps_over_floor", "median_mae_over_seed_mad") else {}
+        if rc:       # the issue's target: the space-filling final error with <= 60 % of its impacts
+            ax.axhline(rc["space_filling_final"], color="0.6", ls=":", lw=1)
+            ax.axvline(TARGET_FRACTION * rc["space_filling_n"], color="0.6", ls="--", lw=1,
+                       label=f"{TARGET_FRACTION:.0%} of space-filling's impacts")
         ax.set_xlabel("training impacts")
         ax.set_ylabel(label)
     axes[0].legend(fontsize=8)
-    fig.suptitle("synthetic database with seed scatter, resample model; medians over repeats", fontsize=10)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -152,8 +182,5 @@ def markdown(state: dict) -> str:
                          f"{r['coverage_mean']:.3f} | {r['stage1_accuracy']:.3f} | {r['crps_over_1nn']:.3f} |")
     rc = state.get("reach") or reach(state)
     if rc:
-        lines += ["", f"Space-filling final CRPS/floor {rc['space_filling_final']:.3f} at {rc['space_filling_n']} "
-                      f"impacts; adaptive reaches it at "
-                      + (f"{rc['adaptive_n']} impacts ({rc['fraction']:.0%})" if rc["adaptive_n"] else
-                         "no size measured")]
+        lines += ["", reach_text(rc)]
     return "\n".join(lines)
