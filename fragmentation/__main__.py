@@ -19,6 +19,11 @@ from .schema import FRAGMENTED_THRESHOLD, INPUTS
 
 PROG = "python -m fragmentation"
 METHODS = ("resample", "nn", "interp")
+# the synthetic learning curve's own options (name, default, help), and the defaults of the one on stores
+SYNTHETIC_CURVE = (("start", 256, "space-filling impacts before the first batch"),
+                   ("max", 2048, "largest training set"), ("repeats", 2, "independent repeats (design seeds)"),
+                   ("heldout-points", 100, "held-out points"))
+POOL_SIZES, POOL_BATCH = (128, 256, 512, 1024, 2048), 128
 _FMT = argparse.ArgumentDefaultsHelpFormatter
 
 
@@ -102,13 +107,33 @@ def _parser() -> argparse.ArgumentParser:
                                              "200000 + 10000 k + i")
 
     lc = sub.add_parser("learning-curve", formatter_class=_FMT,
-                        help="synthetic database: error against training impacts, space-filling vs adaptive")
-    lc.add_argument("--out", type=Path, required=True)
-    lc.add_argument("--start", type=int, default=256, help="space-filling impacts before the first batch")
-    lc.add_argument("--batch", type=int, default=256, help="impacts per active-learning batch")
-    lc.add_argument("--max", type=int, default=2048, help="largest training set")
-    lc.add_argument("--repeats", type=int, default=2, help="independent repeats (design seeds)")
-    lc.add_argument("--heldout-points", type=int, default=100)
+                        help="error against training impacts, space-filling vs adaptive: on the synthetic database, "
+                             "or on database stores (--pool, --test-database)",
+                        description="Synthetic (fragmentation/learning.py): a Sobol design against batches of "
+                                    "design.propose_batch, judged against the known truth. Stores "
+                                    "(fragmentation/learning_pool.py): the first n points of a space-filling store "
+                                    "against batches chosen from its unused points by the same scoring, judged on "
+                                    "a held-out store with repeat seeds; the pool-based proxy of the adaptive "
+                                    "stage (the Makefile's adaptive batches are the real one).")
+    lc.add_argument("--out", type=Path, required=True,
+                    help="output directory (synthetic: learning_curve.json/.png; stores: "
+                         "learning_curve_real.json/.png)")
+    # Options of one mode only default to None, so that giving one to the other mode is refused; "%(default).0s"
+    # prints nothing but keeps the help formatter from appending "(default: None)".
+    lc.add_argument("--pool", type=Path,
+                    help="stores: the space-filling training store; its point index is the Sobol order, so its "
+                         "first n points are the design of n impacts; adaptive batches come from its unused points")
+    lc.add_argument("--test-database", "--heldout", dest="test_database", type=Path,
+                    help="stores: the held-out store (points × repeat seeds; >= 40 impacts) the models are judged on")
+    lc.add_argument("--sizes", type=_ints,
+                    help="stores: space-filling training sizes, clipped to the pool; adaptive starts from the first "
+                         f"(default {','.join(map(str, POOL_SIZES))})%(default).0s")
+    lc.add_argument("--batch", type=int, help=f"impacts per active-learning batch (default 256; stores: "
+                                              f"{POOL_BATCH})%(default).0s")
+    lc.add_argument("--samples", type=int, help="stores: samples per held-out point (default 200)%(default).0s")
+    lc.add_argument("--seed", type=int, help="stores: seed of the models and samples (default 0)%(default).0s")
+    for opt, default, text in SYNTHETIC_CURVE:
+        lc.add_argument(f"--{opt}", type=int, help=f"synthetic: {text} (default {default})%(default).0s")
 
     b = sub.add_parser("bench", formatter_class=_FMT, help="prediction-time and learning-curve benchmarks")
     b.add_argument("--database", type=Path, help="training database (default: synthetic Table 5-2 grid)")
@@ -184,11 +209,7 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         from .design_cli import run_design
         print(run_design(args))
     elif args.command == "learning-curve":
-        from .learning import run_learning_curve, markdown
-        for opt in ("start", "batch", "max", "repeats", "heldout_points"):
-            check_integer(f"--{opt.replace('_', '-')}", getattr(args, opt), 1)
-        state = run_learning_curve(args.out, args.start, args.batch, args.max, args.repeats, args.heldout_points)
-        print(markdown(state))
+        _learning_curve(args)
     elif args.command == "bench":
         from .bench import markdown, run_bench
         state = run_bench(args.out, args.database, args.test_database, args.models, args.nn_sizes,
@@ -207,6 +228,43 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         print(f"wrote {args.out / 'train.csv'} ({len(X)} impacts) and {args.out / 'test.csv'} "
               f"({args.n_test} points × {args.test_seeds} seeds)")
     return 0
+
+
+def _learning_curve(args: argparse.Namespace) -> None:
+    """The synthetic mode (no --pool/--test-database) or the stores mode (both), each refusing the other's
+    options."""
+    synthetic = [opt for opt, _, _ in SYNTHETIC_CURVE]
+    stores = ["sizes", "samples", "seed"]
+    given = [opt for opt in synthetic + stores if getattr(args, opt.replace("-", "_")) is not None]
+    if args.pool is None and args.test_database is None:
+        if set(given) & set(stores):
+            raise InputError(f"--{[o for o in given if o in stores][0]} goes with --pool and --test-database "
+                             "(the learning curve on database stores)")
+        from .learning import markdown, run_learning_curve
+        values = {opt: getattr(args, opt.replace("-", "_")) for opt in synthetic}
+        values = {opt: default if values[opt] is None else values[opt] for opt, default, _ in SYNTHETIC_CURVE}
+        batch = 256 if args.batch is None else args.batch
+        for opt, value in {**values, "batch": batch}.items():
+            check_integer(f"--{opt}", value, 1)
+        state = run_learning_curve(args.out, values["start"], batch, values["max"], values["repeats"],
+                                   values["heldout-points"])
+        print(markdown(state))
+        return
+    if args.pool is None or args.test_database is None:
+        raise InputError("the learning curve on database stores needs both --pool (the space-filling training "
+                         "store) and --test-database (the held-out store)")
+    if set(given) & set(synthetic):
+        raise InputError(f"--{[o for o in given if o in synthetic][0]} is the synthetic learning curve's option; "
+                         "on stores give --sizes (the adaptive design starts from the first size)")
+    from .learning_pool import MIN_SIZE, pool_markdown, run_pool_curve
+    sizes = list(POOL_SIZES) if args.sizes is None else args.sizes
+    for n in sizes:
+        check_integer("--sizes", n, MIN_SIZE)
+    batch = check_integer("--batch", POOL_BATCH if args.batch is None else args.batch, 1)
+    samples = check_integer("--samples", 200 if args.samples is None else args.samples, 10)
+    seed = check_integer("--seed", 0 if args.seed is None else args.seed, 0)
+    state = run_pool_curve(args.pool, args.test_database, args.out, sizes, batch, samples, seed)
+    print(pool_markdown(state))
 
 
 def main(argv: list[str] | None = None) -> int:
