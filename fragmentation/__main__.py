@@ -21,9 +21,8 @@ PROG = "python -m fragmentation"
 METHODS = ("resample", "nn", "interp")
 # the synthetic learning curve's own options (name, default, help), and the defaults of the one on stores
 SYNTHETIC_CURVE = (("start", 256, "space-filling impacts before the first batch"),
-                   ("max", 2048, "largest training set"), ("repeats", 2, "independent repeats (design seeds)"),
-                   ("heldout-points", 100, "held-out points"))
-POOL_SIZES, POOL_BATCH = (128, 256, 512, 1024, 2048), 128
+                   ("max", 2048, "largest training set"), ("heldout-points", 100, "held-out points"))
+POOL_SIZES, POOL_BATCH, POOL_REPEATS = (128, 256, 512, 1024, 2048), 128, 3
 _FMT = argparse.ArgumentDefaultsHelpFormatter
 
 
@@ -130,6 +129,9 @@ def _parser() -> argparse.ArgumentParser:
                          f"(default {','.join(map(str, POOL_SIZES))})%(default).0s")
     lc.add_argument("--batch", type=int, help=f"impacts per active-learning batch (default 256; stores: "
                                               f"{POOL_BATCH})%(default).0s")
+    lc.add_argument("--repeats", type=int, help="independent repeats, the curves are their medians (synthetic: "
+                                                "design seeds, default 2; stores: model and sample seeds, default "
+                                                f"{POOL_REPEATS})%(default).0s")
     lc.add_argument("--samples", type=int, help="stores: samples per held-out point (default 200)%(default).0s")
     lc.add_argument("--seed", type=int, help="stores: seed of the models and samples (default 0)%(default).0s")
     for opt, default, text in SYNTHETIC_CURVE:
@@ -244,9 +246,10 @@ def _learning_curve(args: argparse.Namespace) -> None:
         values = {opt: getattr(args, opt.replace("-", "_")) for opt in synthetic}
         values = {opt: default if values[opt] is None else values[opt] for opt, default, _ in SYNTHETIC_CURVE}
         batch = 256 if args.batch is None else args.batch
-        for opt, value in {**values, "batch": batch}.items():
+        repeats = 2 if args.repeats is None else args.repeats
+        for opt, value in {**values, "batch": batch, "repeats": repeats}.items():
             check_integer(f"--{opt}", value, 1)
-        state = run_learning_curve(args.out, values["start"], batch, values["max"], values["repeats"],
+        state = run_learning_curve(args.out, values["start"], batch, values["max"], repeats,
                                    values["heldout-points"])
         print(markdown(state))
         return
@@ -261,9 +264,10 @@ def _learning_curve(args: argparse.Namespace) -> None:
     for n in sizes:
         check_integer("--sizes", n, MIN_SIZE)
     batch = check_integer("--batch", POOL_BATCH if args.batch is None else args.batch, 1)
+    repeats = check_integer("--repeats", POOL_REPEATS if args.repeats is None else args.repeats, 1)
     samples = check_integer("--samples", 200 if args.samples is None else args.samples, 10)
     seed = check_integer("--seed", 0 if args.seed is None else args.seed, 0)
-    state = run_pool_curve(args.pool, args.test_database, args.out, sizes, batch, samples, seed)
+    state = run_pool_curve(args.pool, args.test_database, args.out, sizes, batch, repeats, samples, seed)
     print(pool_markdown(state))
 
 

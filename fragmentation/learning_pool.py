@@ -13,6 +13,9 @@ each point, leave-one-seed-out).
   design.choose_batch — the scoring of design.propose_batch (the model's uncertainty × distance to the
   impacts so far, greedy) restricted to the pool points not yet used — each batch proposed by the model of
   the impacts before it, up to the largest size.
+Training a model and sampling it are random (the MLP's initial weights, the cross-fitting folds, the draws):
+on a synthetic pool of 2,048 one run's CRPS/floor jitters by about ±0.03 from size to size, so each curve is
+run `repeats` times with the seeds seed, seed + 1, ... and reported as the median (learning.medians).
 This is the pool-based proxy of the adaptive stage. The real one (Makefile target `adaptive`: `design
 next-batch`, new DEM impacts) may place impacts anywhere in the box, not only at the Sobol points, so it can
 do better where the pool is thin; and as the pool runs out the adaptive set becomes the space-filling one
@@ -134,8 +137,9 @@ def _valid_batch(added: object, used: list[int], need: int, n_pool: int) -> bool
 
 
 def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[int], batch: int,
-                   n_samples: int = 200, seed: int = 0) -> dict:
-    """Both curves (module doc); the state as written to OUT/learning_curve_real.json."""
+                   repeats: int = 3, n_samples: int = 200, seed: int = 0) -> dict:
+    """Both curves (module doc), each `repeats` times with the models' and samples' seeds seed, seed + 1, ...
+    (the curves are their medians); the state as written to OUT/learning_curve_real.json."""
     pool, notes = read_pool(pool_path)
     test = read_datasets([test_path], "--test-database")
     check_test_set(test)
@@ -168,21 +172,22 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
     state.update(adaptive_config=adaptive_config, code_version=code_version(), pool=pool.name,
                  test_database=Path(test_path).name, test_points=len(groups), test_impacts=int(len(test.X)),
                  notes=notes)
-    planned = [f"space-filling/{s}" for s in sf_sizes] + [f"adaptive/{s}" for s in ad_sizes[1:]]
+    planned = [f"{d}/{r}/{n}" for r in range(repeats)
+               for d, ns in (("space-filling", sf_sizes), ("adaptive", ad_sizes[1:])) for n in ns]
 
-    def train(ds: Dataset, n: int) -> FragmentationModel:
+    def train(ds: Dataset, n: int, r: int) -> FragmentationModel:
         try:
-            return train_model(ds, "resample", seed=seed)
+            return train_model(ds, "resample", seed=seed + r)
         except ValueError as exc:
             raise InputError(f"--sizes: a training set of {n} pool points holds {len(ds.X)} usable impacts: "
                              f"{exc}") from None
 
-    def record(key: str, design: str, ds: Dataset, n: int, extra: dict) -> FragmentationModel:
+    def record(key: str, design: str, r: int, ds: Dataset, n: int, extra: dict) -> FragmentationModel:
         t0 = time.process_time()
-        model = train(ds, n)
-        res = evaluate_heldout({"resample": model}, ds, test, n_samples=n_samples, seed=seed)
+        model = train(ds, n, r)
+        res = evaluate_heldout({"resample": model}, ds, test, n_samples=n_samples, seed=seed + r)
         m, floor = res["methods"]["resample"], res["floor"]
-        rows[key] = {"design": design, "n_train": n, "n_usable": int(len(ds.X)),
+        rows[key] = {"design": design, "repeat": r, "n_train": n, "n_usable": int(len(ds.X)),
                      "content_sha256": ds.content_sha256, **summary(res),
                      "per_output": {"crps_over_floor": (np.asarray(m["crps"]) / np.asarray(floor["crps"])).tolist(),
                                     "median_mae_over_seed_mad": m["median_mae_over_seed_mad"],
@@ -190,44 +195,45 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
                      "k": model.estimator.k, "cpu_s": time.process_time() - t0, "code_version": code_version(),
                      **extra}
         _write(path, state)
-        r = rows[key]
-        _log(f"[{sum(k in rows for k in planned)}/{len(planned)}] {key}: CRPS/floor {r['crps_over_floor']:.3f}, "
-             f"median error/seed MAD {r['median_mae_over_seed_mad']:.2f}, coverage {r['coverage_mean']:.3f} "
-             f"({r['cpu_s']:.0f} CPU s)")
+        row = rows[key]
+        _log(f"[{sum(k in rows for k in planned)}/{len(planned)}] {key}: CRPS/floor {row['crps_over_floor']:.3f}, "
+             f"median error/seed MAD {row['median_mae_over_seed_mad']:.2f}, coverage {row['coverage_mean']:.3f} "
+             f"({row['cpu_s']:.0f} CPU s)")
         return model
 
-    for n in sf_sizes:
-        key, ds = f"space-filling/{n}", pool.training(np.arange(n))
-        if rows.get(key, {}).get("content_sha256") != ds.content_sha256:
-            record(key, "space-filling", ds, n, {})
-    # the adaptive curve starts from the same impacts, so from the same row
-    rows[f"adaptive/{start}"] = {**rows[f"space-filling/{start}"], "design": "adaptive", "added": []}
-    used, model = list(range(start)), None
-    for step, n in enumerate(ad_sizes[1:], 1):
-        key, need = f"adaptive/{n}", n - len(used)
-        row = rows.get(key)
-        if row is not None and not _valid_batch(row.get("added"), used, need, len(pool)):
-            _log(f"{key}: its stored batch does not follow the impacts before it; it and later sizes are redone")
-            for later in ad_sizes[step:]:
-                rows.pop(f"adaptive/{later}", None)
-            row = None
-        if row is not None:
-            used, model = used + row["added"], None
-            continue
-        so_far = pool.training(used)
-        if model is None:             # the model of the impacts so far proposes the batch
-            model = train(so_far, len(used))
-        remaining = np.setdiff1d(np.arange(len(pool)), used)
-        picks, scores = choose_batch(model, pool.inputs(model)[remaining], model_inputs(so_far, model), need)
-        added = [int(i) for i in remaining[picks]]
-        used = used + added
-        model = record(key, "adaptive", pool.training(used), n,
-                       {"added": added, "batch_scores": [float(scores.max()), float(scores.min())]})
+    for r in range(repeats):          # repeat r: models and samples with seed + r
+        for n in sf_sizes:
+            key, ds = f"space-filling/{r}/{n}", pool.training(np.arange(n))
+            if rows.get(key, {}).get("content_sha256") != ds.content_sha256:
+                record(key, "space-filling", r, ds, n, {})
+        # the adaptive curve starts from the same impacts, so from the same row
+        rows[f"adaptive/{r}/{start}"] = {**rows[f"space-filling/{r}/{start}"], "design": "adaptive", "added": []}
+        used, model = list(range(start)), None
+        for step, n in enumerate(ad_sizes[1:], 1):
+            key, need = f"adaptive/{r}/{n}", n - len(used)
+            row = rows.get(key)
+            if row is not None and not _valid_batch(row.get("added"), used, need, len(pool)):
+                _log(f"{key}: its stored batch does not follow the impacts before it; it and later sizes are redone")
+                for later in ad_sizes[step:]:
+                    rows.pop(f"adaptive/{r}/{later}", None)
+                row = None
+            if row is not None:
+                used, model = used + row["added"], None
+                continue
+            so_far = pool.training(used)
+            if model is None:             # the model of the impacts so far proposes the batch
+                model = train(so_far, len(used), r)
+            remaining = np.setdiff1d(np.arange(len(pool)), used)
+            picks, scores = choose_batch(model, pool.inputs(model)[remaining], model_inputs(so_far, model), need)
+            added = [int(i) for i in remaining[picks]]
+            used = used + added
+            model = record(key, "adaptive", r, pool.training(used), n,
+                           {"added": added, "batch_scores": [float(scores.max()), float(scores.min())]})
 
-    keep = {f"space-filling/{s}" for s in sf_sizes} | {f"adaptive/{s}" for s in ad_sizes}
+    keep = set(planned) | {f"adaptive/{r}/{start}" for r in range(repeats)}
     dropped = sorted(set(rows) - keep)
     if dropped:
-        _log(f"rows not in this run's sizes dropped: {', '.join(dropped)}")
+        _log(f"rows not in this run's sizes and repeats dropped: {', '.join(dropped)}")
     state["rows"] = {k: rows[k] for k in rows if k in keep}
     state["row_code_versions"] = sorted({r.get("code_version", "?") for r in state["rows"].values()})
     state["reach"] = reach(state)

@@ -17,7 +17,7 @@ from fragmentation.synthetic import heldout_frame, space_filling_inputs, synthet
 from rockfrag.validation import InputError
 from tests.fragmentation.stores import write_frame_store
 
-ARGS = ["--sizes", "16,32,64,100", "--batch", "16", "--samples", "20"]
+ARGS = ["--sizes", "16,32,64,100", "--batch", "16", "--samples", "20", "--repeats", "1"]
 
 
 @pytest.fixture(scope="module")
@@ -106,8 +106,8 @@ def test_a_killed_run_resumes_and_keeps_finished_sizes(stores, curve, monkeypatc
     with pytest.raises(KeyboardInterrupt):
         _run(pool, test, out, *ARGS)
     part = json.loads((out / "learning_curve_real.json").read_text())
-    assert sorted(part["rows"]) == ["adaptive/16", "adaptive/32", "space-filling/16", "space-filling/32",
-                                    "space-filling/64"]
+    assert sorted(part["rows"]) == ["adaptive/0/16", "adaptive/0/32", "space-filling/0/16", "space-filling/0/32",
+                                    "space-filling/0/64"]
     calls.clear()
     monkeypatch.setattr(learning_pool, "evaluate_heldout", dying_after(99))
     assert _run(pool, test, out, *ARGS) == 0
@@ -117,13 +117,18 @@ def test_a_killed_run_resumes_and_keeps_finished_sizes(stores, curve, monkeypatc
         return {k: {f: v for f, v in r.items() if f != "cpu_s"} for k, r in state["rows"].items()}
     done = json.loads((out / "learning_curve_real.json").read_text())
     assert same(done) == same(curve)                                  # as if it had never stopped
-    # fewer sizes: nothing is retrained, the sizes not asked for are left out
+    # fewer sizes and a second repeat: the first repeat's rows are kept, the sizes not asked for left out
     calls.clear()
-    assert _run(pool, test, out, "--sizes", "16,32", "--batch", "16", "--samples", "20") == 0
+    assert _run(pool, test, out, "--sizes", "16,32", "--batch", "16", "--samples", "20", "--repeats", "2") == 0
     fewer = json.loads((out / "learning_curve_real.json").read_text())
-    assert not calls and sorted(fewer["rows"]) == ["adaptive/16", "adaptive/32", "space-filling/16",
-                                                   "space-filling/32"]
-    assert all(same(fewer)[k] == same(curve)[k] for k in fewer["rows"])
+    assert len(calls) == 3                                            # repeat 1: space-filling 16, 32; adaptive 32
+    assert sorted(fewer["rows"]) == [f"{d}/{r}/{n}" for d in ("adaptive", "space-filling") for r in (0, 1)
+                                     for n in (16, 32)]
+    assert all(same(fewer)[k] == same(curve)[k] for k in fewer["rows"] if "/0/" in k)
+    other = fewer["rows"]["space-filling/1/32"]                       # another model seed, the same impacts
+    assert other["content_sha256"] == curve["rows"]["space-filling/0/32"]["content_sha256"]
+    assert other["crps_over_floor"] != curve["rows"]["space-filling/0/32"]["crps_over_floor"]
+    assert fewer["reach"]["space_filling_n"] == 32
 
 
 def _state(sf, ad):
