@@ -169,7 +169,8 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
     if state.get("adaptive_config") != adaptive_config:
         for key in [k for k in rows if k.startswith("adaptive/")]:
             del rows[key]
-    state.update(adaptive_config=adaptive_config, code_version=code_version(), pool=pool.name,
+    version = code_version()          # of the code this process runs (the tree may change while it runs)
+    state.update(adaptive_config=adaptive_config, code_version=version, pool=pool.name,
                  test_database=Path(test_path).name, test_points=len(groups), test_impacts=int(len(test.X)),
                  notes=notes)
     planned = [f"{d}/{r}/{n}" for r in range(repeats)
@@ -192,7 +193,7 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
                      "per_output": {"crps_over_floor": (np.asarray(m["crps"]) / np.asarray(floor["crps"])).tolist(),
                                     "median_mae_over_seed_mad": m["median_mae_over_seed_mad"],
                                     "coverage_10_90": m["coverage_10_90"]},
-                     "k": model.estimator.k, "cpu_s": time.process_time() - t0, "code_version": code_version(),
+                     "k": model.estimator.k, "cpu_s": time.process_time() - t0, "code_version": version,
                      **extra}
         _write(path, state)
         row = rows[key]
