@@ -10,7 +10,8 @@ APT_PACKAGES := yade python3-venv python3-numba python3-numpy python3-scipy pyth
 	python3-nbclient python3-nbformat python3-ipykernel
 
 .PHONY: setup test demo rockfall-demo impact-demo fragmentation-models validation \
-	calibrate-granite clean-cache materials calibrations database adaptive models maps pipeline-status \
+	calibrate-granite clean-cache materials calibrations database adaptive models learning-curve maps \
+	pipeline-status \
 	case-california case-rossing case-argyle cases
 
 setup: $(STAMP)
@@ -182,6 +183,11 @@ calibrate-granite: $(CAL_RESULTS)/granite/result.json
 database: $(STORE).provenance.json $(TEST_STORE).provenance.json adaptive
 adaptive: $(ADAPT_MODELS) $(ADAPT_SPECS) $(ADAPT_STORES:%=%.provenance.json)
 models: $(MODELS)/nn.joblib.provenance.json
+# error against training impacts on the v2 stores: space-filling prefixes against pool-based adaptive batches
+# (fragmentation/learning_pool.py; the Makefile's adaptive batches are the real design stage)
+learning-curve: $(MODELS)/learning_curve/learning_curve_real.json
+$(MODELS)/learning_curve/learning_curve_real.json: $(STORE).provenance.json $(TEST_STORE).provenance.json | $(STAMP)
+	$(PY) -m fragmentation learning-curve --pool $(STORE) --test-database $(TEST_STORE) --out $(@D)
 maps: $(MAPS)/comparison/comparison.json
 
 # What a `make maps` would run now, without running it.
