@@ -21,7 +21,7 @@ Failed points have NaN (floats) / -1 (integers) outputs and no fragments.
 
 The file is written to a temporary name, fsynced and renamed, so it is never left half-written by this code;
 a file that is truncated or not one of ours is reported and left alone. Format 2 (this code) stores every
-dataset with an HDF5 Fletcher-32 checksum (strings as fixed-length UTF-8, so they are checksummed too) and
+dataset gzip-compressed with an HDF5 Fletcher-32 checksum (strings as fixed-length UTF-8, so they are checksummed too) and
 checksummed metadata (libver v110), so a damaged byte makes reading fail -- reported as StoreError naming the
 dataset, and found by `verify_store` (python -m database verify). Format 1 stores (no checksums, no simulator
 version: database/data/ of before) are still read.
@@ -263,9 +263,12 @@ def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict], pro
 
         def put(name, data, **attrs):
             data = np.asarray(data)
-            # chunked (one chunk) with a Fletcher-32 checksum; HDF5 cannot chunk an empty dataset
-            d = f.create_dataset(name, data=data, track_times=False, fletcher32=data.size > 0,
-                                 chunks=data.shape if data.size > 0 else None)
+            # chunked (one chunk), shuffled and gzip-compressed, with a Fletcher-32 checksum of the stored bytes;
+            # HDF5 cannot chunk an empty dataset
+            filled = data.size > 0
+            d = f.create_dataset(name, data=data, track_times=False, fletcher32=filled,
+                                 chunks=data.shape if filled else None, shuffle=filled,
+                                 compression="gzip" if filled else None, compression_opts=6 if filled else None)
             for k, v in attrs.items():
                 d.attrs[k] = v
 

@@ -79,6 +79,10 @@ def test_attributes_record_the_spec(built):
         assert f["points/code_version"][0].decode() == "fake-1"
         assert np.all(f["timing/runner_wall_time_s"][()] > 0)
         assert f["energy/total"].shape == (16,)
+        # every filled dataset compressed and checksummed (the stores are committed)
+        filled = [f[k] for g in ("points", "inputs", "outputs", "energy", "timing") for k in
+                  (f"{g}/{n}" for n in f[g]) if f[k].size]
+        assert filled and all(d.compression == "gzip" and d.fletcher32 for d in filled)
 
 
 def _refused(spec, path, match):
