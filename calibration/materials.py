@@ -1,14 +1,13 @@
 """Material input files (TOML): targets, published micro-parameters, specimen, scene, sweep, optimiser."""
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rockfrag.validation import Field, InputError, check_keys, check_number, check_section
+from rockfrag.validation import Field, InputError, check_keys, check_number, check_section, read_toml
 
 from . import hoek_brown
 
@@ -191,11 +190,7 @@ def load_material(path: str | Path) -> dict:
     if not p.is_file():
         raise InputError(f"material = {str(path)!r}: no such file, nor a bundled material "
                          f"({', '.join(sorted(q.stem for q in MATERIALS_DIR.glob('*.toml')))})")
-    try:
-        with open(p, "rb") as fh:
-            d = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{p.name}: not valid TOML ({exc})") from None
+    d = read_toml(p, "material")
     check_material(d, p.name)
     d["resolved_targets"] = resolve_targets(d["targets"])
     d.setdefault("name", p.stem)

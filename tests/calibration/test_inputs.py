@@ -222,3 +222,11 @@ def test_summary_checks_a_material_against_the_database_box():
     mp = {"young_c": 89.7e9, "ks_kn": 0.45, "cohesion": 60.5e6, "friction_deg": 56.2, "tensile": 5.46e6}
     assert outside_box(mp, box) == []
     assert outside_box(dict(mp, tensile=3e6, ks_kn=0.5), box) == ["ks_kn", "tensile"]
+
+
+def test_a_material_file_that_is_not_toml_is_refused_naming_it(tmp_path):
+    from calibration.materials import load_material
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[targets\nyoung = 1\n")
+    with pytest.raises(InputError, match="material .*bad.toml.*not valid TOML"):
+        load_material(bad)
