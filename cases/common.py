@@ -50,13 +50,16 @@ def material(case: dict, name: str) -> dict:
     return {"name": name, "source": spec.get("stand_in_source", "case file"), "calibrated": False, **stand_in}
 
 
-def impact_command(out: Path, mat: dict, dem: dict, seed: int, **scene: float) -> list[str]:
+def impact_options(mat: dict, dem: dict, **scene: float) -> list[str]:
+    """The impact script's options of a material, resolution and scene (all but the seed and the output)."""
+    opts = [f"{OPTION[k]}={v}" for k, v in mat.items() if k in OPTION] + [f"--particles={dem['particles']}"]
+    return opts + [f"--{k.replace('_', '-')}={v}" for k, v in {**dem.get("options", {}), **scene}.items()]
+
+
+def impact_command(out: Path, options: list[str], seed: int) -> list[str]:
     yade = shutil.which("yade") or "yade"
-    cmd = [sys.executable, yade, "-n", "-j1", "-x", str(ROOT / "yade_scripts/impact.py")]
-    cmd += [f"{OPTION[k]}={v}" for k, v in mat.items() if k in OPTION]
-    cmd += [f"--particles={dem['particles']}", f"--seed={seed}"]
-    cmd += [f"--{k.replace('_', '-')}={v}" for k, v in {**dem.get("options", {}), **scene}.items()]
-    return cmd + ["--out", str(out)]
+    return [sys.executable, yade, "-n", "-j1", "-x", str(ROOT / "yade_scripts/impact.py"), *options,
+            f"--seed={seed}", "--out", str(out)]
 
 
 def run_impacts(out_dir: Path, tag: str, mat: dict, dem: dict, **scene: float) -> list[dict]:
@@ -65,17 +68,16 @@ def run_impacts(out_dir: Path, tag: str, mat: dict, dem: dict, **scene: float) -
     check_integer("dem.particles", dem["particles"], 50, 20000)
     if len(seeds) < 1:
         raise InputError("dem.seeds: give at least one packing seed (the issue asks for 5 or more)")
+    options = impact_options(mat, dem, **scene)
+    # the file name holds a hash of the impact's options: a changed material or scene is run again, never
+    # answered by an impact of other inputs
+    key = hashlib.sha256(" ".join(options).encode()).hexdigest()[:10]
     results = []
     for i, seed in enumerate(seeds):
-        # the file name holds a hash of the impact's options: a changed material or scene is run again,
-        # never answered by an impact of other inputs
-        options = [o for o in impact_command(Path("x.json"), mat, dem, seed, **scene)[6:-2]   # after the script
-                   if not o.startswith("--seed=")]                                          # (the seed is in the name)
-        key = hashlib.sha256(" ".join(options).encode()).hexdigest()[:10]
         out = out_dir / "impacts" / f"{tag}_{key}_seed{seed}.json"
         if not out.is_file():
             out.parent.mkdir(parents=True, exist_ok=True)
-            cmd = impact_command(out.with_suffix(".part.json"), mat, dem, seed, **scene)
+            cmd = impact_command(out.with_suffix(".part.json"), options, seed)
             print(f"[{tag}] seed {seed} ({i + 1}/{len(seeds)}) ...", file=sys.stderr, flush=True)
             log = out.with_suffix(".log")
             with open(log, "w") as fh:
