@@ -37,6 +37,21 @@ def fixed_simulator():
         yield
 
 
+@pytest.fixture(scope="session")
+def small_store(tmp_path_factory, fixed_simulator):
+    """An uninterrupted local sweep of SMALL, shared by the modules that only read it (copy it to change it):
+    (spec, spec file, store)."""
+    from database.executors import LocalExecutor
+    from database.runner import ImpactCommand
+    from database.spec import load_spec
+    from database.sweep import run_sweep
+    d = tmp_path_factory.mktemp("small_store")
+    (d / "spec.json").write_text(json.dumps(SMALL))
+    spec = load_spec(d / "spec.json")
+    run_sweep(spec, d / "db.h5", LocalExecutor(2), ImpactCommand.from_text(FAKE_CMD), progress=False)
+    return spec, d / "spec.json", d / "db.h5"
+
+
 @pytest.fixture
 def small_spec(tmp_path):
     """Write SMALL (or a changed copy) as a JSON spec file; returns a function(**overrides) -> path."""

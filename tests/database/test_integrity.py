@@ -1,8 +1,6 @@
 """Stores that cannot hold a wrong result (issue 11): results checked against their point, unreadable results
 retried, checksummed datasets and `verify`, damaged files reported without a traceback, one writer through
 symlinks, no lock files left behind."""
-import json
-import os
 import shutil
 import subprocess
 import sys
@@ -15,22 +13,13 @@ import pytest
 from database.cli import main
 from database.executors import CollectExecutor, LocalExecutor
 from database.runner import ImpactCommand, impact_options
-from database.spec import load_spec
 from database.store import StoreError, check_store, load_records, read_frame, verify_store
 from database.sweep import StoreBusy, _Lock, run_sweep
-from tests.database.conftest import FAKE_CMD, SMALL
+from tests.database.conftest import FAKE_CMD
 
 REPO = Path(__file__).resolve().parents[2]
 CMD = ImpactCommand.from_text(FAKE_CMD)
 
-
-@pytest.fixture(scope="module")
-def store(tmp_path_factory):
-    d = tmp_path_factory.mktemp("integrity")
-    (d / "spec.json").write_text(json.dumps(SMALL))
-    spec = load_spec(d / "spec.json")
-    run_sweep(spec, d / "db.h5", LocalExecutor(2), CMD, progress=False)
-    return spec, d / "spec.json", d / "db.h5"
 
 
 def _batch_results(spec, directory: Path, points) -> None:
@@ -41,8 +30,8 @@ def _batch_results(spec, directory: Path, points) -> None:
                        check=True)
 
 
-def test_collect_refuses_a_result_copied_over_another_points_name(store, tmp_path, capsys):
-    spec, spec_path, _ = store
+def test_collect_refuses_a_result_copied_over_another_points_name(small_store, tmp_path, capsys):
+    spec, spec_path, _ = small_store
     pts = spec.points()
     fast, slow = next(p for p in pts if p.values["velocity"] == 60.0), None
     slow = next(p for p in pts if p.values["velocity"] == 30.0 and
@@ -63,8 +52,8 @@ def test_collect_refuses_a_result_copied_over_another_points_name(store, tmp_pat
     assert f"p{fast.index:07d}.json: result is not this point's: velocity = 30.0, point has 60.0" in out
 
 
-def test_truncated_result_is_retried_not_stored_failed(store, tmp_path):
-    spec, _, _ = store
+def test_truncated_result_is_retried_not_stored_failed(small_store, tmp_path):
+    spec, _, _ = small_store
     p = spec.points()[5]
     results = tmp_path / "batch"
     _batch_results(spec, results, [p])
@@ -92,8 +81,8 @@ def _flip_byte_of(path: Path, dataset: str, row: int) -> None:
         fh.write(bytes([b[0] ^ 0x40]))
 
 
-def test_every_dataset_is_checksummed_and_a_flipped_byte_is_found(store, tmp_path, capsys):
-    _, _, db = store
+def test_every_dataset_is_checksummed_and_a_flipped_byte_is_found(small_store, tmp_path, capsys):
+    _, _, db = small_store
     with h5py.File(db) as f:
         names = []
         f.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) and o.size else None)
@@ -129,8 +118,8 @@ def _chunk_extents(path: Path) -> list[tuple[int, int]]:
     return ext
 
 
-def test_random_bytes_mid_file_give_a_message_never_a_traceback(store, tmp_path, capsys):
-    _, spec_path, db = store
+def test_random_bytes_mid_file_give_a_message_never_a_traceback(small_store, tmp_path, capsys):
+    _, spec_path, db = small_store
     size = db.stat().st_size
     chunks = _chunk_extents(db)
     rng = np.random.default_rng(11)
@@ -155,8 +144,8 @@ def test_random_bytes_mid_file_give_a_message_never_a_traceback(store, tmp_path,
     assert out.returncode == 1 and "Traceback" not in out.stderr and "damaged" in out.stdout + out.stderr
 
 
-def test_the_lock_is_on_the_resolved_path_and_a_symlink_stays_one(store, tmp_path):
-    spec, _, db = store
+def test_the_lock_is_on_the_resolved_path_and_a_symlink_stays_one(small_store, tmp_path):
+    spec, _, db = small_store
     real = tmp_path / "real.h5"
     shutil.copy(db, real)
     link = tmp_path / "link.h5"
@@ -175,8 +164,8 @@ def test_the_lock_is_on_the_resolved_path_and_a_symlink_stays_one(store, tmp_pat
     assert link2.is_symlink() and check_store(tmp_path / "fresh" / "new.h5").complete
 
 
-def test_no_lock_file_is_left_beside_the_store(store, tmp_path):
-    spec, _, _ = store
+def test_no_lock_file_is_left_beside_the_store(small_store, tmp_path):
+    spec, _, _ = small_store
     db = tmp_path / "db.h5"
     run_sweep(spec, db, LocalExecutor(2), CMD, progress=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["db.h5"]

@@ -22,20 +22,9 @@ REPO = Path(__file__).resolve().parents[2]
 CMD = ImpactCommand.from_text(FAKE_CMD)
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    """An uninterrupted local sweep of the small spec."""
-    from tests.database.conftest import SMALL
-    import json
-    d = tmp_path_factory.mktemp("ref")
-    (d / "spec.json").write_text(json.dumps(SMALL))
-    spec = load_spec(d / "spec.json")
-    run_sweep(spec, d / "ref.h5", LocalExecutor(2), CMD, progress=False)
-    return spec, d / "spec.json", d / "ref.h5"
 
-
-def test_dask_localcluster_gives_the_local_store(reference, tmp_path):
-    spec, _, ref = reference
+def test_dask_localcluster_gives_the_local_store(small_store, tmp_path):
+    spec, _, ref = small_store
     s = run_sweep(spec, tmp_path / "dask.h5", DaskExecutor(2), CMD, progress=False)
     assert s.complete and s.n_run == 16
     assert datasets(tmp_path / "dask.h5") == datasets(ref)
@@ -68,8 +57,8 @@ def _done(db: Path) -> int:
     return len(done)
 
 
-def test_sigkill_and_resume_is_bit_identical(reference, tmp_path):
-    spec, spec_path, ref = reference
+def test_sigkill_and_resume_is_bit_identical(small_store, tmp_path):
+    spec, spec_path, ref = small_store
     db = tmp_path / "db.h5"
     marker = f"DB_TEST_MARKER={tmp_path}"
     env = os.environ | {"FAKE_IMPACT_SLEEP": "0.2", "DB_TEST_MARKER": str(tmp_path)}
@@ -122,8 +111,8 @@ def test_timeout_and_missing_command_are_failures(small_spec, tmp_path, monkeypa
     assert rec["error"] == "exit code 0 but no JSON written to --out"
 
 
-def test_yade_batch_table_and_collect(reference, tmp_path):
-    spec, _, ref = reference
+def test_yade_batch_table_and_collect(small_store, tmp_path):
+    spec, _, ref = small_store
     sys.path.insert(0, "/usr/lib/x86_64-linux-gnu/yade-double/py")
     yade_utils = pytest.importorskip("yade.utils")
     results = tmp_path / "batch"
