@@ -58,9 +58,17 @@ def deformability_sweep(mat: dict, simulate, cache: EvaluationCache, workers: in
     pts = [{"young_c": s["young_c"], "ks_kn": s["ks_kn"], "young": r["young"], "poisson": r["poisson"]}
            for s, r in zip(specs, res)]
     fit = fit_deformability(*(np.array([p[k] for p in pts]) for k in ("young_c", "ks_kn", "young", "poisson")))
-    young_c, ks_kn = fit.solve(t.young, t.poisson, ks_kn_range(mat))
-    return {"fit": fit.as_dict(), "young_c": young_c, "ks_kn": ks_kn, "fit_object": fit,
-            "predicted": {"young": float(fit.young(young_c, ks_kn)), "poisson": float(fit.poisson(ks_kn))}}, pts
+    return {"fit": fit.as_dict(), "fit_object": fit, **deformability_start(fit, [], mat)}, pts
+
+
+def deformability_start(fit, failing: list[dict], mat: dict) -> dict:
+    """E_c and K_s/K_n to start from — the fit solved for the targets, corrected by failing runs when there are
+    some (refine_deformability) — and what the fit predicts there."""
+    t = mat["resolved_targets"]
+    young_c, ks_kn = (refine_deformability(fit, failing, t.young, t.poisson, ks_kn_range(mat)) if failing
+                      else fit.solve(t.young, t.poisson, ks_kn_range(mat)))
+    return {"young_c": young_c, "ks_kn": ks_kn,
+            "predicted": {"young": float(fit.young(young_c, ks_kn)), "poisson": float(fit.poisson(ks_kn))}}
 
 
 def ks_kn_range(mat: dict) -> tuple[float, float] | None:
@@ -150,16 +158,13 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
         sweep = []
     elif reused is not None:
         # the previous material's sweep (same packing and scene) and its failing runs' corrections
-        obs = prior_obs = warm.failing_runs(prev)
-        young_c, ks_kn = (refine_deformability(reused, obs, tg.young, tg.poisson, ks_kn_range(mat)) if obs
-                          else reused.solve(tg.young, tg.poisson, ks_kn_range(mat)))
-        deform = {"fit": reused.as_dict(), "young_c": young_c, "ks_kn": ks_kn, "fit_object": reused,
-                  "predicted": {"young": float(reused.young(young_c, ks_kn)),
-                                "poisson": float(reused.poisson(ks_kn))}, "reused_from": prev.get("material")}
+        prior_obs = warm.failing_runs(prev)
+        deform = {"fit": reused.as_dict(), "fit_object": reused, **deformability_start(reused, prior_obs, mat),
+                  "reused_from": prev.get("material")}
         sweep = prev["deformability"].get("sweep", [])
-        warm_info.update(deformability_reused=True, failing_runs_used=len(obs))
+        warm_info.update(deformability_reused=True, failing_runs_used=len(prior_obs))
         log.info("warm start: deformability fit of %s reused; E_c = %.2f GPa, K_s/K_n = %.4f",
-                 prev.get("material"), young_c / 1e9, ks_kn)
+                 prev.get("material"), deform["young_c"] / 1e9, deform["ks_kn"])
     else:
         log.info("deformability sweep (%d runs)", len(mat["deformability"]["ks_kn"]) *
                  len(mat["deformability"].get("young_c_factors", [1, 2])))
@@ -171,12 +176,8 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
             # but their nu offset of a failing run, +0.05 to +0.11, still sets the first K_s/K_n)
             prior_obs = [o for cand in previous if warm.same_scene(cand, base_spec(mat))
                          for o in warm.failing_runs(cand)]
-            if prior_obs and deform.get("fit_object") is not None:
-                deform["young_c"], deform["ks_kn"] = refine_deformability(
-                    deform["fit_object"], prior_obs, tg.young, tg.poisson, ks_kn_range(mat))
-                fit = deform["fit_object"]
-                deform["predicted"] = {"young": float(fit.young(deform["young_c"], deform["ks_kn"])),
-                                       "poisson": float(fit.poisson(deform["ks_kn"]))}
+            if prior_obs:
+                deform.update(deformability_start(deform["fit_object"], prior_obs, mat))
                 warm_info["failing_runs_used"] = len(prior_obs)
                 log.info("warm start: %d earlier failing runs; E_c = %.2f GPa, K_s/K_n = %.4f", len(prior_obs),
                          deform["young_c"] / 1e9, deform["ks_kn"])

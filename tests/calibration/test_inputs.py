@@ -230,3 +230,22 @@ def test_a_material_file_that_is_not_toml_is_refused_naming_it(tmp_path):
     bad.write_text("[targets\nyoung = 1\n")
     with pytest.raises(InputError, match="material .*bad.toml.*not valid TOML"):
         load_material(bad)
+
+
+def test_deformability_start_solves_the_fit_or_corrects_it_by_failing_runs():
+    from types import SimpleNamespace
+    from calibration.deformability import fit_deformability, refine_deformability
+    from calibration.run import deformability_start
+    r = np.array([0.05, 0.1, 0.2, 0.4, 0.8])
+    fit = fit_deformability(np.full(5, 10e9), r, 10e9 * (0.25 + 2.4 * r) / (1 + 2.6 * r),
+                            (0.35 - 0.18 * r) / (1 + 2.8 * r))
+    mat = {"resolved_targets": SimpleNamespace(young=24e9, poisson=0.24),
+           "deformability": {"ks_kn_range": [0.1, 0.45]}}
+    bare = deformability_start(fit, [], mat)
+    assert (bare["young_c"], bare["ks_kn"]) == fit.solve(24e9, 0.24, (0.1, 0.45))
+    assert bare["predicted"]["young"] == pytest.approx(24e9, rel=1e-6)
+    failing = [{"young_c": 40e9, "ks_kn": 0.15, "young": 24e9, "poisson": 0.29}]
+    corrected = deformability_start(fit, failing, mat)
+    assert (corrected["young_c"], corrected["ks_kn"]) == refine_deformability(fit, failing, 24e9, 0.24, (0.1, 0.45))
+    assert corrected["ks_kn"] > bare["ks_kn"] + 0.05
+    assert corrected["predicted"]["poisson"] == pytest.approx(float(fit.poisson(corrected["ks_kn"])))
