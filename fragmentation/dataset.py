@@ -30,6 +30,10 @@ class Dataset:
     def varies_ks_kn(self) -> bool:
         return bool(np.ptp(self.ks_kn) > 1e-12 * max(abs(self.ks_kn).max(), 1e-300))
 
+    def inputs_for(self, n_inputs: int) -> np.ndarray:
+        """The inputs of a model with n_inputs columns: the 7, plus K_s/K_n when it is the model's 8th."""
+        return np.column_stack([self.X, self.ks_kn]) if n_inputs > self.X.shape[1] else self.X
+
     def fragmented(self, threshold: float = FRAGMENTED_THRESHOLD) -> np.ndarray:
         """Heavily fragmented: the largest fragment holds less than `threshold` of the block's mass."""
         return self.fractions[:, 0] < threshold

@@ -33,7 +33,7 @@ def r2(y: np.ndarray, p: np.ndarray) -> float:
 
 def evaluate(model: FragmentationModel, test: Dataset) -> tuple[dict, dict]:
     """(metrics, paired arrays for the plots) of one model on a test set (inputs clamped if outside)."""
-    pred = model.predict_local(test.X, clamp=True)
+    pred = model.predict_local(test.inputs_for(len(model.inputs)), clamp=True)
     frag_dem = test.fragmented(model.metadata["fragmented_threshold"])
     both = frag_dem & pred.fragmented
     pairs = {"count": (test.n_fragments, pred.n_fragments.astype(float)),

@@ -60,8 +60,12 @@ def group_points(X: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
     return np.asarray(X, float)[[r[0] for r in rows]], rows
 
 
-def model_inputs(ds: Dataset, model: FragmentationModel) -> np.ndarray:
-    return np.column_stack([ds.X, ds.ks_kn]) if len(model.inputs) > ds.X.shape[1] else ds.X
+def point_inputs(Xp: np.ndarray, rows: list[np.ndarray], test: Dataset, model: FragmentationModel
+                 ) -> np.ndarray:
+    """The model's inputs at each held-out point: its 7 inputs, plus the point's K_s/K_n when the model has it."""
+    if len(model.inputs) == Xp.shape[1]:
+        return Xp
+    return np.column_stack([Xp, [np.median(test.ks_kn[r]) for r in rows]])
 
 
 def forecast_model(model: FragmentationModel, X: np.ndarray, n_samples: int, seed: int
@@ -145,13 +149,11 @@ def evaluate_heldout(models: dict[str, FragmentationModel], train: Dataset, test
     Yall = outputs13(test.n_fragments, test.fractions, test.v_local)
     Y = [Yall[r] for r in rows]
     frag_dem = np.array([(test.fractions[r, 0] < threshold).mean() > 0.5 for r in rows])
-    ks = np.array([np.median(test.ks_kn[r]) for r in rows])
     res: dict = {"n_points": len(rows), "n_impacts": int(len(test.X)),
                  "seeds_per_point": sorted({len(r) for r in rows}), "outputs": OUTPUT_NAMES,
                  "n_samples": n_samples, "methods": {}}
     for name, model in models.items():
-        X = np.column_stack([Xp, ks]) if len(model.inputs) > Xp.shape[1] else Xp
-        median, samples, extras = forecast_model(model, X, n_samples, seed)
+        median, samples, extras = forecast_model(model, point_inputs(Xp, rows, test, model), n_samples, seed)
         row = {k: v.tolist() for k, v in _score(median, samples, Y).items()}
         row["stage1_accuracy"] = float((extras["fragmented"] == frag_dem).mean())
         row["kind"] = "distribution" if samples is not None else "point"
@@ -269,8 +271,7 @@ def plot(res: dict, test: Dataset, models: dict[str, FragmentationModel], path: 
             ax.plot(np.full(len(rows[p]), rank), y[rows[p], j], "k.", ms=3)
         if dist:
             m = models[dist[0]]
-            X = np.column_stack([Xp, np.median(test.ks_kn)]) if len(m.inputs) > Xp.shape[1] else Xp
-            _, samples, _ = forecast_model(m, X, 200, seed)
+            _, samples, _ = forecast_model(m, point_inputs(Xp, rows, test, m), 200, seed)
             lo, med, hi = np.quantile(samples[:, order, j], [0.1, 0.5, 0.9], axis=0)
             ax.fill_between(np.arange(len(order)), lo, hi, alpha=0.3, step="mid", label=f"{dist[0]} 10-90 %")
             ax.plot(np.arange(len(order)), med, "-", lw=0.8, label=f"{dist[0]} median")

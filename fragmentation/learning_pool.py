@@ -48,7 +48,7 @@ from rockfrag.validation import InputError
 
 from .dataset import Dataset, from_frame
 from .design import choose_batch
-from .heldout import evaluate_heldout, group_points, model_inputs
+from .heldout import evaluate_heldout, group_points
 from .learning import markdown, plot, reach, reach_text, summary
 from .model import FragmentationModel, KS_KN, train_model
 from .schema import INPUTS
@@ -225,7 +225,7 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
             if model is None:             # the model of the impacts so far proposes the batch
                 model = train(so_far, len(used), r)
             remaining = np.setdiff1d(np.arange(len(pool)), used)
-            picks, scores = choose_batch(model, pool.inputs(model)[remaining], model_inputs(so_far, model), need)
+            picks, scores = choose_batch(model, pool.inputs(model)[remaining], so_far.inputs_for(len(model.inputs)), need)
             added = [int(i) for i in remaining[picks]]
             used = used + added
             model = record(key, "adaptive", r, pool.training(used), n,

@@ -6,10 +6,11 @@ from fragmentation import ImpactBatch, train_model
 from fragmentation.bench import random_batch
 from fragmentation.dataset import from_frame
 from fragmentation.distribution import crps_ensemble
-from fragmentation.heldout import consistency_violations, evaluate_heldout, targets
+from fragmentation.heldout import consistency_violations, evaluate_heldout, group_points, point_inputs, targets
 from fragmentation.learning import truth_sampler
 from fragmentation.schema import N_LARGEST
 from fragmentation.synthetic import heldout_frame, space_filling_inputs, synthetic_frame
+from fragmentation.train import write_reports
 from rockfrag.validation import InputError
 
 
@@ -117,6 +118,22 @@ def test_ks_kn_becomes_an_input_when_the_store_varies_it(tmp_path):
     assert model.predict(batch).mass.shape == (3, N_LARGEST)
     fixed = train_model(from_frame(synthetic_frame(space_filling_inputs(64, seed=1), seed=1)), "resample", k=5)
     assert "ks_kn" not in fixed.inputs and fixed.metadata["fixed_inputs"] == {"ks_kn": 0.15}
+
+
+def test_heldout_report_gives_each_point_its_own_ks_kn(tmp_path):
+    # the held-out points vary K_s/K_n too (database v2): the report and its plot ask the model at each point's
+    # own value (a regression: the plot once passed one median for all points and crashed)
+    df = synthetic_frame(space_filling_inputs(128, seed=1), seed=1)
+    df["ks_kn"] = np.linspace(0.1, 0.4, len(df))
+    train = from_frame(df)
+    test_df = heldout_frame(40, 2, seed=7)
+    test_df["ks_kn"] = np.repeat(np.linspace(0.12, 0.38, 40), 2)
+    test = from_frame(test_df)
+    model = train_model(train, "resample", k=5)
+    res = write_reports({"resample": model}, train, test, tmp_path, notes=[], n_samples=50)
+    assert res["n_points"] == 40 and (tmp_path / "distribution.png").stat().st_size > 10_000
+    Xp, rows = group_points(test.X)
+    assert point_inputs(Xp, rows, test, model)[:, -1] == pytest.approx(np.linspace(0.12, 0.38, 40))
 
 
 def test_impact_batch_refuses_strings_and_downward_normals():
