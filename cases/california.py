@@ -44,7 +44,7 @@ def run(case_path: Path, out_dir: Path) -> dict:
             if key == "with":
                 fc = cfg.fragmentation
                 fc.backend, fc.model, fc.clamp = "module", str(model.resolve()), True
-                for k in ("young_c", "cohesion", "friction_deg", "tensile"):
+                for k in ("young_c", "cohesion", "friction_deg", "tensile", "ks_kn"):
                     setattr(fc, k, mat[k])
             d = out_dir / f"seed{seed}" / key
             if not (d / "summary.json").is_file():

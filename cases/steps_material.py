@@ -21,7 +21,7 @@ def material_for_model(case: dict, model: Path) -> dict:
         db_spec = tomllib.loads((ROOT / spec["database_spec"]).read_text())
         mp = check_material(res, meta, db_spec, spec["name"], spec.get("ks_kn_rtol", 0.05))
         return {"name": spec["name"], "source": spec["calibration"], "calibrated": True, **mp}
-    mp = {k: float(spec["stand_in"][k]) for k in MATERIAL_KEYS}
+    mp = {k: float(spec["stand_in"][k]) for k in MATERIAL_KEYS + ("ks_kn",)}
     ranges = meta["input_ranges"]
     bad = [f"{k} = {mp[k]:g} outside [{ranges[k][0]:g}, {ranges[k][1]:g}]" for k in MATERIAL_KEYS
            if not ranges[k][0] <= mp[k] <= ranges[k][1]]

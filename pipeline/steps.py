@@ -126,7 +126,7 @@ def check_material(result: dict, model_meta: dict, spec: dict, name: str, ks_kn_
                         f"block has {fixed.get('n_particles')}")
     if problems:
         raise InputError(f"material {name!r} cannot be given to this fragmentation model: " + "; ".join(problems))
-    return {k: float(mp[k]) for k in MATERIAL_KEYS}
+    return {k: float(mp[k]) for k in MATERIAL_KEYS + ("ks_kn",)}
 
 
 def map_config(scene_config: Path, calibration: Path, model: Path, spec: Path, out: Path,

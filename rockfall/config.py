@@ -71,6 +71,7 @@ class FragmentationConfig:
     cohesion: float = 108.5e6       # Pa
     friction_deg: float = 57.0      # deg
     tensile: float = 26.2e6         # Pa
+    ks_kn: float | None = None      # K_s/K_n of the block material: required by a model that takes it as an input
 
 
 @dataclass
@@ -142,7 +143,8 @@ FRAGMENTATION = {"enabled": Field("bool"), "backend": Field("choice", choices=("
                  "max_generation": Field("integer", lo=0, hi=100),
                  "min_radius": _num(0, 100, "m"), "min_velocity": _num(0, 1e3, "m/s"),
                  "young_c": _num(0, 1e13, "Pa", lo_open=True), "cohesion": _num(0, 1e11, "Pa", lo_open=True),
-                 "friction_deg": _num(0, 90, "deg"), "tensile": _num(0, 1e11, "Pa", lo_open=True)}
+                 "friction_deg": _num(0, 90, "deg"), "tensile": _num(0, 1e11, "Pa", lo_open=True),
+                 "ks_kn": _num(0, 1, lo_open=True)}
 OUTPUT = {"trajectories": Field("bool"), "plots": Field("bool"), "batch_size": Field("integer", lo=1, hi=1e7),
           "plot_trajectories": Field("integer", lo=0, hi=1e6)}
 BARRIER = {"points": None, "bin_length": _num(0, 1e5, "m", lo_open=True)}

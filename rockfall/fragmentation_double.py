@@ -28,6 +28,7 @@ class ImpactBatch:
     cor_s: np.ndarray
     block_radius: np.ndarray
     block_mass: np.ndarray
+    ks_kn: np.ndarray | None = None   # accepted like the real module's; the stand-in ignores it
 
 
 @dataclass

@@ -581,7 +581,8 @@ class Tracer:
         batch = self.batch_cls(young_c=np.full(m, fc.young_c), cohesion=np.full(m, fc.cohesion),
                                friction_deg=np.full(m, fc.friction_deg), tensile=np.full(m, fc.tensile),
                                ground_young=young, velocity=v, normal=n, cor_n=cor_n, cor_s=cor_t,
-                               block_radius=B.radius[ids].copy(), block_mass=B.mass[ids].copy())
+                               block_radius=B.radius[ids].copy(), block_mass=B.mass[ids].copy(),
+                               **({} if fc.ks_kn is None else {"ks_kn": np.full(m, fc.ks_kn)}))
         try:
             extra = {"rng": self.frag_rng if fc.scatter else None} if self.model_takes_rng else {}
             pred = self.model.predict(batch, clamp=fc.clamp, **extra)

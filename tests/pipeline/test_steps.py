@@ -55,7 +55,7 @@ def test_material_inside_the_box_passes() -> None:
     res = {"micro_parameters": {"young_c": 59e9, "ks_kn": 0.152, "cohesion": 108.5e6, "friction_deg": 57.0,
                                 "tensile": 26.2e6}, "scene": {"particles": 250}}
     assert steps.check_material(res, MODEL_META, SPEC, "sandstone", 0.05) == {
-        "young_c": 59e9, "cohesion": 108.5e6, "friction_deg": 57.0, "tensile": 26.2e6}
+        "young_c": 59e9, "cohesion": 108.5e6, "friction_deg": 57.0, "tensile": 26.2e6, "ks_kn": 0.152}
 
 
 def _calibrated(tmp_path: Path, particles: int = 250) -> Path:
@@ -95,7 +95,7 @@ def test_map_config_gives_rockfall_the_calibrated_material_and_the_model(tmp_pat
     fc = cfg.fragmentation
     assert fc.enabled and fc.backend == "module" and fc.clamp
     assert Path(fc.model) == (ROOT / "fragmentation/models/nn.joblib").resolve()
-    assert (fc.young_c, fc.cohesion, fc.friction_deg, fc.tensile) == (59e9, 108.5e6, 57.0, 26.2e6)
+    assert (fc.young_c, fc.cohesion, fc.friction_deg, fc.tensile, fc.ks_kn) == (59e9, 108.5e6, 57.0, 26.2e6, 0.15)
     assert Path(cfg.dtm).resolve() == (tmp_path / "scene/dtm.asc").resolve()
 
 

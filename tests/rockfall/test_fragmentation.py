@@ -139,3 +139,35 @@ def test_model_refusing_an_impact_gives_a_clear_error():
     cfg.fragmentation.min_velocity = 50.0         # slower impacts are not offered: no error
     res = trace(sc, cfg, [30.0, 30.0, 30.0], [0.0, 0.0, 0.0], model=model)
     assert res.n_fragmenting == 0
+
+
+def test_ks_kn_reaches_a_model_that_takes_it_and_is_refused_by_one_trained_without_it():
+    from rockfall.errors import RockfallInputError
+    from rockfall.fragmentation_link import _check_ks_kn
+
+    class KsModel(DoubleModel):                   # a model of a store that varies K_s/K_n (database v2)
+        inputs = ("young_c", "cohesion", "friction_deg", "tensile", "ground_young", "velocity", "incidence_deg",
+                  "ks_kn")
+        metadata = {"input_ranges": {"ks_kn": [0.1, 0.45]}}
+        seen: list = []
+
+        def predict(self, batch, clamp=False):
+            self.seen.append(batch.ks_kn)
+            return super().predict(batch, clamp=clamp)
+
+    cfg = exact_config()
+    cfg.fragmentation.enabled = True
+    with pytest.raises(RockfallInputError, match=r"\[fragmentation\] ks_kn: .*input \(training range \[0.1, 0.45\]\)"):
+        _check_ks_kn(cfg.fragmentation, KsModel())
+    cfg.fragmentation.ks_kn = 0.3
+    _check_ks_kn(cfg.fragmentation, KsModel())
+    model = KsModel()
+    trace(plane_scene(a=10.0), cfg, [30.0, 30.0, 30.0], [0.0, 0.0, 0.0], model=model)
+    assert model.seen and all(np.all(k == 0.3) for k in model.seen)
+
+    class FixedModel(DoubleModel):                # trained at one K_s/K_n (Table 5-2: 0.15)
+        metadata = {"fixed_inputs": {"ks_kn": 0.15}}
+    with pytest.raises(RockfallInputError, match=r"ks_kn = 0.3: this model was trained at K_s/K_n = 0.15 only"):
+        _check_ks_kn(cfg.fragmentation, FixedModel())
+    cfg.fragmentation.ks_kn = 0.152
+    _check_ks_kn(cfg.fragmentation, FixedModel())
