@@ -146,9 +146,9 @@ $(PIPE)/db/v2_adaptive_%.h5.provenance.json: $(PIPE)/db/adaptive_%/spec.toml | $
 
 # 4. fragmentation models on the space-filling and the adaptive stores (train reuses a model of the same data)
 TRAIN_STORES := $(STORE) $(ADAPT_STORES)
-$(MODELS)/nn.joblib.provenance.json: $(TRAIN_STORES:%=%.provenance.json) $(TEST_STORE).provenance.json | $(STAMP)
+$(MODELS)/resample.joblib.provenance.json: $(TRAIN_STORES:%=%.provenance.json) $(TEST_STORE).provenance.json | $(STAMP)
 	$(PY) -m fragmentation train --database $(TRAIN_STORES) --test-database $(TEST_STORE) --out $(MODELS)
-	$(PIPELINE) stamp $(MODELS)/nn.joblib --inputs $(TRAIN_STORES) $(TEST_STORE) --command "fragmentation train"
+	$(PIPELINE) stamp $(MODELS)/resample.joblib --inputs $(TRAIN_STORES) $(TEST_STORE) --command "fragmentation train"
 
 # 5. the quarry scene, run configurations with the calibrated material, rockfall runs and the comparison
 # `rockfall scene` writes the rasters, quarry_intact.toml, then quarry_fragmentation.toml: the last one stands
@@ -158,9 +158,9 @@ $(SCENE_MADE): rockfall/scenes/quarry.toml | $(STAMP)
 	$(PY) -m rockfall scene $(SCENE)
 
 $(MAPS)/quarry_with.toml: $(SCENE_MADE) $(CAL_RESULTS)/$(MAP_MATERIAL)/result.json \
-		$(MODELS)/nn.joblib.provenance.json | $(STAMP)
+		$(MODELS)/resample.joblib.provenance.json | $(STAMP)
 	$(PIPELINE) map-config --scene-config $< --calibration $(CAL_RESULTS)/$(MAP_MATERIAL)/result.json \
-		--model $(MODELS)/nn.joblib --spec $(DB_SPEC) --out $@
+		--model $(MODELS)/resample.joblib --spec $(DB_SPEC) --out $@
 
 $(MAPS)/%/summary.json: $(MAPS)/%.toml | $(STAMP)
 	$(PY) -m rockfall run $< --out $(@D)
@@ -182,7 +182,7 @@ calibrations: $(MATERIALS:%=$(CAL_RESULTS)/%/result.json)
 calibrate-granite: $(CAL_RESULTS)/granite/result.json
 database: $(STORE).provenance.json $(TEST_STORE).provenance.json adaptive
 adaptive: $(ADAPT_MODELS) $(ADAPT_SPECS) $(ADAPT_STORES:%=%.provenance.json)
-models: $(MODELS)/nn.joblib.provenance.json
+models: $(MODELS)/resample.joblib.provenance.json
 # error against training impacts on the v2 stores: space-filling prefixes against pool-based adaptive batches
 # (fragmentation/learning_pool.py; the Makefile's adaptive batches are the real design stage)
 learning-curve: $(MODELS)/learning_curve/learning_curve_real.json
@@ -201,5 +201,8 @@ pipeline-status:
 CASES_OUT := out/cases
 case-california case-rossing case-argyle: case-%: setup
 	$(PY) -m cases $* cases/$*.toml --out $(CASES_OUT)/$*
+# California's fragmentation model is the pipeline's (cases/california.toml): make builds it first (the database
+# v2 sweeps resume from their committed partial stores, then `make models`)
+case-california: $(MODELS)/resample.joblib.provenance.json
 
 cases: case-california case-rossing case-argyle
