@@ -70,6 +70,17 @@ class StoreInfo:
     format_version: int
     provenance: Provenance | None      # None: format 1 (per-row code versions only)
 
+    @property
+    def design_box(self) -> dict[str, list[float]]:
+        """[low, high] of each input the sweep spec varies (explicit levels: their min and max)."""
+        try:
+            import tomllib
+            data = tomllib.loads(self.spec_text)
+        except ValueError:
+            data = json.loads(self.spec_text)
+        return {k: ([float(min(a["levels"])), float(max(a["levels"]))] if "levels" in a
+                    else [float(a["low"]), float(a["high"])]) for k, a in data.get("varied", {}).items()}
+
 
 def open_store(path: Path) -> h5py.File:
     try:

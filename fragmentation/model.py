@@ -232,11 +232,15 @@ def stored_options(options: dict) -> dict:
 
 
 def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = None,
-                threshold: float = FRAGMENTED_THRESHOLD, note: str | None = None, **options) -> FragmentationModel:
+                threshold: float = FRAGMENTED_THRESHOLD, note: str | None = None,
+                design_box: dict[str, list[float]] | None = None, **options) -> FragmentationModel:
     """Train `method` ('resample', 'nn' or 'interp') on a dataset. options go to the estimator (nn: sizes,
     folds, seed, max_iter; interp: scattered; resample: k, shift, hidden, alpha, seed, max_iter).
-    The model's inputs are the 7 of Table 5-2, plus ks_kn for `resample` when the dataset varies it; their
-    training ranges are the model's input box (refused outside unless clamped)."""
+    The model's inputs are the 7 of Table 5-2, plus ks_kn for `resample` when the dataset varies it. Their
+    ranges (refused outside unless clamped) are the design box the stores were swept over (`design_box`,
+    {input: [low, high]}, stored in the metadata) widened to the training data where these reach beyond it;
+    without a box, the data's own ranges. (A space-filling design leaves ~1/n of each range at its edges
+    without an impact; a material calibrated inside the box, e.g. at its edge, must still be accepted.)"""
     if method not in _ESTIMATORS:
         raise InputError(f"method must be one of {sorted(_ESTIMATORS)}, got {method!r}")
     if not 0.0 < threshold < 1.0:
@@ -256,7 +260,8 @@ def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = 
                      "content_sha256": ds.content_sha256, "n_impacts": len(ds.X),
                      "block_radius": ds.block_radius},
         "inputs": list(inputs),
-        "input_ranges": {k: [float(X[:, j].min()), float(X[:, j].max())] for j, k in enumerate(inputs)},
+        "input_ranges": _input_ranges(X, inputs, design_box or {}),
+        "design_box": design_box,
         "fixed_inputs": {} if KS_KN in inputs or not np.isfinite(ds.ks_kn).all()
         else {KS_KN: float(np.median(ds.ks_kn))},
         "fragmented_threshold": threshold,
@@ -266,6 +271,12 @@ def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = 
         "note": note,
     }
     return FragmentationModel(estimator, metadata)
+
+
+def _input_ranges(X: np.ndarray, inputs: tuple[str, ...], box: dict[str, list[float]]) -> dict[str, list[float]]:
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    return {k: [float(min(lo[j], box.get(k, (np.inf,))[0])), float(max(hi[j], box.get(k, (-np.inf, -np.inf))[1]))]
+            for j, k in enumerate(inputs)}
 
 
 def _check_metadata(md: dict, path: Path, check_versions: bool) -> None:

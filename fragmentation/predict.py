@@ -98,7 +98,9 @@ def info_text(model_path: Path) -> str:
              f"trained on  {db.get('files') or db.get('file')} ({db['n_impacts']} impacts, sha256 "
              f"{(db.get('file_sha256') or '—')[:16]}…, content {db['content_sha256'][:16]}…), "
              f"block radius {db['block_radius']} m",
-             "inputs (training ranges = the model's input box; refused outside unless clamped):"]
+             "inputs (the model's input box; refused outside unless clamped)"
+             + (": the stores' design box" if md.get("design_box") else ": the training data's ranges")
+             + (" (no design box recorded)" if not md.get("design_box") else "") + ":"]
     if md.get("note"):
         lines.insert(2, f"NOTE        {md['note']}")
     for k in model.inputs:

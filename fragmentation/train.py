@@ -61,6 +61,18 @@ def read_datasets(paths: list[Path], option: str) -> Dataset:
     return ds
 
 
+def design_box(paths: list[Path]) -> dict[str, list[float]] | None:
+    """The union of the input boxes the stores were swept over (their specs' varied ranges); None when one of
+    them is a CSV (no spec) or they vary different inputs."""
+    if any(Path(p).suffix.lower() not in (".h5", ".hdf5") for p in paths):
+        return None
+    from database.store import check_store
+    boxes = [check_store(Path(p)).design_box for p in paths]
+    if any(b.keys() != boxes[0].keys() for b in boxes):
+        return None
+    return {k: [min(b[k][0] for b in boxes), max(b[k][1] for b in boxes)] for k in boxes[0]}
+
+
 def check_test_set(test: Dataset, option: str = "--test-database") -> None:
     if len(test.X) < MIN_TEST_IMPACTS:
         raise InputError(f"{option}: {len(test.X)} usable impacts; a held-out test set needs at least "
@@ -103,6 +115,7 @@ def run_train(database: list[Path] | Path, test_database: Path | None, out: Path
     shared = 0 if test is None else shared_inputs(train.X, test.X)
     if shared:
         notes.append(f"{shared} test impacts coincide with training impacts (not held out)")
+    box = design_box(databases)
     models: dict[str, FragmentationModel] = {}
     failed = []
     for method in methods:
@@ -114,7 +127,8 @@ def run_train(database: list[Path] | Path, test_database: Path | None, out: Path
             same = (old.metadata["database"]["content_sha256"] == train.content_sha256
                     and old.metadata["fragmented_threshold"] == threshold
                     and {k: v for k, v in old.metadata["options"].items() if k != "use_ks_kn"}
-                    == stored_options(options))
+                    == stored_options(options)
+                    and old.metadata.get("design_box") == box)
             if same:
                 _log(f"{method}: reusing {path} (same data and options; --force re-trains)")
                 models[method] = old
@@ -122,7 +136,7 @@ def run_train(database: list[Path] | Path, test_database: Path | None, out: Path
         _log(f"{method}: training ...")
         try:
             model = train_model(train, method, database_file=databases[0] if len(databases) == 1 else None,
-                                threshold=threshold, note=note, **options)
+                                threshold=threshold, note=note, design_box=box, **options)
         except ValueError as exc:
             notes.append(f"{method} not trained: {exc}")
             failed.append(method)

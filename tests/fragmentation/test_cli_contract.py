@@ -125,3 +125,30 @@ def test_version_and_defaults_in_help():
     assert out.returncode == 0 and "(default: 1)" in out.stdout and "OUTPUT.csv" in out.stdout
     out = subprocess.run(run + ["train", "--help"], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert "(default: resample,nn,interp)" in out.stdout
+
+
+def test_a_model_of_stores_states_their_design_box_as_its_input_box(tmp_path, capsys):
+    # issue 13: "state the box in the model's metadata"; a material calibrated at the box's edge (the sandstone's
+    # K_s/K_n at 0.45) must be accepted although no space-filling impact lies exactly there
+    from fragmentation.model import load_model
+    from fragmentation.synthetic import space_filling_inputs, synthetic_frame
+    from tests.fragmentation.stores import write_frame_store
+    frame = synthetic_frame(space_filling_inputs(64, seed=3), seed=3)
+    store = write_frame_store(tmp_path / "db.h5", frame)
+    box = {k: v for k, v in json.loads(store.with_suffix(".json").read_text())["varied"].items()}
+    assert main(["train", "--methods", "resample", "--no-evaluation", "--database", str(store),
+                 "--out", str(tmp_path / "m")]) == 0
+    md = load_model(tmp_path / "m/resample.joblib").metadata
+    assert md["design_box"] == {k: [v["low"], v["high"]] for k, v in box.items()}
+    assert md["input_ranges"]["velocity"] == [1.0, 60.0]              # Table 5-2's, not the 64 impacts' own
+    assert frame["velocity"].min() > 1.0 and frame["velocity"].max() < 60.0
+    capsys.readouterr()
+    main(["info", str(tmp_path / "m/resample.joblib")])
+    assert "the stores' design box" in capsys.readouterr().out
+    csv = tmp_path / "db.csv"
+    frame.to_csv(csv, index=False)                                      # a CSV has no spec: the data's ranges
+    assert main(["train", "--methods", "resample", "--no-evaluation", "--database", str(csv),
+                 "--out", str(tmp_path / "c")]) == 0
+    md = load_model(tmp_path / "c/resample.joblib").metadata
+    assert md["design_box"] is None and md["input_ranges"]["velocity"] == pytest.approx(
+        [frame["velocity"].min(), frame["velocity"].max()], rel=1e-12)
