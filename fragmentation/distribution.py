@@ -8,13 +8,17 @@ velocity components) — 41 values in which the trends are smooth and the scatte
 - A trend m(x): one small MLP (tanh, L-BFGS) of all 41 z on the standardised features (dataset.features,
   plus K_s/K_n when the store varies it), fitted by least squares: the conditional mean.
 - The scatter is the DEM's own: a sample at x is the whole outcome z_j of one of the k training impacts
-  nearest to x (standardised features), drawn uniformly, moved by the trend between its inputs and x:
+  nearest to x, drawn uniformly, moved by the trend between its inputs and x:
   z = m(x) + (z_j − m₋(x_j)), m₋(x_j) the trend fitted without x_j's fold (5-fold cross-fitting, so the
   residuals are as wide as on new data). (With `shift` off: z_j as it is — plain nearest-neighbour
   resampling.) A moved outcome is clipped to the range of each output seen in training (no count above
   the largest stored, no velocity ratio beyond the stored ones: the method does not extrapolate).
 - The median prediction (rng=None) is the componentwise median of those k moved outcomes.
-k ∈ K_CANDIDATES and shift on/off are chosen by leave-one-out CRPS on the training impacts.
+"Nearest" in one of three metrics: the standardised features; the features weighted by a ridge fit's
+sensitivity of the leading outputs (count, largest masses: in 8-D most inputs hardly move them, and an
+isotropic neighbourhood spends itself on those); or the trend's own prediction of those leading outputs
+(impacts expected to end alike, wherever their inputs lie; training impacts at their cross-fitted trend).
+The metric, k ∈ K_CANDIDATES and shift on/off are chosen by leave-one-out CRPS on the training impacts.
 
 Why this method: (1) every sample is a real DEM outcome up to a small smooth correction, so the joint
 structure — masses against count, velocities against masses, the bimodal intact-or-shattered split near
@@ -35,6 +39,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.model_selection import KFold
+from sklearn.linear_model import Ridge
 from sklearn.neural_network import MLPRegressor
 
 from .dataset import Dataset, features
@@ -43,6 +48,8 @@ from .schema import FRAGMENTED_THRESHOLD, N_LARGEST
 K_CANDIDATES = (3, 5, 10, 20, 40, 80)
 _QUERY_EPS = 0.5
 _APPROXIMATE_FROM = 1000      # training impacts
+N_LEAD = 4                    # leading outputs of z: log count and the three largest mass fractions
+METRICS = ("features", "weighted", "trend")   # where neighbours are sought (ResamplingEstimator._space)
 
 
 def model_features(X: np.ndarray) -> np.ndarray:
@@ -84,7 +91,9 @@ class ResamplingEstimator:
 
     def __init__(self, ds: Dataset, threshold: float = FRAGMENTED_THRESHOLD, use_ks_kn: bool = False,
                  k: int | None = None, shift: bool | None = None, hidden: int = 32, alpha: float = 1e-3,
-                 seed: int = 0, max_iter: int = 3000, folds: int = 5):
+                 seed: int = 0, max_iter: int = 3000, folds: int = 5, metric: str | None = None):
+        if metric is not None and metric not in METRICS:
+            raise ValueError(f"metric must be one of {METRICS} or None (chosen), got {metric!r}")
         self.threshold = threshold
         self.use_ks_kn = use_ks_kn
         X = np.column_stack([ds.X, ds.ks_kn]) if use_ks_kn else ds.X
@@ -110,25 +119,51 @@ class ResamplingEstimator:
             for fit_rows, held in KFold(min(folds, len(U)), shuffle=True, random_state=seed).split(U):
                 self.M[held] = mlp().fit(U[fit_rows], self.Z[fit_rows]).predict(U[held]).reshape(len(held), -1)
         self.U = U
-        self._build()
-        self.selection = self._select(k, shift)
+        coef = np.abs(Ridge(alpha=1.0).fit(U, self.Z[:, :N_LEAD]).coef_).sum(axis=0)
+        self.w = coef / coef.mean()
+        # the neighbourhood metric is chosen with k and the shifts, by leave-one-out CRPS (_select)
+        by_metric = {}
+        for self.metric in [metric] if metric is not None else METRICS:
+            self._set_space()
+            by_metric[self.metric] = self._select(k, shift)
+        self.metric = min(by_metric, key=lambda m: min(r["loo_crps"] for r in by_metric[m]["cv"]))
+        self._set_space()
+        self.selection = by_metric[self.metric] | {
+            "metric": self.metric, "loo_crps_by_metric": {m: min(r["loo_crps"] for r in v["cv"])
+                                                          for m, v in by_metric.items()}}
         self.k = self.selection["k"]
         self.shift = np.asarray(self.selection["shift"], dtype=float)     # (41,) 1: shifted by the trend
         self.selection.update(hidden=hidden, alpha=alpha, seed=seed, folds=folds, n_train=len(X))
-        _, nb = self._tree.query(U, k=self.k)
+        _, nb = self._tree.query(self.S, k=self.k)
         self.neighbours = nb.reshape(len(U), self.k)
         # residuals of each neighbourhood about the trend (shift) or the outcomes themselves: (n, k, 41)
         R = self.Z[self.neighbours] - self.shift * self.M[self.neighbours]
         self.R_quantiles = np.quantile(R, [0.1, 0.5, 0.9], axis=1)          # (3, n, 41)
 
+    def _set_space(self) -> None:
+        # training impacts sit in the trend space at their cross-fitted (out-of-fold) trend, like new data
+        self.S = self.M[:, :N_LEAD] if self.metric == "trend" else self._space(self.U)
+        self._build()
+
+    def _space(self, U: np.ndarray) -> np.ndarray:
+        """Where neighbours are sought: the standardised features, or weighted by a linear fit's sensitivity
+        of the leading outputs, or the trend's prediction of the leading outputs."""
+        if self.metric == "weighted":
+            return U * self.w
+        if self.metric == "trend":
+            return self._trend(U)[:, :N_LEAD]
+        return U
+
     def _build(self) -> None:
-        self._tree = cKDTree(self.U, leafsize=32)
+        self._tree = cKDTree(self.S, leafsize=32)
 
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k != "_tree"}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self.__dict__.setdefault("metric", "features")     # files written before the metric was chosen
+        self.__dict__.setdefault("S", self.U)
         self._build()
 
     def _trend(self, U: np.ndarray) -> np.ndarray:
@@ -144,7 +179,7 @@ class ResamplingEstimator:
         ks = [k] if k is not None else [c for c in K_CANDIDATES if c < n - 1] or [n - 2]
         shifts = [shift] if shift is not None else [True, False]
         own = np.arange(n)
-        _, nb = self._tree.query(self.U, k=min(n, max(ks) + 2))
+        _, nb = self._tree.query(self.S, k=min(n, max(ks) + 2))
         nearest = np.where(nb[:, 0] == own, nb[:, 1], nb[:, 0])          # nearest other impact
         rows = nb[nearest]                                               # its neighbourhood
         rows = np.take_along_axis(rows, np.argsort(rows == own[:, None], axis=1, kind="stable"), axis=1)
@@ -162,7 +197,8 @@ class ResamplingEstimator:
 
     @property
     def description(self) -> str:
-        return (f"trend-shifted resampling of whole DEM outcomes: k = {self.k} nearest impacts, "
+        return (f"trend-shifted resampling of whole DEM outcomes: k = {self.k} nearest impacts ({self.metric} "
+                "metric), "
                 f"{int(self.shift.sum())} of 41 outputs shifted by an MLP trend (chosen by leave-one-out "
                 "CRPS); samples are real outcomes made consistent")
 
@@ -172,7 +208,7 @@ class ResamplingEstimator:
         # On large stores an approximate look-up (within 1.5 × the nearest distance; 99.5 % exact on 2,048
         # impacts) halves the query time: what matters is the neighbourhood, which a near-nearest impact
         # shares. Small stores (sparse, and fast to search anyway) are searched exactly.
-        _, i = self._tree.query(U, k=1, eps=_QUERY_EPS if len(self.U) >= _APPROXIMATE_FROM else 0.0)
+        _, i = self._tree.query(self._space(U), k=1, eps=_QUERY_EPS if len(self.U) >= _APPROXIMATE_FROM else 0.0)
         return i, (self.shift * self._trend(U) if self.shift.any() else np.zeros((len(X), len(self.shift))))
 
     def _quantile_z(self, X: np.ndarray, q: int) -> np.ndarray:

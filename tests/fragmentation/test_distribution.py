@@ -147,3 +147,19 @@ def test_impact_batch_refuses_strings_and_downward_normals():
         ImpactBatch(**{**good, "normal": [[0.0, 0.0, -1.0]], "velocity": [[0.0, 0.0, 40.0]]})
     with pytest.raises(InputError, match="ImpactBatch.cor_n = True"):
         ImpactBatch(**{**good, "cor_n": True})
+
+
+def test_neighbourhood_metric_is_chosen_by_leave_one_out_crps(resample):
+    from fragmentation.distribution import METRICS, ResamplingEstimator
+    from fragmentation.model import load_model
+    sel = resample.estimator.selection
+    assert set(sel["loo_crps_by_metric"]) == set(METRICS)
+    assert sel["metric"] == min(sel["loo_crps_by_metric"], key=sel["loo_crps_by_metric"].get)
+    assert resample.estimator.metric in resample.metadata["description"]
+    with pytest.raises(ValueError, match="metric must be one of"):
+        ResamplingEstimator(from_frame(synthetic_frame(space_filling_inputs(16, seed=2), seed=2)), metric="cosine")
+    # a model file written before the metric was chosen searches the standardised features, as it did
+    from pathlib import Path
+    old = load_model(Path(__file__).resolve().parents[2] / "fragmentation/models/resample.joblib")
+    assert old.estimator.metric == "features"
+    assert old.predict_local(np.array([[27e9, 385e6, 60.0, 110e6, 20e9, 40.0, 70.0]])).n_fragments.shape == (1,)
