@@ -145,13 +145,13 @@ class ResamplingEstimator:
         self.S = self.M[:, :N_LEAD] if self.metric == "trend" else self._space(self.U)
         self._build()
 
-    def _space(self, U: np.ndarray) -> np.ndarray:
+    def _space(self, U: np.ndarray, trend: np.ndarray | None = None) -> np.ndarray:
         """Where neighbours are sought: the standardised features, or weighted by a linear fit's sensitivity
-        of the leading outputs, or the trend's prediction of the leading outputs."""
+        of the leading outputs, or the trend's prediction of the leading outputs (`trend`: m(U) if known)."""
         if self.metric == "weighted":
             return U * self.w
         if self.metric == "trend":
-            return self._trend(U)[:, :N_LEAD]
+            return (self._trend(U) if trend is None else trend)[:, :N_LEAD]
         return U
 
     def _build(self) -> None:
@@ -205,11 +205,12 @@ class ResamplingEstimator:
     def _locate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nearest training impact, shift × trend m(x)) of each query."""
         U = (model_features(X) - self.f_mean) / self.f_std
+        m = self._trend(U) if self.shift.any() or self.metric == "trend" else None
         # On large stores an approximate look-up (within 1.5 × the nearest distance; 99.5 % exact on 2,048
         # impacts) halves the query time: what matters is the neighbourhood, which a near-nearest impact
         # shares. Small stores (sparse, and fast to search anyway) are searched exactly.
-        _, i = self._tree.query(self._space(U), k=1, eps=_QUERY_EPS if len(self.U) >= _APPROXIMATE_FROM else 0.0)
-        return i, (self.shift * self._trend(U) if self.shift.any() else np.zeros((len(X), len(self.shift))))
+        _, i = self._tree.query(self._space(U, m), k=1, eps=_QUERY_EPS if len(self.U) >= _APPROXIMATE_FROM else 0.0)
+        return i, (self.shift * m if self.shift.any() else np.zeros((len(X), len(self.shift))))
 
     def _quantile_z(self, X: np.ndarray, q: int) -> np.ndarray:
         i, trend = self._locate(X)
