@@ -34,6 +34,8 @@ def _main(argv: list[str] | None) -> int:
     d.add_argument("outdir", type=Path)
     d.add_argument("--model", type=Path, help="fragmentation model file (None: the rockfall test double)")
     d.add_argument("--blocks-per-cell", type=int, help="blocks per source cell (None: the scene's, rockfall/scenes/quarry.toml)")
+    d.add_argument("--material", type=Path, help="calibration result (result.json) of the block material (None: "
+                   "the scene's Table 6-1 micro-parameters); refused outside the model's ranges")
     c = sub.add_parser("compare", help="invasion areas of two runs and their difference", formatter_class=fmt)
     c.add_argument("without", type=Path)
     c.add_argument("with_frag", type=Path)
@@ -64,7 +66,7 @@ def _main(argv: list[str] | None) -> int:
             print(f"{k}: {p}")
     elif a.cmd == "demo":
         from .demo import demo
-        demo(a.outdir, a.model, a.blocks_per_cell)
+        demo(a.outdir, a.model, a.blocks_per_cell, a.material)
     elif a.cmd == "bench":
         from .bench import ACCURACY_HEADER, HEADER, run_case
         if a.case != "compile":

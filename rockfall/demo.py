@@ -14,7 +14,36 @@ from .run import run
 from .scenes.quarry import PARAMS, make_scene
 
 
-def demo(out_dir: Path, model: Path | None = None, blocks_per_cell: int | None = None) -> dict:
+MATERIAL_KEYS = ("young_c", "cohesion", "friction_deg", "tensile", "ks_kn")
+
+
+def calibrated_material(result: Path) -> dict[str, float]:
+    """The block material of a calibration result (its `micro_parameters`)."""
+    if not result.is_file():
+        raise RockfallInputError(f"--material: calibration result '{result}' not found")
+    mp = json.loads(result.read_text()).get("micro_parameters", {})
+    missing = [k for k in MATERIAL_KEYS if k not in mp]
+    if missing:
+        raise RockfallInputError(f"--material {result}: micro_parameters lack {', '.join(missing)}")
+    return {k: float(mp[k]) for k in MATERIAL_KEYS}
+
+
+def check_material_in_model(material: dict[str, float | None], source: str, model: Path) -> None:
+    """Refuse a block material the model (its metadata file beside it) cannot be asked about: the demo clamps
+    impact conditions (speed, angle, ground) to the model's ranges, never the material."""
+    meta = model.with_suffix(".json")
+    if not meta.is_file():
+        return
+    ranges = json.loads(meta.read_text())["input_ranges"]
+    bad = [f"{k} = {v:g} outside the model's range [{ranges[k][0]:g}, {ranges[k][1]:g}]"
+           for k, v in material.items() if k in ranges and v is not None and not ranges[k][0] <= v <= ranges[k][1]]
+    if bad:
+        raise RockfallInputError(f"block material ({source}): the model {model} cannot be asked about it: "
+                                 + "; ".join(bad))
+
+
+def demo(out_dir: Path, model: Path | None = None, blocks_per_cell: int | None = None,
+         material: Path | None = None) -> dict:
     params = tomllib.loads(PARAMS.read_text())
     if blocks_per_cell is not None:
         params["sources"]["blocks_per_cell"] = check_integer("--blocks-per-cell", blocks_per_cell, 1, 10_000)
@@ -27,10 +56,19 @@ def demo(out_dir: Path, model: Path | None = None, blocks_per_cell: int | None =
             raise RockfallInputError(f"--model: fragmentation model file '{model}' not found")
         fc = cfg_on.fragmentation
         fc.backend, fc.model, fc.clamp = "module", str(model.resolve()), True
-        print(f"fragmentation: model {model} (inputs outside its training ranges are clamped)")
+        print(f"fragmentation: model {model} (impact conditions outside its training ranges are clamped)")
     else:
         print("fragmentation: NO trained model given (--model PATH); using the rockfall TEST DOUBLE "
               "(rockfall.fragmentation_double), not a physical prediction")
+    fc = cfg_on.fragmentation
+    if material is not None:
+        for k, v in calibrated_material(material).items():
+            setattr(fc, k, v)
+    source = str(material) if material is not None else \
+        "the scene's: Table 6-1 micro-parameters of the reference, not calibrated here"
+    if model is not None:
+        check_material_in_model({k: getattr(fc, k) for k in MATERIAL_KEYS}, source, model)
+    print(f"block material: {source}")
     results = {}
     for cfg, sub in ((cfg_off, "without_fragmentation"), (cfg_on, "with_fragmentation")):
         s = run(cfg, out_dir / sub)

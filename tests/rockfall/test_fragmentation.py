@@ -171,3 +171,21 @@ def test_ks_kn_reaches_a_model_that_takes_it_and_is_refused_by_one_trained_witho
         _check_ks_kn(cfg.fragmentation, FixedModel())
     cfg.fragmentation.ks_kn = 0.152
     _check_ks_kn(cfg.fragmentation, FixedModel())
+
+
+def test_demo_takes_a_calibrated_material_and_refuses_one_outside_the_model(tmp_path):
+    import json
+    from pathlib import Path
+    from rockfall.demo import calibrated_material, check_material_in_model
+    from rockfall.errors import RockfallInputError
+    root = Path(__file__).resolve().parents[2]
+    sandstone = root / "calibration/results/sandstone/result.json"
+    mat = calibrated_material(sandstone)
+    assert mat == {k: json.loads(sandstone.read_text())["micro_parameters"][k] for k in mat} and len(mat) == 5
+    # the shipped 250-sphere model's box starts at T = 10 MPa: the calibrated sandstone (5.5 MPa) is refused
+    with pytest.raises(RockfallInputError, match=r"tensile = 5.46\d+e\+06 outside the model's range \[1e\+07, "):
+        check_material_in_model(mat, str(sandstone), root / "fragmentation/models/nn.joblib")
+    check_material_in_model({"young_c": 59e9, "cohesion": 108.5e6, "friction_deg": 57.0, "tensile": 26.2e6,
+                             "ks_kn": None}, "Table 6-1", root / "fragmentation/models/nn.joblib")
+    with pytest.raises(RockfallInputError, match="--material: calibration result .* not found"):
+        calibrated_material(tmp_path / "none.json")
