@@ -18,7 +18,9 @@ velocity components) — 41 values in which the trends are smooth and the scatte
 sensitivity of the leading outputs (count, largest masses: in 8-D most inputs hardly move them, and an
 isotropic neighbourhood spends itself on those); or the trend's own prediction of those leading outputs
 (impacts expected to end alike, wherever their inputs lie; training impacts at their cross-fitted trend).
-The metric, k ∈ K_CANDIDATES and shift on/off are chosen by leave-one-out CRPS on the training impacts.
+The trend's weight decay (ALPHA_CANDIDATES), the metric, k ∈ K_CANDIDATES and
+shift on/off are chosen together by leave-one-out CRPS on the training impacts (on the first 259 impacts of
+database v2 the chosen decay, 0.1, beat the former fixed 1e-3 in both that score and the held-out errors).
 
 Why this method: (1) every sample is a real DEM outcome up to a small smooth correction, so the joint
 structure — masses against count, velocities against masses, the bimodal intact-or-shattered split near
@@ -50,6 +52,7 @@ _QUERY_EPS = 0.5
 _APPROXIMATE_FROM = 1000      # training impacts
 N_LEAD = 4                    # leading outputs of z: log count and the three largest mass fractions
 METRICS = ("features", "weighted", "trend")   # where neighbours are sought (ResamplingEstimator._space)
+ALPHA_CANDIDATES = (0.01, 0.1, 1.0)           # the trend MLP's L2 weight decay
 
 
 def model_features(X: np.ndarray) -> np.ndarray:
@@ -90,7 +93,7 @@ class ResamplingEstimator:
     members, the median and quantiles are m(x) plus per-neighbourhood constants, also made once."""
 
     def __init__(self, ds: Dataset, threshold: float = FRAGMENTED_THRESHOLD, use_ks_kn: bool = False,
-                 k: int | None = None, shift: bool | None = None, hidden: int = 32, alpha: float = 1e-3,
+                 k: int | None = None, shift: bool | None = None, hidden: int = 32, alpha: float | None = None,
                  seed: int = 0, max_iter: int = 3000, folds: int = 5, metric: str | None = None):
         if metric is not None and metric not in METRICS:
             raise ValueError(f"metric must be one of {METRICS} or None (chosen), got {metric!r}")
@@ -106,34 +109,40 @@ class ResamplingEstimator:
         self.z_mean, self.z_std = Z.mean(axis=0), _std(Z)
         self.Z = (Z - self.z_mean) / self.z_std
         self.z_range = (self.Z.min(axis=0), self.Z.max(axis=0))     # a shifted sample stays inside it
-        def mlp() -> MLPRegressor:
-            return MLPRegressor(hidden_layer_sizes=(hidden,), activation="tanh", solver="lbfgs", alpha=alpha,
+        def mlp(h: int, a: float) -> MLPRegressor:
+            return MLPRegressor(hidden_layer_sizes=(h,), activation="tanh", solver="lbfgs", alpha=a,
                                 max_iter=max_iter, random_state=seed)
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            self.trend = mlp().fit(U, self.Z)
-            # Residuals about the trend are taken out of fold (cross-fitted): in-sample residuals of a
-            # flexible fit are shrunk, which would make every interval too narrow.
-            self.M = np.empty_like(self.Z)
-            for fit_rows, held in KFold(min(folds, len(U)), shuffle=True, random_state=seed).split(U):
-                self.M[held] = mlp().fit(U[fit_rows], self.Z[fit_rows]).predict(U[held]).reshape(len(held), -1)
         self.U = U
         coef = np.abs(Ridge(alpha=1.0).fit(U, self.Z[:, :N_LEAD]).coef_).sum(axis=0)
         self.w = coef / coef.mean()
-        # the neighbourhood metric is chosen with k and the shifts, by leave-one-out CRPS (_select)
-        by_metric = {}
-        for self.metric in [metric] if metric is not None else METRICS:
-            self._set_space()
-            by_metric[self.metric] = self._select(k, shift)
-        self.metric = min(by_metric, key=lambda m: min(r["loo_crps"] for r in by_metric[m]["cv"]))
+        # The trend's weight decay, the neighbourhood metric, k and the shifts are chosen together by
+        # leave-one-out CRPS (_select). Residuals about the trend are taken out of fold (cross-fitted):
+        # in-sample residuals of a flexible fit are shrunk, which would make every interval too narrow.
+        folds_of = list(KFold(min(folds, len(U)), shuffle=True, random_state=seed).split(U))
+        table = []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            for a in [alpha] if alpha is not None else ALPHA_CANDIDATES:
+                self.M = np.empty_like(self.Z)
+                for fit_rows, held in folds_of:
+                    self.M[held] = mlp(hidden, a).fit(U[fit_rows], self.Z[fit_rows]).predict(U[held]).reshape(
+                        len(held), -1)
+                for self.metric in [metric] if metric is not None else METRICS:
+                    self._set_space()
+                    sel = self._select(k, shift)
+                    table.append({"alpha": a, "metric": self.metric, "M": self.M,
+                                  "loo_crps": min(r["loo_crps"] for r in sel["cv"]), "selection": sel})
+            best = min(table, key=lambda r: r["loo_crps"])
+            self.trend = mlp(hidden, best["alpha"]).fit(U, self.Z)
+        self.M, self.metric = best["M"], best["metric"]
         self._set_space()
-        self.selection = by_metric[self.metric] | {
-            "metric": self.metric, "loo_crps_by_metric": {m: min(r["loo_crps"] for r in v["cv"])
-                                                          for m, v in by_metric.items()}}
+        self.selection = best["selection"] | {
+            "metric": self.metric, "hidden": hidden, "alpha": best["alpha"],
+            "loo_crps_by_trend_and_metric": [{k: r[k] for k in ("alpha", "metric", "loo_crps")} for r in table]}
         self.k = self.selection["k"]
         self.shift = np.asarray(self.selection["shift"], dtype=float)     # (41,) 1: shifted by the trend
-        self.selection.update(hidden=hidden, alpha=alpha, seed=seed, folds=folds, n_train=len(X))
+        self.selection.update(seed=seed, folds=folds, n_train=len(X))
         _, nb = self._tree.query(self.S, k=self.k)
         self.neighbours = nb.reshape(len(U), self.k)
         # residuals of each neighbourhood about the trend (shift) or the outcomes themselves: (n, k, 41)

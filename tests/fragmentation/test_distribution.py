@@ -149,12 +149,15 @@ def test_impact_batch_refuses_strings_and_downward_normals():
         ImpactBatch(**{**good, "cor_n": True})
 
 
-def test_neighbourhood_metric_is_chosen_by_leave_one_out_crps(resample):
-    from fragmentation.distribution import METRICS, ResamplingEstimator
+def test_trend_and_neighbourhood_metric_are_chosen_by_leave_one_out_crps(resample):
+    from fragmentation.distribution import ALPHA_CANDIDATES, METRICS, ResamplingEstimator
     from fragmentation.model import load_model
     sel = resample.estimator.selection
-    assert set(sel["loo_crps_by_metric"]) == set(METRICS)
-    assert sel["metric"] == min(sel["loo_crps_by_metric"], key=sel["loo_crps_by_metric"].get)
+    table = sel["loo_crps_by_trend_and_metric"]
+    assert len(table) == len(ALPHA_CANDIDATES) * len(METRICS)
+    best = min(table, key=lambda r: r["loo_crps"])
+    assert (sel["metric"], sel["alpha"]) == (best["metric"], best["alpha"])
+    assert resample.estimator.trend.alpha == sel["alpha"]
     assert resample.estimator.metric in resample.metadata["description"]
     with pytest.raises(ValueError, match="metric must be one of"):
         ResamplingEstimator(from_frame(synthetic_frame(space_filling_inputs(16, seed=2), seed=2)), metric="cosine")
