@@ -109,8 +109,8 @@ class ResamplingEstimator:
         self.z_mean, self.z_std = Z.mean(axis=0), _std(Z)
         self.Z = (Z - self.z_mean) / self.z_std
         self.z_range = (self.Z.min(axis=0), self.Z.max(axis=0))     # a shifted sample stays inside it
-        def mlp(h: int, a: float) -> MLPRegressor:
-            return MLPRegressor(hidden_layer_sizes=(h,), activation="tanh", solver="lbfgs", alpha=a,
+        def mlp(a: float) -> MLPRegressor:
+            return MLPRegressor(hidden_layer_sizes=(hidden,), activation="tanh", solver="lbfgs", alpha=a,
                                 max_iter=max_iter, random_state=seed)
 
         self.U = U
@@ -126,7 +126,7 @@ class ResamplingEstimator:
             for a in [alpha] if alpha is not None else ALPHA_CANDIDATES:
                 self.M = np.empty_like(self.Z)
                 for fit_rows, held in folds_of:
-                    self.M[held] = mlp(hidden, a).fit(U[fit_rows], self.Z[fit_rows]).predict(U[held]).reshape(
+                    self.M[held] = mlp(a).fit(U[fit_rows], self.Z[fit_rows]).predict(U[held]).reshape(
                         len(held), -1)
                 for self.metric in [metric] if metric is not None else METRICS:
                     self._set_space()
@@ -134,7 +134,7 @@ class ResamplingEstimator:
                     table.append({"alpha": a, "metric": self.metric, "M": self.M,
                                   "loo_crps": min(r["loo_crps"] for r in sel["cv"]), "selection": sel})
             best = min(table, key=lambda r: r["loo_crps"])
-            self.trend = mlp(hidden, best["alpha"]).fit(U, self.Z)
+            self.trend = mlp(best["alpha"]).fit(U, self.Z)
         self.M, self.metric = best["M"], best["metric"]
         self._set_space()
         self.selection = best["selection"] | {
