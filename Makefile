@@ -147,7 +147,8 @@ $(PIPE)/db/v2_adaptive_%.h5.provenance.json: $(PIPE)/db/adaptive_%/spec.toml | $
 # 4. fragmentation models on the space-filling and the adaptive stores (train reuses a model of the same data)
 TRAIN_STORES := $(STORE) $(ADAPT_STORES)
 $(MODELS)/resample.joblib.provenance.json: $(TRAIN_STORES:%=%.provenance.json) $(TEST_STORE).provenance.json | $(STAMP)
-	$(PY) -m fragmentation train --database $(TRAIN_STORES) --test-database $(TEST_STORE) --out $(MODELS)
+	$(PY) -m fragmentation train --database $(TRAIN_STORES) --test-database $(TEST_STORE) --out $(MODELS) \
+		--interp-scattered
 	$(PIPELINE) stamp $(MODELS)/resample.joblib --inputs $(TRAIN_STORES) $(TEST_STORE) --command "fragmentation train"
 
 # 5. the quarry scene, run configurations with the calibrated material, rockfall runs and the comparison

@@ -58,7 +58,8 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--max-iter", type=int, default=2000, help="L-BFGS iterations per network (nn)")
     t.add_argument("--interp-scattered", action="store_true",
-                   help="data not on a full grid: use the LinearNDInterpolator fallback instead of refusing")
+                   help="data not on a full grid (database v2): interpolate on a grid made from them (interp.py) "
+                        "instead of refusing")
     t.add_argument("--force", action="store_true", help="re-train even if matching model files exist")
     t.add_argument("--note", help="a note stored in the model files and the report (what the model is)")
 

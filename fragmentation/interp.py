@@ -7,16 +7,18 @@ Stage 1 reads the interpolated largest-fragment fraction: heavily fragmented bel
 
 The database must be a full rectangular grid: every combination of every input's levels, each present
 (repeats at a grid point are averaged). An input with a single level is fixed (the model then accepts only
-that value). Data that are not a grid are refused with the reason unless scattered=True, the documented
-fallback: scipy's LinearNDInterpolator (Delaunay, piecewise linear, not Eqs. 5-1…5-4) on inputs scaled to
-[0, 1], with the nearest impact outside the data's convex hull; its Delaunay set-up grows fast with the
-number of impacts in 7-D.
+that value). Data that are not a grid (database v2: Sobol and adaptive points) are refused with the reason
+unless scattered=True: then the grid is made from them — `levels` equally spaced levels of each input over
+the data's range (its own units, as the reference's), each node's 41 values the inverse-square-distance mean
+of its k nearest impacts (inputs scaled to [0, 1]) — and interpolated by the same Eqs. 5-1…5-4. (A Delaunay
+interpolation of the scattered impacts, the earlier fallback, does not scale: 1.1 million simplices and 86 s
+for 500 random points in 7-D, measured; the v2 store has 3,000.)
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator, RegularGridInterpolator
-from scipy.spatial import Delaunay
+from scipy.interpolate import RegularGridInterpolator
+from scipy.spatial import cKDTree
 
 from .dataset import Dataset
 from .schema import FRAGMENTED_THRESHOLD, INPUTS, N_LARGEST
@@ -57,16 +59,31 @@ def grid_of(X: np.ndarray, Y: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]
     return list(axes), (sums / counts[:, None]).reshape(shape + (Y.shape[1],))
 
 
-class InterpolationEstimator:
-    """Multilinear (or, if asked, scattered linear) interpolation of the 41 outputs."""
+def grid_from_scattered(X: np.ndarray, Y: np.ndarray, levels: int, k: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """(levels of each input, node values of shape levels + (m,)): `levels` equally spaced levels over each
+    input's range (one level for a constant input), each node the inverse-square-distance mean of the outputs
+    of its k nearest data points in inputs scaled to [0, 1]."""
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    axes = [np.linspace(a, b, levels) if b > a else np.array([a]) for a, b in zip(lo, hi)]
+    span = np.where(hi > lo, hi - lo, 1.0)
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, X.shape[1])
+    dist, idx = cKDTree((X - lo) / span).query((nodes - lo) / span, k=min(k, len(X)))
+    w = 1.0 / (dist.reshape(len(nodes), -1) ** 2 + 1e-24)
+    values = (w[..., None] * Y[idx.reshape(len(nodes), -1)]).sum(axis=1) / w.sum(axis=1)[:, None]
+    return axes, values.reshape(tuple(len(a) for a in axes) + (Y.shape[1],))
 
-    def __init__(self, ds: Dataset, threshold: float = FRAGMENTED_THRESHOLD, scattered: bool = False):
+
+class InterpolationEstimator:
+    """Multilinear interpolation of the 41 outputs on the database grid, or on a grid made from scattered
+    data (module doc)."""
+
+    def __init__(self, ds: Dataset, threshold: float = FRAGMENTED_THRESHOLD, scattered: bool = False,
+                 levels: int = 4, k: int = 8):
         self.threshold = threshold
         Y = outputs_matrix(ds)
         if scattered:
-            self.kind = "scattered"
-            self.lo, self.hi = ds.X.min(axis=0), ds.X.max(axis=0)
-            self.points, self.values = ds.X, Y
+            self.kind, self.n_impacts, self.k = "gridded", len(ds.X), k
+            self.axes, self.values = grid_from_scattered(ds.X, Y, levels, k)
         else:
             self.kind = "grid"
             self.axes, self.values = grid_of(ds.X, Y)
@@ -76,23 +93,13 @@ class InterpolationEstimator:
         # Two interpolants, as the two stages: count and largest fraction for every impact, the other 39
         # outputs only where stage 1 says heavily fragmented (the cost grows with the outputs interpolated).
         parts = (slice(0, 2), slice(2, None))
-        if self.kind == "grid":
-            self.active = [j for j, a in enumerate(self.axes) if len(a) > 1]
-            values = self.values.reshape(tuple(len(a) for a in self.axes if len(a) > 1) + (-1,))
-            axes = [self.axes[j] for j in self.active]
-            self._f = [RegularGridInterpolator(axes, values[..., p], method="linear") for p in parts]
-        else:
-            self.active = [j for j in range(len(self.lo)) if self.hi[j] > self.lo[j]]
-            tri = Delaunay(self._unit(self.points))
-            self._f = [LinearNDInterpolator(tri, self.values[:, p]) for p in parts]
-            self._nearest = [NearestNDInterpolator(tri.points, self.values[:, p]) for p in parts]
-
-    def _unit(self, X: np.ndarray) -> np.ndarray:
-        a = self.active
-        return (X[:, a] - self.lo[a]) / (self.hi[a] - self.lo[a])
+        self.active = [j for j, a in enumerate(self.axes) if len(a) > 1]
+        values = self.values.reshape(tuple(len(a) for a in self.axes if len(a) > 1) + (-1,))
+        axes = [self.axes[j] for j in self.active]
+        self._f = [RegularGridInterpolator(axes, values[..., p], method="linear") for p in parts]
 
     def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k not in ("_f", "_nearest")}
+        return {k: v for k, v in self.__dict__.items() if k != "_f"}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
@@ -103,18 +110,16 @@ class InterpolationEstimator:
         if self.kind == "grid":
             return ("multilinear on a " + " × ".join(str(len(a)) for a in self.axes) + " grid "
                     "(RegularGridInterpolator, Eqs. 5-1…5-4)")
-        return (f"scattered linear on {len(self.points)} impacts (LinearNDInterpolator + nearest outside the "
-                "hull; NOT the grid method of Eqs. 5-1…5-4: the training data are not a grid)")
+        return ("multilinear (Eqs. 5-1…5-4) on a " + " × ".join(str(len(a)) for a in self.axes) + " grid MADE "
+                f"from {self.n_impacts} scattered impacts (each node the inverse-distance mean of its {self.k} "
+                "nearest; the training data are not a grid)")
 
     def _part(self, k: int, X: np.ndarray) -> np.ndarray:
-        if self.kind == "grid":
-            return self._f[k](X[:, self.active])
-        u = self._unit(X)
-        Y = self._f[k](u)
-        outside = np.isnan(Y).any(axis=1)
-        if outside.any():
-            Y[outside] = self._nearest[k](u[outside])
-        return Y
+        # the model's input box may reach past the data (a design box: metadata design_box) by the strip a
+        # space-filling design leaves at the edges: held at the grid's edge there, not extrapolated
+        lo = np.array([self.axes[j][0] for j in self.active])
+        hi = np.array([self.axes[j][-1] for j in self.active])
+        return self._f[k](np.clip(X[:, self.active], lo, hi))
 
     def interpolate(self, X: np.ndarray) -> np.ndarray:
         """(n, 41) interpolated outputs at inputs X (n, 7) inside the data's ranges."""

@@ -55,9 +55,18 @@ def test_incomplete_grid_is_refused_with_the_reason_and_scattered_fallback_works
     ds = dataset(np.delete(X, 5, axis=0))
     with pytest.raises(ValueError, match="not a full grid.*1 of 192 grid points empty.*scattered"):
         InterpolationEstimator(ds)
-    est = InterpolationEstimator(ds, scattered=True)
-    assert "NOT the grid method" in est.description
-    np.testing.assert_allclose(est.interpolate(ds.X[:20]), outputs(ds)[:20], rtol=1e-8, atol=1e-8)
+    # scattered: a grid is made from the data; 2 levels here, so its nodes are the 2^7 corners of the data
+    corners = grid_inputs(dict(zip(INPUTS, (2,) * 7)))
+    kept = np.delete(corners, 5, axis=0)
+    ds = dataset(kept)
+    est = InterpolationEstimator(ds, scattered=True, levels=2, k=7)
+    assert "grid MADE from 127 scattered impacts" in est.description
+    Y = outputs(ds)
+    np.testing.assert_allclose(est.interpolate(kept), Y, rtol=1e-9, atol=1e-9)   # a node on an impact is it
+    # the missing corner: the mean of its 7 neighbours along the cell's edges (all at scaled distance 1)
+    near = np.abs((kept - corners[5]) / np.ptp(corners, axis=0)).sum(axis=1) == 1
+    assert near.sum() == 7
+    np.testing.assert_allclose(est.interpolate(corners[5][None])[0], Y[near].mean(axis=0), rtol=1e-9)
 
 
 def test_repeats_are_averaged_and_single_level_inputs_are_fixed():
