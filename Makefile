@@ -11,7 +11,7 @@ APT_PACKAGES := yade python3-venv python3-numba python3-numpy python3-scipy pyth
 
 .PHONY: setup test demo rockfall-demo impact-demo fragmentation-models validation \
 	calibrate-granite clean-cache materials calibrations database adaptive models learning-curve maps \
-	pipeline-status \
+	pipeline-status readme-figures \
 	case-california case-rossing case-argyle cases
 
 setup: $(STAMP)
@@ -36,6 +36,15 @@ demo: setup rockfall-demo impact-demo
 MODEL := fragmentation/models/nn.joblib
 rockfall-demo: setup
 	$(PY) -m rockfall demo out/rockfall_demo $(if $(wildcard $(MODEL)),--model $(MODEL),)
+
+# The README's figures (docs/images/) from the demo's outputs: run after the demo's model or scene changes.
+README_FIGURES := rockfall_comparison:rockfall_demo/comparison/comparison \
+	rockfall_map_fragmentation:rockfall_demo/with_fragmentation/map rockfall_hazard:rockfall_demo/with_fragmentation/hazard \
+	rockfall_barrier_design:rockfall_demo/comparison/barrier_design_comparison \
+	rockfall_barrier_hist:rockfall_demo/with_fragmentation/barrier_hist impact_energy:impact_demo/energy \
+	impact_fragments:impact_demo/fragments
+readme-figures: demo
+	$(foreach f,$(README_FIGURES),cp out/$(word 2,$(subst :, ,$(f))).png docs/images/$(word 1,$(subst :, ,$(f))).png;)
 
 # One impact of the bundled default block, with its plots (out/impact_demo/).
 impact-demo: setup
