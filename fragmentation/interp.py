@@ -97,9 +97,10 @@ class InterpolationEstimator:
         values = self.values.reshape(tuple(len(a) for a in self.axes if len(a) > 1) + (-1,))
         axes = [self.axes[j] for j in self.active]
         self._f = [RegularGridInterpolator(axes, values[..., p], method="linear") for p in parts]
+        self._lo, self._hi = np.array([a[0] for a in axes]), np.array([a[-1] for a in axes])
 
     def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k != "_f"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_f", "_lo", "_hi")}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
@@ -117,9 +118,7 @@ class InterpolationEstimator:
     def _part(self, k: int, X: np.ndarray) -> np.ndarray:
         # the model's input box may reach past the data (a design box: metadata design_box) by the strip a
         # space-filling design leaves at the edges: held at the grid's edge there, not extrapolated
-        lo = np.array([self.axes[j][0] for j in self.active])
-        hi = np.array([self.axes[j][-1] for j in self.active])
-        return self._f[k](np.clip(X[:, self.active], lo, hi))
+        return self._f[k](np.clip(X[:, self.active], self._lo, self._hi))
 
     def interpolate(self, X: np.ndarray) -> np.ndarray:
         """(n, 41) interpolated outputs at inputs X (n, 7) inside the data's ranges."""

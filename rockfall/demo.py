@@ -51,16 +51,15 @@ def demo(out_dir: Path, model: Path | None = None, blocks_per_cell: int | None =
     paths = make_scene(scene_dir, params)
     cfg_off = load_config(paths["quarry_intact"])
     cfg_on = load_config(paths["quarry_fragmentation"])
+    fc = cfg_on.fragmentation
     if model is not None:
         if not model.is_file():
             raise RockfallInputError(f"--model: fragmentation model file '{model}' not found")
-        fc = cfg_on.fragmentation
         fc.backend, fc.model, fc.clamp = "module", str(model.resolve()), True
         print(f"fragmentation: model {model} (impact conditions outside its training ranges are clamped)")
     else:
         print("fragmentation: NO trained model given (--model PATH); using the rockfall TEST DOUBLE "
               "(rockfall.fragmentation_double), not a physical prediction")
-    fc = cfg_on.fragmentation
     if material is not None:
         for k, v in calibrated_material(material).items():
             setattr(fc, k, v)
