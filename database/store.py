@@ -163,9 +163,31 @@ def check_store(path: str | Path, spec: SweepSpec | None = None) -> StoreInfo:
             raise StoreError(f"{path}: built from another sweep spec ({info.spec_name!r}, hash "
                              f"{info.spec_hash[:12]} != {spec.hash[:12]}); left untouched -- choose another --out")
         if info.points_hash != spec.points_hash():
-            raise StoreError(f"{path}: same spec but its points differ from the ones generated now "
-                             f"(sampler changed?); left untouched")
+            _check_points_match(path, spec)
     return info
+
+
+# The points hash is of exact floats; another CPU or libm can change a log-scaled axis's value in its last bits
+# (seen: 4e-15 relative, on a new machine), which is no other design.
+POINTS_RTOL = 1e-12
+
+
+def _check_points_match(path: Path, spec: SweepSpec) -> None:
+    """StoreError unless every stored point has the seed and, within POINTS_RTOL, the values of the point the
+    spec generates now (the points hash differs, so the sampler may have changed)."""
+    generated = spec.points()
+    with open_store(path) as f:
+        index = _read(f, "points/index", path)
+        seeds = _read(f, "points/seed", path)
+        stored = {p: _read(f, f"inputs/{p}", path) for p in generated[0].values if f"inputs/{p}" in f}
+    for k, (i, seed) in enumerate(zip(index.tolist(), seeds.tolist())):
+        point = generated[i] if 0 <= i < len(generated) else None
+        differ = point is None or point.seed != seed or any(
+            not np.isclose(stored[p][k], v, rtol=POINTS_RTOL, atol=0.0) for p, v in point.values.items()
+            if p in stored)
+        if differ:
+            raise StoreError(f"{path}: same spec but its point {i} differs from the one generated now "
+                             f"(sampler changed?); left untouched")
 
 
 def verify_store(path: str | Path) -> list[str]:

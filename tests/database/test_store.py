@@ -135,3 +135,22 @@ def test_cli_info_and_errors(built, tmp_path, capsys):
     bad.write_text("x")
     assert main(["info", str(bad)]) == 2
     assert "not a readable HDF5 file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("relative, accepted", [(4e-15, True), (1e-6, False)])
+def test_points_changed_in_their_last_bits_are_the_same_design(built, tmp_path, relative, accepted):
+    # another CPU's libm moved log-scaled Sobol values by 4e-15 (the points hash then differs): a resume must
+    # go on; a sampler that really changed must be refused
+    spec, out = built
+    recs = load_records(out)
+    k = sorted(recs)[3]
+    recs[k]["inputs"]["velocity"] *= 1 + relative
+    moved = tmp_path / "moved.h5"
+    write_store(moved, spec, recs, check_store(out).provenance)
+    with h5py.File(moved, "a") as f:
+        f.attrs["points_hash"] = "hash-of-another-machine"
+    if accepted:
+        assert check_store(moved, spec).n_stored == len(recs)
+    else:
+        with pytest.raises(StoreError, match=f"its point {k} differs from the one generated now"):
+            check_store(moved, spec)
