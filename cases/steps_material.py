@@ -6,7 +6,8 @@ import json
 import tomllib
 from pathlib import Path
 
-from pipeline.steps import MATERIAL_KEYS, check_material
+from fragmentation.material import MATERIAL_KEYS, material_problems
+from pipeline.steps import check_material
 from rockfrag.validation import InputError
 
 from .common import ROOT
@@ -22,9 +23,7 @@ def material_for_model(case: dict, model: Path) -> dict:
         mp = check_material(res, meta, db_spec, spec["name"], spec.get("ks_kn_rtol", 0.05))
         return {"name": spec["name"], "source": spec["calibration"], "calibrated": True, **mp}
     mp = {k: float(spec["stand_in"][k]) for k in MATERIAL_KEYS + ("ks_kn",)}
-    ranges = meta["input_ranges"]
-    bad = [f"{k} = {mp[k]:g} outside [{ranges[k][0]:g}, {ranges[k][1]:g}]" for k in MATERIAL_KEYS
-           if not ranges[k][0] <= mp[k] <= ranges[k][1]]
+    bad = material_problems(mp, meta, spec.get("ks_kn_rtol", 0.05))
     if bad:
         raise InputError("material.stand_in: " + "; ".join(bad))
     return {"name": spec["name"], "source": spec["stand_in_source"], "calibrated": False, **mp}

@@ -13,10 +13,9 @@ from rockfrag.cli import IncompleteError
 from rockfrag.validation import InputError, read_toml
 from rockfrag.version import file_sha256
 
-from .provenance import record, sidecar, write_if_changed, write_json_atomic
 from rockfrag.tomlout import dumps
 
-MATERIAL_KEYS = ("young_c", "cohesion", "friction_deg", "tensile")     # the fragmentation module's material inputs
+from .provenance import record, sidecar, write_if_changed, write_json_atomic
 
 
 def database_resolution(spec_path: str | Path) -> int:
@@ -108,19 +107,20 @@ def _stored_hash(path: Path) -> str:
 
 def check_material(result: dict, model_meta: dict, spec: dict, name: str, ks_kn_rtol: float) -> dict:
     """Refuse a calibrated material the fragmentation module cannot be asked about: micro-parameters outside
-    the model's training ranges, K_s/K_n or resolution other than the database's."""
+    the model's training ranges (fragmentation.material), K_s/K_n unlike the model's (or, for a model that does
+    not record it, the database's), a resolution other than the database's."""
+    from fragmentation.material import MATERIAL_KEYS, describes_ks_kn, material_problems   # heavy: only here
     mp = result["micro_parameters"]
-    ranges = model_meta["input_ranges"]
-    problems = [f"{k} = {mp[k]:g} outside the model's training range [{ranges[k][0]:g}, {ranges[k][1]:g}]"
-                for k in MATERIAL_KEYS if not ranges[k][0] <= mp[k] <= ranges[k][1]]
+    problems = material_problems(mp, model_meta, ks_kn_rtol)
     fixed, varied = spec.get("fixed", {}), spec.get("varied", {})
-    if "ks_kn" in varied:
-        lo, hi = varied["ks_kn"].get("low"), varied["ks_kn"].get("high")
-        if lo is not None and not lo <= mp["ks_kn"] <= hi:
-            problems.append(f"ks_kn = {mp['ks_kn']:g} outside the database's [{lo:g}, {hi:g}]")
-    elif "ks_kn" in fixed and abs(mp["ks_kn"] / fixed["ks_kn"] - 1.0) > ks_kn_rtol:
-        problems.append(f"ks_kn = {mp['ks_kn']:g} differs from the database's {fixed['ks_kn']:g} by more "
-                        f"than {ks_kn_rtol:.0%}")
+    if not describes_ks_kn(model_meta):
+        if "ks_kn" in varied:
+            lo, hi = varied["ks_kn"].get("low"), varied["ks_kn"].get("high")
+            if lo is not None and not lo <= mp["ks_kn"] <= hi:
+                problems.append(f"ks_kn = {mp['ks_kn']:g} outside the database's [{lo:g}, {hi:g}]")
+        elif "ks_kn" in fixed and abs(mp["ks_kn"] / fixed["ks_kn"] - 1.0) > ks_kn_rtol:
+            problems.append(f"ks_kn = {mp['ks_kn']:g} differs from the database's {fixed['ks_kn']:g} by more "
+                            f"than {ks_kn_rtol:.0%}")
     if result.get("scene", {}).get("particles") != fixed.get("n_particles"):
         problems.append(f"calibrated at {result.get('scene', {}).get('particles')} particles, the database's "
                         f"block has {fixed.get('n_particles')}")

@@ -34,9 +34,8 @@ def check_material_in_model(material: dict[str, float | None], source: str, mode
     meta = model.with_suffix(".json")
     if not meta.is_file():
         return
-    ranges = json.loads(meta.read_text())["input_ranges"]
-    bad = [f"{k} = {v:g} outside the model's range [{ranges[k][0]:g}, {ranges[k][1]:g}]"
-           for k, v in material.items() if k in ranges and v is not None and not ranges[k][0] <= v <= ranges[k][1]]
+    from fragmentation.material import material_problems        # the real module: only with a model
+    bad = material_problems(material, json.loads(meta.read_text()))
     if bad:
         raise RockfallInputError(f"block material ({source}): the model {model} cannot be asked about it: "
                                  + "; ".join(bad))

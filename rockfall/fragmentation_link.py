@@ -36,17 +36,9 @@ def load_fragmentation(fc: FragmentationConfig) -> tuple[Any, Any]:
 
 def _check_ks_kn(fc: FragmentationConfig, model: Any, rtol: float = 0.05) -> None:
     """K_s/K_n is the model's 8th input (a store that varies it) or fixed at its training value: the block
-    material's must be given in the first case and match within rtol in the second."""
-    meta = getattr(model, "metadata", {})
-    if "ks_kn" in getattr(model, "inputs", ()):
-        if fc.ks_kn is None:
-            lo, hi = meta.get("input_ranges", {}).get("ks_kn", ("?", "?"))
-            raise RockfallInputError(f"[fragmentation] ks_kn: this model takes the block material's K_s/K_n as "
-                                     f"an input (training range [{lo}, {hi}]); set ks_kn (a calibration "
-                                     "result's micro_parameters give it)")
-        return
-    fixed = meta.get("fixed_inputs", {}).get("ks_kn")
-    if fc.ks_kn is not None and fixed is not None and abs(fc.ks_kn / fixed - 1.0) > rtol:
-        raise RockfallInputError(f"[fragmentation] ks_kn = {fc.ks_kn:g}: this model was trained at K_s/K_n = "
-                                 f"{fixed:g} only (allowed within {rtol:.0%}); use a model trained on a store "
-                                 "that varies K_s/K_n")
+    material's must be given and inside the range in the first case and match within rtol in the second."""
+    from fragmentation.material import material_problems
+    bad = material_problems({"ks_kn": fc.ks_kn}, getattr(model, "metadata", {}), rtol)
+    if bad:
+        raise RockfallInputError("[fragmentation] " + "; ".join(bad) + " (a calibration result's "
+                                 "micro_parameters give the block's K_s/K_n)")

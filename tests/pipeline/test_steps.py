@@ -46,7 +46,7 @@ def test_todays_granite_is_refused_naming_each_reason() -> None:
     with pytest.raises(InputError) as err:
         steps.check_material(res, MODEL_META, SPEC, "granite", ks_kn_rtol=0.05)
     text = str(err.value)
-    assert "friction_deg = 11.406 outside the model's training range [30, 80]" in text
+    assert "friction_deg = 11.406 deg outside the model's range [30 deg, 80 deg]" in text
     assert "ks_kn = 0.223353 differs from the database's 0.15" in text
     assert "calibrated at 300 particles, the database's block has 250" in text
 

@@ -148,7 +148,7 @@ def test_ks_kn_reaches_a_model_that_takes_it_and_is_refused_by_one_trained_witho
     class KsModel(DoubleModel):                   # a model of a store that varies K_s/K_n (database v2)
         inputs = ("young_c", "cohesion", "friction_deg", "tensile", "ground_young", "velocity", "incidence_deg",
                   "ks_kn")
-        metadata = {"input_ranges": {"ks_kn": [0.1, 0.45]}}
+        metadata = {"inputs": list(inputs), "input_ranges": {"ks_kn": [0.1, 0.45]}}
         seen: list = []
 
         def predict(self, batch, clamp=False):
@@ -157,7 +157,7 @@ def test_ks_kn_reaches_a_model_that_takes_it_and_is_refused_by_one_trained_witho
 
     cfg = exact_config()
     cfg.fragmentation.enabled = True
-    with pytest.raises(RockfallInputError, match=r"\[fragmentation\] ks_kn: .*input \(training range \[0.1, 0.45\]\)"):
+    with pytest.raises(RockfallInputError, match=r"\[fragmentation\] ks_kn is an input of this model \(range \[0.1, 0.45\]\); it is not given"):
         _check_ks_kn(cfg.fragmentation, KsModel())
     cfg.fragmentation.ks_kn = 0.3
     _check_ks_kn(cfg.fragmentation, KsModel())
@@ -183,7 +183,7 @@ def test_demo_takes_a_calibrated_material_and_refuses_one_outside_the_model(tmp_
     mat = calibrated_material(sandstone)
     assert mat == {k: json.loads(sandstone.read_text())["micro_parameters"][k] for k in mat} and len(mat) == 5
     # the shipped 250-sphere model's box starts at T = 10 MPa: the calibrated sandstone (5.5 MPa) is refused
-    with pytest.raises(RockfallInputError, match=r"tensile = 5.46\d+e\+06 outside the model's range \[1e\+07, "):
+    with pytest.raises(RockfallInputError, match=r"tensile = 5.46\d+e\+06 Pa outside the model's range \[1e\+07 Pa, "):
         check_material_in_model(mat, str(sandstone), root / "fragmentation/models/nn.joblib")
     check_material_in_model({"young_c": 59e9, "cohesion": 108.5e6, "friction_deg": 57.0, "tensile": 26.2e6,
                              "ks_kn": None}, "Table 6-1", root / "fragmentation/models/nn.joblib")
