@@ -8,7 +8,8 @@ JSON per run) and plotted:
 
 python -m calibration.studies boundaries --out out/boundaries [--particles 500]
 python -m calibration.studies rates --out out/rates [--rates 1 3 10 30 100] [--particles 600]
-python -m calibration.studies interval|damping|resolution --out DIR   (benchmark sweeps)
+python -m calibration.studies interval|damping|resolution|interaction-range --out DIR [--seeds 0 1 2]
+    (benchmark sweeps; interaction-range: the reference's Table 6-2 quartzite on the database's specimen)
 """
 from __future__ import annotations
 
@@ -127,6 +128,13 @@ def rates(out: Path, particles: int, seed: int, rate_list: list[float], max_stra
     return {"rows": rows}
 
 
+#: Table 6-2 intact quartzite (the reference's 2,500-sphere identification) on this package's calibration specimen
+#: at the database's resolution (calibration/materials/quartzite_intact.toml: 600 spheres, 50 x 100 mm x 2.788)
+QUARTZITE_ON_DATABASE_SPECIMEN = {
+    "--young-c": 138.3e9, "--ks-kn": 0.12, "--cohesion": 350e6, "--friction": 60.0, "--tensile": 120e6,
+    "--density": 2600.0, "--radius": 0.0697, "--height": 0.2788, "--particles": 600, "--strain-rate": 3.587,
+    "--dt-safety": 0.6}
+
 #: the benchmark sweeps: (scene, fixed options, varied option, values)
 SWEEPS = {
     "interval": ("triaxial", {**GRANITE, "--young-c": 57.5e9, "--ks-kn": 0.13, "--confinement": 10e6,
@@ -136,19 +144,52 @@ SWEEPS = {
                 "--damping", [0.1, 0.3, 0.5, 0.7, 0.9]),
     "resolution": ("ucs", {**GRANITE, "--young-c": 57.5e9, "--ks-kn": 0.13, "--strain-rate": 10.0,
                            "--dt-safety": 0.6}, "--particles", [150, 300, 600, 1200]),
+    # the reference's quartzite on our specimen: what the interaction range does to E and UCS (CASE_STUDIES.md)
+    "interaction-range": ("ucs", QUARTZITE_ON_DATABASE_SPECIMEN, "--interaction-range", [1.1, 1.2, 1.3]),
 }
 
 
-def sweep(study: str, out: Path, seed: int) -> dict:
+def sweep(study: str, out: Path, seeds: list[int]) -> dict:
+    """Each value of the study's option over the packing seeds; rows per run and the median (min, max) per
+    value (a packing is one draw: SPEC §8)."""
     scene, fixed, key, values = SWEEPS[study]
+    name = key.lstrip("-")
     rows = []
     for v in values:
-        r = _run(scene, {**fixed, key: v, "--seed": seed}, out / f"{study}_{v:g}.json")
-        rows.append({key.lstrip("-"): v, "peak_stress": r["peak_stress"], "young": r["young"],
-                     "poisson": r["poisson"], "failure_strain": r["failure_strain"], "steps": r["steps"],
-                     "wall_time_s": r["wall_time_s"], "n_particles": r["n_particles"]})
-        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-    return {"scene": scene, "fixed": fixed, "rows": rows}
+        for seed in seeds:
+            r = _run(scene, {**fixed, key: v, "--seed": seed}, out / f"{study}_{v:g}_seed{seed}.json")
+            rows.append({name: v, "seed": seed, "peak_stress": r["peak_stress"], "young": r["young"],
+                         "poisson": r["poisson"], "failure_strain": r["failure_strain"], "steps": r["steps"],
+                         "wall_time_s": r["wall_time_s"], "n_particles": r["n_particles"],
+                         "bonds_per_particle": 2.0 * r["n_bonds"] / r["n_particles"]})
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    stats = ("peak_stress", "young", "poisson", "failure_strain", "bonds_per_particle")
+    by_value = [{name: v, **{q: _median_range([row[q] for row in rows if row[name] == v]) for q in stats}}
+                for v in values]
+    _plot_sweep(out / f"{study}.png", name, by_value, f"{scene} scene, seeds {', '.join(map(str, seeds))}")
+    return {"scene": scene, "fixed": fixed, "seeds": seeds, "rows": rows, "by_value": by_value}
+
+
+def _plot_sweep(path: Path, name: str, by_value: list[dict], title: str) -> None:
+    """Peak stress and Young's modulus against the swept option: median over the seeds, bars min to max."""
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    x = [row[name] for row in by_value]
+    for a, q, label in ((ax[0], "peak_stress", "peak stress (MPa)"), (ax[1], "young", "E (GPa)")):
+        scale = 1e-6 if q == "peak_stress" else 1e-9
+        med = np.array([row[q]["median"] for row in by_value]) * scale
+        lo = np.array([row[q]["min"] for row in by_value]) * scale
+        hi = np.array([row[q]["max"] for row in by_value]) * scale
+        a.errorbar(x, med, yerr=[med - lo, hi - med], fmt="ko-", capsize=4)
+        a.set_xlabel(name); a.set_ylabel(label)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _median_range(x: list[float]) -> dict:
+    return {"median": float(np.median(x)), "min": float(np.min(x)), "max": float(np.max(x))}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -157,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--particles", type=int)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", type=int, nargs="+", help="benchmark sweeps: packing seeds (default: --seed)")
     ap.add_argument("--strain-rate", type=float, default=10.0, help="boundaries: platen strain rate (1/s)")
     ap.add_argument("--rates", type=float, nargs="+", default=[1.0, 3.0, 10.0, 30.0, 100.0])
     ap.add_argument("--max-strain", type=float, default=0.03, help="rates: run each test to this axial strain")
@@ -168,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     elif a.study == "rates":
         summary = rates(out, a.particles or 600, a.seed, a.rates, a.max_strain)
     else:
-        summary = sweep(a.study, out, a.seed)
+        summary = sweep(a.study, out, a.seeds or [a.seed])
     with open(out / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=1)
     print(json.dumps(summary, indent=1))
