@@ -63,7 +63,8 @@ def run_learning_curve(out: Path, start: int, batch: int, largest: int, repeats:
     state = json.loads(path.read_text()) if path.is_file() else {}
     if state.get("config") != config:
         state = {"config": config, "rows": {}}
-    state["code_version"] = code_version()
+    version = code_version()          # of the code this process runs (the tree may change while it runs)
+    state["code_version"] = version
     test = from_frame(heldout_frame(heldout_points, 5, seed=7, scatter=SCATTER))
     box = table_5_2_box()
     sizes = list(range(start, largest + 1, batch))
@@ -72,7 +73,7 @@ def run_learning_curve(out: Path, start: int, batch: int, largest: int, repeats:
         model = train_model(ds, "resample", seed=r)
         res = evaluate_heldout({"resample": model}, ds, test, n_samples=100, seed=r, truth=truth_sampler)
         state["rows"][key] = {"design": design, "repeat": r, "n_train": len(ds.X), **summary(res),
-                              "k": model.estimator.k, "cpu_s": time.process_time() - t0}
+                              "k": model.estimator.k, "cpu_s": time.process_time() - t0, "code_version": version}
         path.write_text(json.dumps(state, indent=1) + "\n")
         _log(f"{key}: CRPS/floor {state['rows'][key]['crps_over_floor']:.3f}")
         return model
@@ -95,6 +96,7 @@ def run_learning_curve(out: Path, start: int, batch: int, largest: int, repeats:
                 model = None
             if key not in state["rows"]:
                 model = record(key, "adaptive", r, ds, time.process_time())
+    state["row_code_versions"] = sorted({r.get("code_version", "?") for r in state["rows"].values()})
     state["reach"] = reach(state)
     path.write_text(json.dumps(state, indent=1) + "\n")
     plot(state, out / "learning_curve.png", SYNTHETIC_TITLE)
@@ -183,4 +185,8 @@ def markdown(state: dict) -> str:
     rc = state.get("reach") or reach(state)
     if rc:
         lines += ["", reach_text(rc)]
+    versions = state.get("row_code_versions", [])
+    if len(versions) > 1:
+        lines += ["", f"NOTE: the rows were made by {len(versions)} code versions ({', '.join(versions)}): a resumed "
+                      "run keeps finished sizes"]
     return "\n".join(lines)

@@ -246,10 +246,6 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
 
 def pool_markdown(state: dict) -> str:
     """The table of learning.markdown with both reach lines."""
-    text = markdown(state)
     line = reach_text(state.get("reach_median_error", {}), "median error / seed MAD")
-    versions = state.get("row_code_versions", [])
-    mixed = (f"\nNOTE: the rows were made by {len(versions)} code versions ({', '.join(versions)}): a resumed run "
-             "keeps finished sizes" if len(versions) > 1 else "")
-    return text + ("\n" + line if line else "") + mixed
+    return markdown(state) + ("\n" + line if line else "")
 

@@ -10,7 +10,7 @@ from fragmentation import learning_pool, train_model
 from fragmentation.__main__ import main
 from fragmentation.dataset import from_frame, read_database
 from fragmentation.design import choose_batch
-from fragmentation.learning import reach, reach_text
+from fragmentation.learning import markdown, reach, reach_text
 from fragmentation.learning_pool import read_pool
 from fragmentation.schema import INPUTS
 from fragmentation.synthetic import heldout_frame, space_filling_inputs, synthetic_frame
@@ -195,3 +195,13 @@ def test_the_synthetic_mode_keeps_its_options(monkeypatch, tmp_path):
     assert main(["learning-curve", "--out", str(tmp_path), "--start", "64", "--batch", "32", "--max", "256",
                  "--repeats", "1", "--heldout-points", "40"]) == 0
     assert seen == [(tmp_path, 256, 256, 2048, 2, 100), (tmp_path, 64, 32, 256, 1, 40)]
+
+
+def test_a_table_of_rows_from_two_code_versions_says_so():
+    metrics = {"crps_over_floor": 1.5, "median_mae_over_seed_mad": 2.0, "max_median_mae_over_seed_mad": 3.0,
+               "coverage_mean": 0.8, "stage1_accuracy": 0.9, "crps_over_1nn": 0.7}
+    state = {"rows": {f"space-filling/0/{n}": {"design": "space-filling", "n_train": n, **metrics}
+                      for n in (16, 32)}, "row_code_versions": ["abc1234"]}
+    assert "NOTE" not in markdown(state)
+    state["row_code_versions"] = ["abc1234", "def5678"]
+    assert "NOTE: the rows were made by 2 code versions (abc1234, def5678)" in markdown(state)
