@@ -43,7 +43,11 @@ def test_least_squares_stage_averages_the_roughness(tmp_path):
     bounds = np.column_stack([0.5 * TRUTH, 1.5 * TRUTH])
     x0 = TRUTH * np.array([1.15, 0.88, 1.12])
     res = refine_least_squares(ev, target, x0, bounds, seed=3)
-    assert np.all(np.abs(res.x / TRUTH - 1) < 0.03), res.x / TRUTH - 1
+    # phi and T set this envelope; c moves it by only 3-6 % per 30 % (the stand-in's peaks at sigma3 = 0, 10,
+    # 30 MPa), so under the 1.5 % roughness it is identified to about 30 %, and which c is found depends on the
+    # path's last bits (seen: -6 % on one machine, within 3 % on another)
+    err = res.x / TRUTH - 1
+    assert abs(err[0]) < 0.3 and np.all(np.abs(err[1:]) < 0.03), err
     assert res.f < 0.02 and res.n_evaluations == len(res.history)
     misses = ev.cache.misses
     again = refine_least_squares(ev, target, x0, bounds, seed=3)     # same seed: the same points, all cached

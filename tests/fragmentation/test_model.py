@@ -67,7 +67,8 @@ def test_out_of_range_refused_or_clamped_and_flagged(models, method):
     pred = model.predict(batch, clamp=True)
     np.testing.assert_array_equal(pred.clamped, [False, False, True, False, True, False])
     ref = model.predict(random_batch(model, 6, seed=5))
-    np.testing.assert_array_equal(pred.mass[[0, 1, 3, 5]], ref.mass[[0, 1, 3, 5]])
+    # the other rows are unaffected (to the last bits: a batch's BLAS path may differ with its other rows)
+    np.testing.assert_allclose(pred.mass[[0, 1, 3, 5]], ref.mass[[0, 1, 3, 5]], rtol=1e-12, atol=0)
     # speed clamped 100 → 60 m/s: the prediction at 60 m/s with its velocities scaled by 100 / 60
     at_max = random_batch(model, 6, seed=5)
     at_max.velocity[4] *= 60.0 / np.linalg.norm(at_max.velocity[4])
