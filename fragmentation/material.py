@@ -1,5 +1,5 @@
-"""Can a model be asked about a block material? One check for every caller (pipeline, cases, rockfall demo and
-runs), read from the model's metadata (`<model>.json` beside it, or `FragmentationModel.metadata`).
+"""Can a model be asked about a block material? One check for every caller (pipeline, cases, every rockfall run
+at model load), read from the model's metadata (`<model>.json` beside it, or `FragmentationModel.metadata`).
 
 Impact conditions (speed, angle, ground) may be clamped to a model's ranges; a material never is: a clamped
 material is another rock.

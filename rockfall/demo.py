@@ -10,11 +10,9 @@ from rockfrag.validation import check_integer
 from .compare import compare_runs
 from .config import load_config
 from .errors import RockfallInputError
+from .fragmentation_link import BLOCK_MATERIAL, load_fragmentation
 from .run import run
 from .scenes.quarry import PARAMS, make_scene
-
-
-MATERIAL_KEYS = ("young_c", "cohesion", "friction_deg", "tensile", "ks_kn")
 
 
 def calibrated_material(result: Path) -> dict[str, float]:
@@ -22,23 +20,10 @@ def calibrated_material(result: Path) -> dict[str, float]:
     if not result.is_file():
         raise RockfallInputError(f"--material: calibration result '{result}' not found")
     mp = json.loads(result.read_text()).get("micro_parameters", {})
-    missing = [k for k in MATERIAL_KEYS if k not in mp]
+    missing = [k for k in BLOCK_MATERIAL if k not in mp]
     if missing:
         raise RockfallInputError(f"--material {result}: micro_parameters lack {', '.join(missing)}")
-    return {k: float(mp[k]) for k in MATERIAL_KEYS}
-
-
-def check_material_in_model(material: dict[str, float | None], source: str, model: Path) -> None:
-    """Refuse a block material the model (its metadata file beside it) cannot be asked about: the demo clamps
-    impact conditions (speed, angle, ground) to the model's ranges, never the material."""
-    meta = model.with_suffix(".json")
-    if not meta.is_file():
-        return
-    from fragmentation.material import material_problems        # the real module: only with a model
-    bad = material_problems(material, json.loads(meta.read_text()))
-    if bad:
-        raise RockfallInputError(f"block material ({source}): the model {model} cannot be asked about it: "
-                                 + "; ".join(bad))
+    return {k: float(mp[k]) for k in BLOCK_MATERIAL}
 
 
 def demo(out_dir: Path, model: Path | None = None, blocks_per_cell: int | None = None,
@@ -64,9 +49,9 @@ def demo(out_dir: Path, model: Path | None = None, blocks_per_cell: int | None =
             setattr(fc, k, v)
     source = str(material) if material is not None else \
         "the scene's: Table 6-1 micro-parameters of the reference, not calibrated here"
-    if model is not None:
-        check_material_in_model({k: getattr(fc, k) for k in MATERIAL_KEYS}, source, model)
     print(f"block material: {source}")
+    if model is not None:
+        load_fragmentation(fc)      # refuses a material the model cannot be asked about, before any run
     results = {}
     for cfg, sub in ((cfg_off, "without_fragmentation"), (cfg_on, "with_fragmentation")):
         s = run(cfg, out_dir / sub)

@@ -30,15 +30,19 @@ def load_fragmentation(fc: FragmentationConfig) -> tuple[Any, Any]:
     if not callable(getattr(model, "predict", None)):
         raise RockfallInputError(f"[fragmentation] model = '{fc.model}': the file holds a "
                                  f"{type(model).__name__}, not a fragmentation model with predict()")
-    _check_ks_kn(fc, model)
+    _check_material(fc, model)
     return model, mod.ImpactBatch
 
 
-def _check_ks_kn(fc: FragmentationConfig, model: Any, rtol: float = 0.05) -> None:
-    """K_s/K_n is the model's 8th input (a store that varies it) or fixed at its training value: the block
-    material's must be given and inside the range in the first case and match within rtol in the second."""
+BLOCK_MATERIAL = ("young_c", "cohesion", "friction_deg", "tensile", "ks_kn")     # [fragmentation] keys
+
+
+def _check_material(fc: FragmentationConfig, model: Any, rtol: float = 0.05) -> None:
+    """The run's block material must be one the model can be asked about (fragmentation.material: inside its
+    ranges; K_s/K_n given when it is an input, within rtol of a model trained at one value). Impact conditions
+    may be clamped (`clamp`), a material never: a clamped material is another rock."""
     from fragmentation.material import material_problems
-    bad = material_problems({"ks_kn": fc.ks_kn}, getattr(model, "metadata", {}), rtol)
+    bad = material_problems({k: getattr(fc, k) for k in BLOCK_MATERIAL}, getattr(model, "metadata", {}), rtol)
     if bad:
-        raise RockfallInputError("[fragmentation] " + "; ".join(bad) + " (a calibration result's "
-                                 "micro_parameters give the block's K_s/K_n)")
+        raise RockfallInputError(f"[fragmentation] block material: the model {fc.model} cannot be asked about it: "
+                                 + "; ".join(bad) + " (a calibration result's micro_parameters give the material)")

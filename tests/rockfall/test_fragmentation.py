@@ -143,7 +143,7 @@ def test_model_refusing_an_impact_gives_a_clear_error():
 
 def test_ks_kn_reaches_a_model_that_takes_it_and_is_refused_by_one_trained_without_it():
     from rockfall.errors import RockfallInputError
-    from rockfall.fragmentation_link import _check_ks_kn
+    from rockfall.fragmentation_link import _check_material
 
     class KsModel(DoubleModel):                   # a model of a store that varies K_s/K_n (database v2)
         inputs = ("young_c", "cohesion", "friction_deg", "tensile", "ground_young", "velocity", "incidence_deg",
@@ -157,10 +157,11 @@ def test_ks_kn_reaches_a_model_that_takes_it_and_is_refused_by_one_trained_witho
 
     cfg = exact_config()
     cfg.fragmentation.enabled = True
-    with pytest.raises(RockfallInputError, match=r"\[fragmentation\] ks_kn is an input of this model \(range \[0.1, 0.45\]\); it is not given"):
-        _check_ks_kn(cfg.fragmentation, KsModel())
+    with pytest.raises(RockfallInputError, match=r"\[fragmentation\] block material: .*ks_kn is an input of this model \(range \[0.1, 0.45\]\); it is "
+                                                 r"not given"):
+        _check_material(cfg.fragmentation, KsModel())
     cfg.fragmentation.ks_kn = 0.3
-    _check_ks_kn(cfg.fragmentation, KsModel())
+    _check_material(cfg.fragmentation, KsModel())
     model = KsModel()
     trace(plane_scene(a=10.0), cfg, [30.0, 30.0, 30.0], [0.0, 0.0, 0.0], model=model)
     assert model.seen and all(np.all(k == 0.3) for k in model.seen)
@@ -168,24 +169,33 @@ def test_ks_kn_reaches_a_model_that_takes_it_and_is_refused_by_one_trained_witho
     class FixedModel(DoubleModel):                # trained at one K_s/K_n (Table 5-2: 0.15)
         metadata = {"fixed_inputs": {"ks_kn": 0.15}}
     with pytest.raises(RockfallInputError, match=r"ks_kn = 0.3: this model was trained at K_s/K_n = 0.15 only"):
-        _check_ks_kn(cfg.fragmentation, FixedModel())
+        _check_material(cfg.fragmentation, FixedModel())
     cfg.fragmentation.ks_kn = 0.152
-    _check_ks_kn(cfg.fragmentation, FixedModel())
+    _check_material(cfg.fragmentation, FixedModel())
 
 
-def test_demo_takes_a_calibrated_material_and_refuses_one_outside_the_model(tmp_path):
+def test_a_run_refuses_a_block_material_outside_the_model_before_tracing(tmp_path):
     import json
     from pathlib import Path
-    from rockfall.demo import calibrated_material, check_material_in_model
+    from rockfall.config import FragmentationConfig
+    from rockfall.demo import calibrated_material, demo
     from rockfall.errors import RockfallInputError
+    from rockfall.fragmentation_link import load_fragmentation
     root = Path(__file__).resolve().parents[2]
     sandstone = root / "calibration/results/sandstone/result.json"
+    nn = root / "fragmentation/models/nn.joblib"
     mat = calibrated_material(sandstone)
     assert mat == {k: json.loads(sandstone.read_text())["micro_parameters"][k] for k in mat} and len(mat) == 5
-    # the shipped 250-sphere model's box starts at T = 10 MPa: the calibrated sandstone (5.5 MPa) is refused
-    with pytest.raises(RockfallInputError, match=r"tensile = 5.46\d+e\+06 Pa outside the model's range \[1e\+07 Pa, "):
-        check_material_in_model(mat, str(sandstone), root / "fragmentation/models/nn.joblib")
-    check_material_in_model({"young_c": 59e9, "cohesion": 108.5e6, "friction_deg": 57.0, "tensile": 26.2e6,
-                             "ks_kn": None}, "Table 6-1", root / "fragmentation/models/nn.joblib")
+    # the shipped 250-sphere model's box starts at T = 10 MPa: the calibrated sandstone (5.5 MPa) is refused, even
+    # with clamp = true (impact conditions may be clamped, a material never)
+    fc = FragmentationConfig(enabled=True, backend="module", model=str(nn), clamp=True, **mat)
+    with pytest.raises(RockfallInputError, match=r"\[fragmentation\] block material: .*tensile = 5.46\d+e\+06 Pa "
+                                                 r"outside the model's range \[1e\+07 Pa, "):
+        load_fragmentation(fc)
+    with pytest.raises(RockfallInputError, match=r"tensile = 5.46\d+e\+06 Pa outside"):     # the demo: before any run
+        demo(tmp_path / "demo", model=nn, material=sandstone)
+    assert not (tmp_path / "demo" / "without_fragmentation").exists()
+    model, _ = load_fragmentation(FragmentationConfig(enabled=True, backend="module", model=str(nn), clamp=True))
+    assert model is not None                                          # the scene's Table 6-1 material is inside
     with pytest.raises(RockfallInputError, match="--material: calibration result .* not found"):
         calibrated_material(tmp_path / "none.json")
