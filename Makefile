@@ -11,7 +11,7 @@ APT_PACKAGES := yade python3-venv python3-numba python3-numpy python3-scipy pyth
 
 .PHONY: setup test demo rockfall-demo impact-demo fragmentation-models validation \
 	calibrate-granite clean-cache materials calibrations database adaptive models learning-curve maps \
-	pipeline-status readme-figures \
+	pipeline-status readme-figures db-snapshot \
 	case-california case-rossing case-argyle cases
 
 setup: $(STAMP)
@@ -120,6 +120,15 @@ $(STORE).provenance.json: $(DB_SPEC) | $(STAMP)
 $(TEST_STORE).provenance.json: $(DB_TEST_SPEC) | $(STAMP)
 	@mkdir -p $(dir $(TEST_STORE)); $(call RESUME_FROM,$(TEST_STORE))
 	$(PIPELINE) store $(DB_TEST_SPEC) --out $(TEST_STORE) -j $(DB_JOBS)
+
+# End of a sitting: the partial stores copied into DB_SNAPSHOT_TO (default $(DB_COMMITTED), to be committed) and
+# verified there. A running sweep rewrites its store atomically at most a minute behind its spool, so a copy taken
+# meanwhile is a whole store (never copy the spool: the sweep owns it).
+DB_SNAPSHOT_TO := $(DB_COMMITTED)
+db-snapshot: | $(STAMP)
+	@mkdir -p $(DB_SNAPSHOT_TO)
+	$(foreach s,$(wildcard $(STORE) $(TEST_STORE) $(ADAPT_STORES)),cp $(s) $(DB_SNAPSHOT_TO)/ && \
+		$(PY) -m database verify $(DB_SNAPSHOT_TO)/$(notdir $(s)) && ) true
 
 # 3b. adaptive stage (active learning): batch k of N_ADAPT impacts goes where a resample model of $(STORE) and
 # the batches before k is most uncertain (fragmentation design next-batch; packing seeds 200000 + 10000 k + i),

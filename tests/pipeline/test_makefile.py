@@ -204,3 +204,12 @@ def test_committed_result_of_the_present_inputs_is_kept_on_a_fresh_checkout(tmp_
     check = [sys.executable, "-m", "pipeline", "is-current", "calibration/results/granite/result.json",
              "--inputs", "calibration/materials/granite.toml", "out/pipeline/materials/250/granite.toml"]
     assert subprocess.run(check, cwd=box, env=env).returncode == 1             # so make would calibrate it again
+
+
+def test_snapshot_copies_and_verifies_each_store_there_is(box: Path) -> None:
+    for name in ("v2_train.h5", "v2_adaptive_1.h5"):          # a sitting that stopped in the first adaptive batch
+        (box / DB / name).write_bytes(b"stand-in")
+    lines = " ".join(_make(box, "-n", "db-snapshot", "DB_SNAPSHOT_TO=snap"))
+    for name in ("v2_train.h5", "v2_adaptive_1.h5"):
+        assert f"cp {DB}/{name} snap/" in lines and f"-m database verify snap/{name}" in lines
+    assert "v2_test.h5" not in lines and "v2_adaptive_2.h5" not in lines
