@@ -6,7 +6,7 @@ import json
 import tomllib
 from pathlib import Path
 
-from fragmentation.material import MATERIAL_KEYS, material_problems
+from fragmentation.material import BLOCK_MATERIAL, material_problems
 from pipeline.steps import check_material
 from rockfrag.validation import InputError
 
@@ -22,7 +22,7 @@ def material_for_model(case: dict, model: Path) -> dict:
         db_spec = tomllib.loads((ROOT / spec["database_spec"]).read_text())
         mp = check_material(res, meta, db_spec, spec["name"], spec.get("ks_kn_rtol", 0.05))
         return {"name": spec["name"], "source": spec["calibration"], "calibrated": True, **mp}
-    mp = {k: float(spec["stand_in"][k]) for k in MATERIAL_KEYS + ("ks_kn",)}
+    mp = {k: float(spec["stand_in"][k]) for k in BLOCK_MATERIAL}
     bad = material_problems(mp, meta, spec.get("ks_kn_rtol", 0.05))
     if bad:
         raise InputError("material.stand_in: " + "; ".join(bad))

@@ -50,8 +50,8 @@ from .dataset import Dataset, from_frame
 from .design import choose_batch
 from .heldout import evaluate_heldout, group_points
 from .learning import markdown, plot, reach, reach_text, summary
-from .model import FragmentationModel, KS_KN, train_model
-from .schema import INPUTS
+from .model import FragmentationModel, train_model
+from .schema import INPUTS, KS_KN
 from .train import check_test_set, read_datasets, read_store, shared_inputs
 
 MIN_SIZE = 4                 # resample's minimum training set

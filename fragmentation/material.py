@@ -8,10 +8,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from .schema import INPUTS, fmt_value
+from .schema import INPUTS, KS_KN, fmt_value
 
 MATERIAL_KEYS: tuple[str, ...] = ("young_c", "cohesion", "friction_deg", "tensile")   # the block's among INPUTS
-KS_KN = "ks_kn"
+BLOCK_MATERIAL: tuple[str, ...] = (*MATERIAL_KEYS, KS_KN)                           # what a material gives a model
 
 
 def describes_ks_kn(metadata: Mapping) -> bool:

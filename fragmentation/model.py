@@ -24,12 +24,11 @@ from .interp import InterpolationEstimator
 from .nn import NeuralNetworkEstimator
 from .postprocess import intact_rebound, make_consistent, make_outcome_consistent, restitution, scale_to_block
 from .provenance import package_versions
-from .schema import FRAGMENTED_THRESHOLD, INPUTS, N_LARGEST, fmt_value
+from .schema import FRAGMENTED_THRESHOLD, INPUTS, KS_KN, N_LARGEST, fmt_value
 
 FORMAT = "fragmentation-model"
 FORMAT_VERSION = 1
 _ESTIMATORS = {"nn": NeuralNetworkEstimator, "interp": InterpolationEstimator, "resample": ResamplingEstimator}
-KS_KN = "ks_kn"           # the 8th input, when the training store varies K_s/K_n
 _RANGE_RTOL = 1e-9       # round-off accepted at a range bound (e.g. θ = 90° computed from vectors)
 _INPUT_LABEL = {"velocity": "impact speed |velocity|", "incidence_deg": "incidence θ (from velocity and normal)"}
 

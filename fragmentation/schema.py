@@ -8,6 +8,9 @@ import pandas as pd
 INPUTS: tuple[str, ...] = (
     "young_c", "cohesion", "friction_deg", "tensile", "ground_young", "velocity", "incidence_deg")
 
+# The 8th input, when the training store varies K_s/K_n (database v2).
+KS_KN = "ks_kn"
+
 # Human-readable unit of each input, for error messages and reports.
 UNITS: dict[str, str] = {
     "young_c": "Pa", "cohesion": "Pa", "friction_deg": "deg", "tensile": "Pa",

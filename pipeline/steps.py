@@ -109,7 +109,7 @@ def check_material(result: dict, model_meta: dict, spec: dict, name: str, ks_kn_
     """Refuse a calibrated material the fragmentation module cannot be asked about: micro-parameters outside
     the model's training ranges (fragmentation.material), K_s/K_n unlike the model's (or, for a model that does
     not record it, the database's), a resolution other than the database's."""
-    from fragmentation.material import MATERIAL_KEYS, describes_ks_kn, material_problems   # heavy: only here
+    from fragmentation.material import BLOCK_MATERIAL, describes_ks_kn, material_problems   # heavy: only here
     mp = result["micro_parameters"]
     problems = material_problems(mp, model_meta, ks_kn_rtol)
     fixed, varied = spec.get("fixed", {}), spec.get("varied", {})
@@ -126,7 +126,7 @@ def check_material(result: dict, model_meta: dict, spec: dict, name: str, ks_kn_
                         f"block has {fixed.get('n_particles')}")
     if problems:
         raise InputError(f"material {name!r} cannot be given to this fragmentation model: " + "; ".join(problems))
-    return {k: float(mp[k]) for k in MATERIAL_KEYS + ("ks_kn",)}
+    return {k: float(mp[k]) for k in BLOCK_MATERIAL}
 
 
 def map_config(scene_config: Path, calibration: Path, model: Path, spec: Path, out: Path,
