@@ -24,7 +24,8 @@ from .spool import Spool
 from .store import check_store, load_records, write_store
 from .versions import Provenance, admit, current_simulator
 
-PROGRESS_REFRESH_S = 1.0      # the bar's clock moves at least this often while impacts run
+PROGRESS_REFRESH_S = 1.0      # the bar's clock moves at least this often while impacts run (on a terminal)
+PROGRESS_LOG_REFRESH_S = 60.0  # ... and when it writes to a log file (a 1 s redraw there is 1 MB per 3 h)
 
 
 @dataclass(frozen=True)
@@ -117,10 +118,22 @@ def sweep_running(out: Path) -> bool:
         return False
 
 
+def refresh_interval(stream) -> float:
+    """Seconds between redraws of a progress bar written to `stream`.
+
+    >>> import io; refresh_interval(io.StringIO())
+    60.0
+    """
+    return PROGRESS_REFRESH_S if getattr(stream, "isatty", lambda: False)() else PROGRESS_LOG_REFRESH_S
+
+
 def _refresher(bar: tqdm, stop: threading.Event) -> threading.Thread:
-    """Redraw the bar (elapsed time, rate) every PROGRESS_REFRESH_S: impacts take minutes each."""
+    """Redraw the bar (elapsed time, rate) every PROGRESS_REFRESH_S on a terminal, PROGRESS_LOG_REFRESH_S in a
+    log file: impacts take minutes each."""
+    interval = refresh_interval(bar.fp)
+
     def loop():
-        while not stop.wait(PROGRESS_REFRESH_S):
+        while not stop.wait(interval):
             bar.refresh()
     t = threading.Thread(target=loop, daemon=True, name="progress")
     t.start()

@@ -188,3 +188,17 @@ def test_points_spec_sweeps_its_rows_and_its_store_refuses_another_points_file(t
     (tmp_path / "points.csv").write_text(POINTS_CSV.replace("45.25", "45.5"))
     with pytest.raises(StoreError, match="built from another sweep spec"):
         check_store(tmp_path / "batch.h5", load_spec(tmp_path / "spec.json"))
+
+
+def test_progress_bar_redraws_every_second_on_a_terminal_and_every_minute_in_a_log():
+    import doctest
+    import io
+    from database import sweep as sweep_mod
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    assert sweep_mod.refresh_interval(Terminal()) == sweep_mod.PROGRESS_REFRESH_S == 1.0
+    assert sweep_mod.refresh_interval(io.StringIO()) == sweep_mod.PROGRESS_LOG_REFRESH_S == 60.0
+    assert doctest.testmod(sweep_mod).failed == 0
