@@ -57,6 +57,9 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--folds", type=int, default=5, help="nn cross-validation folds")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--max-iter", type=int, default=2000, help="L-BFGS iterations per network (nn)")
+    t.add_argument("--trend-members", type=int, default=1,
+                   help="resample: networks averaged in the trend, distilled into one for prediction "
+                        "(distribution.TrendEnsemble; 1: one network)")
     t.add_argument("--interp-scattered", action="store_true",
                    help="data not on a full grid (database v2): interpolate on a grid made from them (interp.py) "
                         "instead of refusing")
@@ -177,9 +180,11 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                              "--no-evaluation (a model for a design step), not both or neither")
         check_integer("--folds", args.folds, 2)
         check_integer("--max-iter", args.max_iter, 1)
+        check_integer("--trend-members", args.trend_members, 1)
         nn = {"sizes": tuple(args.hidden), "folds": args.folds, "seed": args.seed, "max_iter": args.max_iter}
         run_train(args.database, args.test_database, args.out, methods, args.threshold, nn,
-                  args.interp_scattered, args.force, {"seed": args.seed}, note=args.note)
+                  args.interp_scattered, args.force,
+                  {"seed": args.seed, "trend_members": args.trend_members}, note=args.note)
     elif args.command == "predict":
         from .predict import run_predict
         check_integer("--samples", args.samples, 1)

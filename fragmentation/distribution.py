@@ -53,6 +53,7 @@ _APPROXIMATE_FROM = 1000      # training impacts
 N_LEAD = 4                    # leading outputs of z: log count and the three largest mass fractions
 METRICS = ("features", "weighted", "trend")   # where neighbours are sought (ResamplingEstimator._space)
 ALPHA_CANDIDATES = (0.01, 0.1, 1.0)           # the trend MLP's L2 weight decay
+DISTILL_POINTS = 4000                         # uniform draws in the input box a TrendEnsemble's student learns at
 
 
 def model_features(X: np.ndarray) -> np.ndarray:
@@ -84,6 +85,58 @@ def crps_ensemble(ens: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.abs(ens - y[..., None]).mean(axis=-1) - (s * w).sum(axis=-1)
 
 
+class TrendEnsemble:
+    """The trend m(x): the mean of `members` tanh MLPs (L-BFGS) that differ only in their initial weights, which
+    is smoother and nearer the conditional mean than any one of them (5-fold CV on the first 749 impacts of
+    database v2, docs/benchmarks/fragmentation.md §5.6). At prediction the mean is replaced by one `student`
+    MLP fitted to it on the training inputs and `distill_points` (default DISTILL_POINTS) uniform draws in
+    their box: n members would cost n networks per query. members = 1: one network, as before (no student).
+
+    >>> rng = np.random.default_rng(0); U = rng.uniform(-1, 1, (200, 2))
+    >>> Y = np.sin(2 * U) + 0.1 * rng.standard_normal((200, 2))
+    >>> m = TrendEnsemble(hidden=8, alpha=0.1, members=3, max_iter=300, distill_points=500).fit(U, Y)
+    >>> bool(np.abs(m.predict(U) - m.members_mean(U)).max() < 0.1), m.predict(U).shape
+    (True, (200, 2))
+    """
+
+    def __init__(self, hidden: int, alpha: float, *, max_iter: int = 3000, seed: int = 0, members: int = 1,
+                 distill_points: int | None = None, student_hidden: int = 64):
+        self.hidden, self.alpha, self.max_iter, self.seed = hidden, alpha, max_iter, seed
+        self.members, self.distill_points, self.student_hidden = members, distill_points, student_hidden
+        self.student = None
+
+    def _mlp(self, hidden: int, alpha: float, seed: int) -> MLPRegressor:
+        return MLPRegressor(hidden_layer_sizes=(hidden,), activation="tanh", solver="lbfgs", alpha=alpha,
+                            max_iter=self.max_iter, random_state=seed)
+
+    def fit(self, U: np.ndarray, Y: np.ndarray, distill: bool = True) -> "TrendEnsemble":
+        """Fit the members (and, if distill and members > 1, the student) to Y (n, q) at U (n, d)."""
+        with warnings.catch_warnings():      # max_iter is an intended early stop of L-BFGS
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            self.nets = [self._mlp(self.hidden, self.alpha, self.seed + b).fit(U, Y) for b in range(self.members)]
+            if distill and self.members > 1:
+                lo, hi = U.min(axis=0), U.max(axis=0)
+                n_draws = DISTILL_POINTS if self.distill_points is None else self.distill_points
+                draws = lo + (hi - lo) * np.random.default_rng(self.seed).random((n_draws, U.shape[1]))
+                Us = np.vstack([U, draws])
+                # the student fits a noise-free function: a small decay, more units than a member
+                self.student = self._mlp(self.student_hidden, 1e-4, self.seed).fit(Us, self.members_mean(Us))
+                # its forward pass in float32: half the time of sklearn's float64 one (a query's trend needs
+                # ~1e-4 of the outputs' spread, not 1e-15)
+                self.student_f32 = [(w.astype(np.float32), b.astype(np.float32))
+                                    for w, b in zip(self.student.coefs_, self.student.intercepts_)]
+        return self
+
+    def members_mean(self, U: np.ndarray) -> np.ndarray:
+        return np.mean([m.predict(U).reshape(len(U), -1) for m in self.nets], axis=0)
+
+    def predict(self, U: np.ndarray) -> np.ndarray:
+        if self.student is None:
+            return self.members_mean(U)
+        (W1, b1), (W2, b2) = self.student_f32
+        return (np.tanh(U.astype(np.float32) @ W1 + b1) @ W2 + b2).astype(np.float64)
+
+
 class ResamplingEstimator:
     """Trend-shifted nearest-neighbour resampling of whole outcomes (module doc).
 
@@ -94,9 +147,12 @@ class ResamplingEstimator:
 
     def __init__(self, ds: Dataset, threshold: float = FRAGMENTED_THRESHOLD, use_ks_kn: bool = False,
                  k: int | None = None, shift: bool | None = None, hidden: int = 32, alpha: float | None = None,
-                 seed: int = 0, max_iter: int = 3000, folds: int = 5, metric: str | None = None):
+                 seed: int = 0, max_iter: int = 3000, folds: int = 5, metric: str | None = None,
+                 trend_members: int = 1):
         if metric is not None and metric not in METRICS:
             raise ValueError(f"metric must be one of {METRICS} or None (chosen), got {metric!r}")
+        if isinstance(trend_members, bool) or not isinstance(trend_members, int) or trend_members < 1:
+            raise ValueError(f"trend_members must be an integer >= 1, got {trend_members!r}")
         self.threshold = threshold
         self.use_ks_kn = use_ks_kn
         X = np.column_stack([ds.X, ds.ks_kn]) if use_ks_kn else ds.X
@@ -109,9 +165,8 @@ class ResamplingEstimator:
         self.z_mean, self.z_std = Z.mean(axis=0), _std(Z)
         self.Z = (Z - self.z_mean) / self.z_std
         self.z_range = (self.Z.min(axis=0), self.Z.max(axis=0))     # a shifted sample stays inside it
-        def mlp(a: float) -> MLPRegressor:
-            return MLPRegressor(hidden_layer_sizes=(hidden,), activation="tanh", solver="lbfgs", alpha=a,
-                                max_iter=max_iter, random_state=seed)
+        def mlp(a: float, members: int = 1) -> TrendEnsemble:
+            return TrendEnsemble(hidden, a, max_iter=max_iter, seed=seed, members=members)
 
         self.U = U
         coef = np.abs(Ridge(alpha=1.0).fit(U, self.Z[:, :N_LEAD]).coef_).sum(axis=0)
@@ -126,20 +181,34 @@ class ResamplingEstimator:
             for a in [alpha] if alpha is not None else ALPHA_CANDIDATES:
                 self.M = np.empty_like(self.Z)
                 for fit_rows, held in folds_of:
-                    self.M[held] = mlp(a).fit(U[fit_rows], self.Z[fit_rows]).predict(U[held]).reshape(
-                        len(held), -1)
+                    self.M[held] = mlp(a).fit(U[fit_rows], self.Z[fit_rows]).predict(U[held])
                 for self.metric in [metric] if metric is not None else METRICS:
                     self._set_space()
                     sel = self._select(k, shift)
                     table.append({"alpha": a, "metric": self.metric, "M": self.M,
                                   "loo_crps": min(r["loo_crps"] for r in sel["cv"]), "selection": sel})
             best = min(table, key=lambda r: r["loo_crps"])
-            self.trend = mlp(best["alpha"]).fit(U, self.Z)
-        self.M, self.metric = best["M"], best["metric"]
+            self.metric = best["metric"]
+            if trend_members > 1:
+                # the decay and metric are chosen with one network (members × cheaper); the ensemble's
+                # cross-fitted trend then places the neighbourhoods, and k and the shifts are chosen again on it
+                self.M = np.empty_like(self.Z)
+                for fit_rows, held in folds_of:
+                    self.M[held] = mlp(best["alpha"], trend_members).fit(
+                        U[fit_rows], self.Z[fit_rows], distill=False).predict(U[held])
+                self._set_space()
+                sel = self._select(k, shift)
+                best = best | {"M": self.M, "selection": sel, "loo_crps_one_network": best["loo_crps"],
+                               "loo_crps": min(r["loo_crps"] for r in sel["cv"])}
+            self.trend = mlp(best["alpha"], trend_members).fit(U, self.Z)
+        self.M = best["M"]
         self._set_space()
         self.selection = best["selection"] | {
-            "metric": self.metric, "hidden": hidden, "alpha": best["alpha"],
+            "metric": self.metric, "hidden": hidden, "alpha": best["alpha"], "trend_members": trend_members,
             "loo_crps_by_trend_and_metric": [{k: r[k] for k in ("alpha", "metric", "loo_crps")} for r in table]}
+        if trend_members > 1:
+            self.selection |= {"loo_crps_one_network": best["loo_crps_one_network"],
+                               "loo_crps_ensemble": best["loo_crps"]}
         self.k = self.selection["k"]
         self.shift = np.asarray(self.selection["shift"], dtype=float)     # (41,) 1: shifted by the trend
         self.selection.update(seed=seed, folds=folds, n_train=len(X))
@@ -176,7 +245,7 @@ class ResamplingEstimator:
         self._build()
 
     def _trend(self, U: np.ndarray) -> np.ndarray:
-        return self.trend.predict(U).reshape(len(U), -1)
+        return self.trend.predict(U).reshape(len(U), -1)     # (a file before TrendEnsemble: an MLPRegressor)
 
     def _select(self, k: int | None, shift: bool | None) -> dict:
         """k and, per output, shift or not, of the best leave-one-out CRPS (standardised z, mean over the 41)

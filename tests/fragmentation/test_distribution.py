@@ -166,3 +166,31 @@ def test_trend_and_neighbourhood_metric_are_chosen_by_leave_one_out_crps(resampl
     old = load_model(Path(__file__).resolve().parents[2] / "fragmentation/models/resample.joblib")
     assert old.estimator.metric == "features"
     assert old.predict_local(np.array([[27e9, 385e6, 60.0, 110e6, 20e9, 40.0, 70.0]])).n_fragments.shape == (1,)
+
+
+def test_trend_ensemble_is_chosen_again_on_its_own_cross_fitted_trend_and_distilled_for_prediction(monkeypatch):
+    from fragmentation import distribution
+    from fragmentation.distribution import ResamplingEstimator, TrendEnsemble
+    monkeypatch.setattr(distribution, "DISTILL_POINTS", 300)              # a small student set: a fast test
+    ds = from_frame(synthetic_frame(space_filling_inputs(128, seed=4), seed=4, scatter=1.0))
+    one = train_model(ds, "resample", k=5, alpha=0.1, metric="trend")
+    ens = train_model(ds, "resample", k=5, alpha=0.1, metric="trend", trend_members=3)
+    sel = ens.estimator.selection
+    assert sel["trend_members"] == 3 and one.estimator.selection["trend_members"] == 1
+    single = one.estimator.selection["loo_crps_by_trend_and_metric"][0]["loo_crps"]
+    assert sel["loo_crps_one_network"] == pytest.approx(single)
+    assert sel["loo_crps_ensemble"] != sel["loo_crps_one_network"]      # k and the shifts chosen again on it
+    trend = ens.estimator.trend
+    assert isinstance(trend, TrendEnsemble) and len(trend.nets) == 3 and trend.student is not None
+    U = ens.estimator.U
+    assert np.abs(trend.predict(U) - trend.members_mean(U)).mean() < 0.1    # the student follows the mean
+    np.testing.assert_allclose(trend.predict(U), trend.student.predict(U), atol=1e-4)   # its float32 pass
+    batch = random_batch(ens, 50, seed=3)
+    s = ens.predict(batch, rng=np.random.default_rng(1))
+    v = consistency_violations(s.n_fragments, s.mass / batch.block_mass[:, None], s.velocity, np.ones(50))
+    assert s.mass.shape == (50, N_LARGEST) and s.n_fragments.min() >= 1
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match=r"trend_members must be an integer >= 1, got"):
+            ResamplingEstimator(ds, trend_members=bad)
+    import doctest
+    assert doctest.testmod(distribution).failed == 0                     # TrendEnsemble's example
