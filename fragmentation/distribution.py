@@ -88,7 +88,7 @@ def crps_ensemble(ens: np.ndarray, y: np.ndarray) -> np.ndarray:
 class TrendEnsemble:
     """The trend m(x): the mean of `members` tanh MLPs (L-BFGS) that differ only in their initial weights, which
     is smoother and nearer the conditional mean than any one of them (5-fold CV on the first 749 impacts of
-    database v2, docs/benchmarks/fragmentation.md §5.6). At prediction the mean is replaced by one `student`
+    database v2, docs/benchmarks/fragmentation.md §5.8). At prediction the mean is replaced by one `student`
     MLP fitted to it on the training inputs and `distill_points` (default DISTILL_POINTS) uniform draws in
     their box: n members would cost n networks per query. members = 1: one network, as before (no student).
 
