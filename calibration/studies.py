@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rockfrag.stats import median_range
+
 from .fragment_fits import LAWS, cumulative_mass, fit_laws
 from .simulator import ROOT, YADE
 
@@ -164,7 +166,7 @@ def sweep(study: str, out: Path, seeds: list[int]) -> dict:
                          "bonds_per_particle": 2.0 * r["n_bonds"] / r["n_particles"]})
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     stats = ("peak_stress", "young", "poisson", "failure_strain", "bonds_per_particle")
-    by_value = [{name: v, **{q: _median_range([row[q] for row in rows if row[name] == v]) for q in stats}}
+    by_value = [{name: v, **{q: median_range([row[q] for row in rows if row[name] == v]) for q in stats}}
                 for v in values]
     _plot_sweep(out / f"{study}.png", name, by_value, f"{scene} scene, seeds {', '.join(map(str, seeds))}")
     return {"scene": scene, "fixed": fixed, "seeds": seeds, "rows": rows, "by_value": by_value}
@@ -186,10 +188,6 @@ def _plot_sweep(path: Path, name: str, by_value: list[dict], title: str) -> None
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
-
-
-def _median_range(x: list[float]) -> dict:
-    return {"median": float(np.median(x)), "min": float(np.min(x)), "max": float(np.max(x))}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,9 +12,10 @@ from rockfall.barrier import crossings
 from rockfall.config import config_from_dict
 from rockfall.scene import load_scene
 from rockfall.tracer import Tracer
+from rockfrag.stats import median_range
 
 from .argyle_terrain import build
-from .common import fmt, load_case, material, median_range, positive, run_impacts, write_outputs
+from .common import fmt, load_case, material, positive, run_impacts, write_outputs
 from .outcomes import agreement, summarise
 
 

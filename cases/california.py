@@ -15,9 +15,10 @@ from rockfall.compare import compare_runs
 from rockfall.config import load_config
 from rockfall.run import run as run_rockfall
 from rockfall.scenes.quarry import PARAMS, make_scene
+from rockfrag.stats import median_range
 from rockfrag.validation import InputError
 
-from .common import ROOT, fmt, load_case, median_range, write_outputs
+from .common import ROOT, fmt, load_case, write_outputs
 from .steps_material import material_for_model
 
 

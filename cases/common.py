@@ -1,5 +1,5 @@
 """What the case scripts share: parameter files, materials (calibrated or stated as not), DEM impacts over
-packing seeds (one YADE process each, resumable), medians and ranges, the results table."""
+packing seeds (one YADE process each, resumable), the results table."""
 from __future__ import annotations
 
 import hashlib
@@ -9,8 +9,6 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
-
-import numpy as np
 
 from pipeline.provenance import record, write_json_atomic
 from rockfrag.validation import InputError, check_integer, check_number, read_toml
@@ -88,11 +86,6 @@ def run_impacts(out_dir: Path, tag: str, mat: dict, dem: dict, **scene: float) -
             os.replace(out.with_suffix(".part.json"), out)
         results.append(json.loads(out.read_text()))
     return results
-
-
-def median_range(values) -> dict:
-    v = np.asarray(list(values), dtype=float)
-    return {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max()), "n": int(len(v))}
 
 
 def fmt(mr: dict, digits: int = 0, scale: float = 1.0) -> str:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import median_range
+from rockfrag.stats import median_range
 
 
 def measures(r: dict) -> dict[str, float]:

@@ -118,3 +118,13 @@ def test_a_case_impact_is_keyed_by_its_inputs(tmp_path: Path, monkeypatch) -> No
     common.run_impacts(tmp_path, "m_rock", mat, dict(dem, seeds=[1, 2]), velocity=13.7)     # seed 2 only is new
     assert len(calls) == 3 and {p.name.split("_")[2] for p in (tmp_path / "impacts").glob("m_rock_*.json")} == \
         {p.name.split("_")[2] for p in (tmp_path / "impacts").glob("m_rock_*_seed1.json")}
+
+
+def test_median_range_summarises_the_seeds_for_the_cases_and_the_calibration_studies() -> None:
+    import doctest
+    import rockfrag.stats
+    from calibration import studies
+    from cases import outcomes
+    assert doctest.testmod(rockfrag.stats).failed == 0
+    assert studies.median_range is outcomes.median_range is rockfrag.stats.median_range     # one definition
+    assert rockfrag.stats.median_range([2.0, 8.0]) == {"median": 5.0, "min": 2.0, "max": 8.0, "n": 2}
