@@ -19,6 +19,7 @@ from sklearn.model_selection import KFold
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from fragmentation.distribution import ResamplingEstimator, crps_ensemble, from_z  # noqa: E402
+from fragmentation.heldout import covered  # noqa: E402
 from fragmentation.train import read_datasets  # noqa: E402
 
 BANDS = ((0, 2.5), (2.5, 100), (100, 500), (500, np.inf))     # intact, transition, pulverised
@@ -46,7 +47,7 @@ def main() -> None:
         median[held] = np.median(ens, axis=1)
         crps[held] = crps_ensemble(np.moveaxis(ens, 1, 2), y[held])
         lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
-        cover[held] = (y[held] >= lo) & (y[held] <= hi)
+        cover[held] = covered(y[held], lo, hi)
         print(f"fold: k {est.k}, metric {est.metric}, decay {est.selection['alpha']:g}, "
               f"{int(est.shift.sum())} outputs shifted", file=sys.stderr, flush=True)
     err = np.abs(median - y)

@@ -101,6 +101,20 @@ def consistency_violations(n: np.ndarray, f: np.ndarray, v: np.ndarray, speed: n
             "count_below_1": int((n < 1).sum())}
 
 
+TIE_TOL = 1e-9   # relative (absolute below 1): outputs this close are equal, not an interval's miss
+
+
+def covered(y: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """y inside [lo, hi], ties within TIE_TOL included: the DEM stores an intact block's m1 as 1 ± 2e-15 (a
+    float sum of its particles' masses) where a model says exactly 1 — the same outcome, not a miss.
+
+    >>> covered(np.array([1 - 1e-15, 0.999]), np.ones(2), np.ones(2)).tolist()
+    [True, False]
+    """
+    tol = TIE_TOL * np.maximum(np.abs(y), 1.0)
+    return (y >= lo - tol) & (y <= hi + tol)
+
+
 def _score(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) -> dict:
     """Per-output metrics of one method; Y[p] is (seeds, 13) of point p."""
     crps, cover, err = [], [], []
@@ -112,7 +126,7 @@ def _score(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) 
         ens = samples[:, p, :].T                                   # (13, S)
         crps.append(crps_ensemble(np.broadcast_to(ens, (len(y),) + ens.shape), y))
         lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
-        cover.append((y >= lo) & (y <= hi))
+        cover.append(covered(y, lo, hi))
     out = {"crps": np.concatenate(crps).mean(axis=0), "median_mae": np.concatenate(err).mean(axis=0)}
     out["coverage_10_90"] = np.concatenate(cover).mean(axis=0) if cover else np.full(13, np.nan)
     return out
@@ -130,7 +144,7 @@ def _floor(Y: list[np.ndarray], truth: np.ndarray | None) -> dict:
             ens = truth[:, p, :].T
             crps.append(crps_ensemble(np.broadcast_to(ens, (len(y),) + ens.shape), y))
             lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
-            cover.append((y >= lo) & (y <= hi))
+            cover.append(covered(y, lo, hi))
         elif len(y) > 1:
             for s in range(len(y)):
                 others = np.delete(y, s, axis=0).T

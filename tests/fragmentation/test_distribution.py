@@ -194,3 +194,15 @@ def test_trend_ensemble_is_chosen_again_on_its_own_cross_fitted_trend_and_distil
             ResamplingEstimator(ds, trend_members=bad)
     import doctest
     assert doctest.testmod(distribution).failed == 0                     # TrendEnsemble's example
+
+
+def test_coverage_counts_an_outcome_equal_to_the_interval_to_the_last_bits_as_covered():
+    # the DEM stores an intact block's m1 as 1 ± 2e-15, the model says exactly 1: a tie, not a miss (m1's
+    # held-out coverage was 0.685 with the exact comparison on 749 v2 impacts)
+    import doctest
+    from fragmentation import heldout
+    from fragmentation.heldout import covered
+    one = np.ones(3)
+    assert covered(np.array([1 - 2e-15, 1 + 2e-15, 1 - 1e-6]), one, one).tolist() == [True, True, False]
+    assert covered(np.array([600.0, 599.0]), np.array([600.0, 600.0]), np.array([600.0, 600.0])).tolist() == [True, False]
+    assert doctest.testmod(heldout).failed == 0
