@@ -166,16 +166,32 @@ def test_legacy_committed_store_is_read_and_said_to_be_old(tmp_path, capsys):
 
 
 def test_progress_moves_while_an_impact_runs(small_spec, tmp_path):
+    # on a terminal (a pseudo-terminal here) the bar redraws every second; in a log file every minute
+    # (test_sweep.py::test_progress_bar_redraws_every_second_on_a_terminal_and_every_minute_in_a_log)
+    import pty
     spec = _one_line_spec(small_spec, (40.0, 50.0))
     env = os.environ | {"FAKE_IMPACT_SLEEP": "4"}
     t0 = time.monotonic()
-    out = subprocess.run([sys.executable, "-m", "database", "run", str(spec), "--out", str(tmp_path / "p.h5"),
-                          "-j", "2", "--impact-cmd", FAKE_CMD, "--allow-dirty"], cwd=REPO, env=env, capture_output=True,
-                         text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
+    master, terminal = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "database", "run", str(spec), "--out", str(tmp_path / "p.h5"),
+                             "-j", "2", "--impact-cmd", FAKE_CMD, "--allow-dirty"], cwd=REPO, env=env,
+                            stdout=subprocess.DEVNULL, stderr=terminal)
+    os.close(terminal)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:                 # EIO: the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    err = b"".join(chunks).decode(errors="replace")
+    assert proc.wait(timeout=120) == 0, err
     assert time.monotonic() - t0 >= 4
-    frames = [f for f in re.split(r"[\r\n]", out.stderr) if "0/2" in f]     # redraws before the impacts finished
-    assert len(frames) >= 3, out.stderr
+    frames = [f for f in re.split(r"[\r\n]", err) if "0/2" in f]     # redraws before the impacts finished
+    assert len(frames) >= 3, err
 
 
 def test_yade_batch_logs_go_outside_the_source_tree(small_spec, tmp_path, capsys):
