@@ -18,8 +18,7 @@ import numpy as np
 from sklearn.model_selection import KFold
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from fragmentation.distribution import ResamplingEstimator, crps_ensemble, from_z  # noqa: E402
-from fragmentation.heldout import covered  # noqa: E402
+from fragmentation.distribution import ResamplingEstimator, covered, crps_ensemble, from_z  # noqa: E402
 from fragmentation.train import read_datasets  # noqa: E402
 
 BANDS = ((0, 2.5), (2.5, 100), (100, 500), (500, np.inf))     # intact, transition, pulverised

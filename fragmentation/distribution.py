@@ -14,6 +14,10 @@ velocity components) — 41 values in which the trends are smooth and the scatte
   resampling.) A moved outcome is clipped to the range of each output seen in training (no count above
   the largest stored, no velocity ratio beyond the stored ones: the method does not extrapolate).
 - The median prediction (rng=None) is the componentwise median of those k moved outcomes.
+- Each output's spread about that median is then scaled by one factor per output, chosen so that the 10-90 %
+  intervals cover 80 % of the training impacts left out one at a time (_calibrate_spread): the neighbourhood
+  size is chosen for the CRPS of all 41 outputs together and is too wide for the leading ones. The factor keeps
+  the median and every member's rank, so the joint structure stays.
 "Nearest" in one of three metrics: the standardised features; the features weighted by a ridge fit's
 sensitivity of the leading outputs (count, largest masses: in 8-D most inputs hardly move them, and an
 isotropic neighbourhood spends itself on those); or the trend's own prediction of those leading outputs
@@ -53,6 +57,8 @@ _APPROXIMATE_FROM = 1000      # training impacts
 N_LEAD = 4                    # leading outputs of z: log count and the three largest mass fractions
 METRICS = ("features", "weighted", "trend")   # where neighbours are sought (ResamplingEstimator._space)
 ALPHA_CANDIDATES = (0.01, 0.1, 1.0)           # the trend MLP's L2 weight decay
+SPREAD_COVERAGE = 0.80                        # the 10-90 % interval's leave-one-out coverage spreads are scaled to
+SPREAD_GRID = np.linspace(0.2, 4.0, 381)      # candidate factors on a neighbourhood's spread
 DISTILL_POINTS = 4000                         # uniform draws in the input box a TrendEnsemble's student learns at
 
 
@@ -83,6 +89,20 @@ def crps_ensemble(ens: np.ndarray, y: np.ndarray) -> np.ndarray:
     s = np.sort(ens, axis=-1)
     w = (2.0 * np.arange(1, k + 1) - k - 1) / k ** 2
     return np.abs(ens - y[..., None]).mean(axis=-1) - (s * w).sum(axis=-1)
+
+
+TIE_TOL = 1e-9   # relative (absolute below 1): outputs this close are equal, not an interval's miss
+
+
+def covered(y: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """y inside [lo, hi], ties within TIE_TOL included: the DEM stores an intact block's m1 as 1 ± 2e-15 (a
+    float sum of its particles' masses) where a model says exactly 1 — the same outcome, not a miss.
+
+    >>> covered(np.array([1 - 1e-15, 0.999]), np.ones(2), np.ones(2)).tolist()
+    [True, False]
+    """
+    tol = TIE_TOL * np.maximum(np.abs(y), 1.0)
+    return (y >= lo - tol) & (y <= hi + tol)
 
 
 class TrendEnsemble:
@@ -148,11 +168,14 @@ class ResamplingEstimator:
     def __init__(self, ds: Dataset, threshold: float = FRAGMENTED_THRESHOLD, use_ks_kn: bool = False,
                  k: int | None = None, shift: bool | None = None, hidden: int = 32, alpha: float | None = None,
                  seed: int = 0, max_iter: int = 3000, folds: int = 5, metric: str | None = None,
-                 trend_members: int = 1):
+                 trend_members: int = 1, spread_coverage: float | None = SPREAD_COVERAGE):
         if metric is not None and metric not in METRICS:
             raise ValueError(f"metric must be one of {METRICS} or None (chosen), got {metric!r}")
         if isinstance(trend_members, bool) or not isinstance(trend_members, int) or trend_members < 1:
             raise ValueError(f"trend_members must be an integer >= 1, got {trend_members!r}")
+        if spread_coverage is not None and not 0.0 < spread_coverage < 1.0:
+            raise ValueError(f"spread_coverage must lie in (0, 1) or be None (spreads as found), "
+                             f"got {spread_coverage!r}")
         self.threshold = threshold
         self.use_ks_kn = use_ks_kn
         X = np.column_stack([ds.X, ds.ks_kn]) if use_ks_kn else ds.X
@@ -217,6 +240,31 @@ class ResamplingEstimator:
         # residuals of each neighbourhood about the trend (shift) or the outcomes themselves: (n, k, 41)
         R = self.Z[self.neighbours] - self.shift * self.M[self.neighbours]
         self.R_quantiles = np.quantile(R, [0.1, 0.5, 0.9], axis=1)          # (3, n, 41)
+        self.spread = np.ones(self.Z.shape[1])
+        if spread_coverage is not None:
+            self.spread, loo_coverage = self._calibrate_spread(spread_coverage)
+            self.selection.update(spread=self.spread.tolist(), loo_coverage_unscaled=loo_coverage.tolist(),
+                                  spread_coverage=spread_coverage)
+            c = self.R_quantiles[1]
+            self.R_quantiles = c + self.spread * (self.R_quantiles - c)
+
+    def _calibrate_spread(self, target: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per output, the factor on the members' deviations from their neighbourhood's median that gives the
+        10-90 % intervals a leave-one-out coverage of `target` on the training impacts (each impact against
+        the neighbourhood of its nearest other impact, without itself, as in _select), and the coverage
+        unscaled. Neighbourhoods chosen for the CRPS of all 41 outputs are too wide for some and too narrow for
+        others (749 v2 impacts: count 0.92, m1 0.89 out of fold); scaling about the median keeps the median and
+        each member's rank, so the joint structure of the samples stays."""
+        n, k = len(self.U), self.k
+        own = np.arange(n)
+        _, nb = self._tree.query(self.S, k=2)
+        nearest = np.where(nb[:, 0] == own, nb[:, 1], nb[:, 0])
+        _, rows = self._tree.query(self.S[nearest], k=min(n, k + 1))
+        rows = np.take_along_axis(rows, np.argsort(rows == own[:, None], axis=1, kind="stable"), axis=1)[:, :k]
+        lo, med, hi = np.quantile(self.Z[rows] - self.shift * self.M[rows], [0.1, 0.5, 0.9], axis=1)
+        y = self.Z - self.shift * self.M               # each impact about its own (cross-fitted) trend
+        cover = np.array([covered(y, med + g * (lo - med), med + g * (hi - med)).mean(axis=0) for g in SPREAD_GRID])
+        return SPREAD_GRID[np.abs(cover - target).argmin(axis=0)], cover[np.abs(SPREAD_GRID - 1.0).argmin()]
 
     def _set_space(self) -> None:
         # training impacts sit in the trend space at their cross-fitted (out-of-fold) trend, like new data
@@ -242,6 +290,7 @@ class ResamplingEstimator:
         self.__dict__.update(state)
         self.__dict__.setdefault("metric", "features")     # files written before the metric was chosen
         self.__dict__.setdefault("S", self.U)
+        self.__dict__.setdefault("spread", np.ones(self.Z.shape[1]))   # files before the spread was scaled
         self._build()
 
     def _trend(self, U: np.ndarray) -> np.ndarray:
@@ -278,7 +327,10 @@ class ResamplingEstimator:
         return (f"trend-shifted resampling of whole DEM outcomes: k = {self.k} nearest impacts ({self.metric} "
                 "metric), "
                 f"{int(self.shift.sum())} of 41 outputs shifted by an MLP trend (chosen by leave-one-out "
-                "CRPS); samples are real outcomes made consistent")
+                "CRPS); samples are real outcomes made consistent"
+                + ("" if np.all(self.spread == 1.0) else ", their spread about the neighbourhood median scaled "
+                   "per output to a leave-one-out 10-90 % coverage of "
+                   f"{self.selection.get('spread_coverage', SPREAD_COVERAGE):.2f}"))
 
     def _locate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nearest training impact, shift × trend m(x)) of each query."""
@@ -298,13 +350,17 @@ class ResamplingEstimator:
         """(n, k, 41) the k moved neighbour outcomes of each query, standardised z."""
         i, trend = self._locate(X)
         nb = self.neighbours[i]
-        return np.clip(self.Z[nb] - self.shift * self.M[nb] + trend[:, None, :], *self.z_range)
+        c = self.R_quantiles[1][i][:, None, :]
+        R = self.Z[nb] - self.shift * self.M[nb]
+        return np.clip(c + self.spread * (R - c) + trend[:, None, :], *self.z_range)
 
     def sample_z(self, X: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """(n, 41) one draw per query, in z units."""
         i, trend = self._locate(X)
         j = self.neighbours[i, rng.integers(self.k, size=len(X))]
-        return np.clip(self.Z[j] - self.shift * self.M[j] + trend, *self.z_range) * self.z_std + self.z_mean
+        c = self.R_quantiles[1][i]
+        R = self.Z[j] - self.shift * self.M[j]
+        return np.clip(c + self.spread * (R - c) + trend, *self.z_range) * self.z_std + self.z_mean
 
     def median_z(self, X: np.ndarray) -> np.ndarray:
         return self._quantile_z(X, 1)

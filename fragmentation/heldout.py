@@ -31,7 +31,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .dataset import Dataset
-from .distribution import crps_ensemble, model_features
+from .distribution import covered, crps_ensemble, model_features
 from .model import FragmentationModel
 from .schema import FRAGMENTED_THRESHOLD, N_LARGEST
 
@@ -99,20 +99,6 @@ def consistency_violations(n: np.ndarray, f: np.ndarray, v: np.ndarray, speed: n
             "nonzero_beyond_count": int(((f != 0) & ~listed).any(axis=1).sum()
                                         + ((v != 0) & ~listed[:, :, None]).any(axis=(1, 2)).sum()),
             "count_below_1": int((n < 1).sum())}
-
-
-TIE_TOL = 1e-9   # relative (absolute below 1): outputs this close are equal, not an interval's miss
-
-
-def covered(y: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """y inside [lo, hi], ties within TIE_TOL included: the DEM stores an intact block's m1 as 1 ± 2e-15 (a
-    float sum of its particles' masses) where a model says exactly 1 — the same outcome, not a miss.
-
-    >>> covered(np.array([1 - 1e-15, 0.999]), np.ones(2), np.ones(2)).tolist()
-    [True, False]
-    """
-    tol = TIE_TOL * np.maximum(np.abs(y), 1.0)
-    return (y >= lo - tol) & (y <= hi + tol)
 
 
 def _score(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) -> dict:

@@ -199,10 +199,29 @@ def test_trend_ensemble_is_chosen_again_on_its_own_cross_fitted_trend_and_distil
 def test_coverage_counts_an_outcome_equal_to_the_interval_to_the_last_bits_as_covered():
     # the DEM stores an intact block's m1 as 1 ± 2e-15, the model says exactly 1: a tie, not a miss (m1's
     # held-out coverage was 0.685 with the exact comparison on 749 v2 impacts)
-    import doctest
-    from fragmentation import heldout
-    from fragmentation.heldout import covered
+    from fragmentation.distribution import covered
     one = np.ones(3)
     assert covered(np.array([1 - 2e-15, 1 + 2e-15, 1 - 1e-6]), one, one).tolist() == [True, True, False]
     assert covered(np.array([600.0, 599.0]), np.array([600.0, 600.0]), np.array([600.0, 600.0])).tolist() == [True, False]
-    assert doctest.testmod(heldout).failed == 0
+
+
+def test_spread_is_scaled_per_output_to_the_leave_one_out_coverage_keeping_median_and_ranks():
+    from fragmentation.distribution import SPREAD_GRID, ResamplingEstimator
+    ds = from_frame(synthetic_frame(space_filling_inputs(128, seed=5), seed=5, scatter=1.0))
+    opts = dict(k=10, alpha=0.1, metric="features", use_ks_kn=False)
+    scaled = ResamplingEstimator(ds, **opts)
+    as_found = ResamplingEstimator(ds, spread_coverage=None, **opts)
+    sel = scaled.selection
+    assert scaled.spread.shape == (41,) and SPREAD_GRID[0] <= scaled.spread.min() <= scaled.spread.max() <= SPREAD_GRID[-1]
+    assert not np.allclose(scaled.spread, 1.0) and np.all(as_found.spread == 1.0) and "spread" not in as_found.selection
+    assert sel["spread_coverage"] == 0.8 and len(sel["loo_coverage_unscaled"]) == 41
+    assert "coverage of 0.80" in scaled.description and "coverage" not in as_found.description
+    X = ds.X[:20]
+    np.testing.assert_allclose(scaled.median_z(X), as_found.median_z(X), atol=1e-12)      # the median stays
+    E, F = scaled.ensemble(X), as_found.ensemble(X)                                      # ... and the ranks
+    inside = (E > scaled.z_range[0] + 1e-12) & (E < scaled.z_range[1] - 1e-12)
+    same_order = np.argsort(E, axis=1, kind="stable") == np.argsort(F, axis=1, kind="stable")
+    assert same_order[inside.all(axis=1)[:, None, :].repeat(E.shape[1], 1)].mean() > 0.99
+    for bad in (0.0, 1.0, 80):
+        with pytest.raises(ValueError, match=r"spread_coverage must lie in \(0, 1\) or be None"):
+            ResamplingEstimator(ds, spread_coverage=bad, **opts)
