@@ -247,6 +247,13 @@ class ResamplingEstimator:
                                   spread_coverage=spread_coverage)
             c = self.R_quantiles[1]
             self.R_quantiles = c + self.spread * (self.R_quantiles - c)
+        self._prepare_sampling()
+
+    def _prepare_sampling(self) -> None:
+        # a member j of nearest impact i's neighbourhood, scaled about its median c_i and moved by the trend:
+        # c_i + s (R_j − c_i) + m(x) = base[i] + member[j] + m(x), two tables made once (a query: two look-ups)
+        self._base = (1.0 - self.spread) * self.R_quantiles[1]
+        self._member = self.spread * (self.Z - self.shift * self.M)
 
     def _calibrate_spread(self, target: float) -> tuple[np.ndarray, np.ndarray]:
         """Per output, the factor on the members' deviations from their neighbourhood's median that gives the
@@ -284,7 +291,7 @@ class ResamplingEstimator:
         self._tree = cKDTree(self.S, leafsize=32)
 
     def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k != "_tree"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_tree", "_base", "_member")}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
@@ -292,6 +299,7 @@ class ResamplingEstimator:
         self.__dict__.setdefault("S", self.U)
         self.__dict__.setdefault("spread", np.ones(self.Z.shape[1]))   # files before the spread was scaled
         self._build()
+        self._prepare_sampling()
 
     def _trend(self, U: np.ndarray) -> np.ndarray:
         return self.trend.predict(U).reshape(len(U), -1)     # (a file before TrendEnsemble: an MLPRegressor)
@@ -349,18 +357,14 @@ class ResamplingEstimator:
     def ensemble(self, X: np.ndarray) -> np.ndarray:
         """(n, k, 41) the k moved neighbour outcomes of each query, standardised z."""
         i, trend = self._locate(X)
-        nb = self.neighbours[i]
-        c = self.R_quantiles[1][i][:, None, :]
-        R = self.Z[nb] - self.shift * self.M[nb]
-        return np.clip(c + self.spread * (R - c) + trend[:, None, :], *self.z_range)
+        return np.clip(self._base[i][:, None, :] + self._member[self.neighbours[i]] + trend[:, None, :],
+                       *self.z_range)
 
     def sample_z(self, X: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """(n, 41) one draw per query, in z units."""
         i, trend = self._locate(X)
         j = self.neighbours[i, rng.integers(self.k, size=len(X))]
-        c = self.R_quantiles[1][i]
-        R = self.Z[j] - self.shift * self.M[j]
-        return np.clip(c + self.spread * (R - c) + trend, *self.z_range) * self.z_std + self.z_mean
+        return np.clip(self._base[i] + self._member[j] + trend, *self.z_range) * self.z_std + self.z_mean
 
     def median_z(self, X: np.ndarray) -> np.ndarray:
         return self._quantile_z(X, 1)
