@@ -198,11 +198,8 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         from .model import load_model
         from .train import check_test_set, read_datasets, write_reports
         check_integer("--samples", args.samples, 10)
-        models = {}
-        for path in args.models:
-            m = load_model(path)
-            name = m.method if m.method not in models else path.stem
-            models[name] = m
+        loaded = [load_model(path) for path in args.models]
+        models = dict(zip(report_names(args.models, [m.method for m in loaded]), loaded))
         train = read_datasets(args.database, "--database")
         test = read_datasets([args.test_database], "--test-database")
         check_test_set(test)
@@ -275,6 +272,21 @@ def _learning_curve(args: argparse.Namespace) -> None:
     seed = check_integer("--seed", 0 if args.seed is None else args.seed, 0)
     state = run_pool_curve(args.pool, args.test_database, args.out, sizes, batch, repeats, samples, seed)
     print(pool_markdown(state))
+
+
+def report_names(paths: list[Path], methods: list[str]) -> list[str]:
+    """A report row name per model file: its method, or with its directory and file name when another file has
+    the same method (two resample models: `resample (a/resample)`, `resample (b/resample)`).
+
+    >>> report_names([Path("a/resample.joblib"), Path("b/resample.joblib"), Path("c/nn.joblib")],
+    ...              ["resample", "resample", "nn"])
+    ['resample (a/resample)', 'resample (b/resample)', 'nn']
+    """
+    names = [m if methods.count(m) == 1 else f"{m} ({p.parent.name}/{p.stem})" for p, m in zip(paths, methods)]
+    twice = sorted({str(p) for p, n in zip(paths, names) if names.count(n) > 1})
+    if twice:
+        raise InputError(f"--models: {', '.join(twice)} given more than once (or the same directory and name)")
+    return names
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,7 +1,10 @@
 """The train and synth commands end to end on a tiny synthetic database."""
 import json
 
+import pytest
+
 from fragmentation.__main__ import main
+from rockfrag.validation import InputError
 
 
 def test_synth_train_and_resume(tmp_path, capsys):
@@ -22,3 +25,14 @@ def test_synth_train_and_resume(tmp_path, capsys):
     capsys.readouterr()
     assert main(args) == 0                          # a second run reuses the finished models
     assert capsys.readouterr().err.count("reusing") == 3
+
+
+def test_evaluate_names_two_models_of_one_method_by_their_files():
+    # the second of two resample models once overwrote the first in the report (both named by path.stem)
+    import doctest
+    from pathlib import Path
+    import fragmentation.__main__ as cli
+    assert doctest.testmod(cli).failed == 0
+    assert cli.report_names([Path("m/nn.joblib"), Path("m/interp.joblib")], ["nn", "interp"]) == ["nn", "interp"]
+    with pytest.raises(InputError, match=r"--models: m/nn.joblib given more than once"):
+        cli.report_names([Path("m/nn.joblib"), Path("m/nn.joblib")], ["nn", "nn"])
