@@ -237,9 +237,8 @@ class ResamplingEstimator:
         self.selection.update(seed=seed, folds=folds, n_train=len(X))
         _, nb = self._tree.query(self.S, k=self.k)
         self.neighbours = nb.reshape(len(U), self.k)
-        # residuals of each neighbourhood about the trend (shift) or the outcomes themselves: (n, k, 41)
-        R = self.Z[self.neighbours] - self.shift * self.M[self.neighbours]
-        self.R_quantiles = np.quantile(R, [0.1, 0.5, 0.9], axis=1)          # (3, n, 41)
+        # quantiles of each neighbourhood's residuals about the trend (shifted outputs) or outcomes: (3, n, 41)
+        self.R_quantiles = np.quantile(self._residuals()[self.neighbours], [0.1, 0.5, 0.9], axis=1)
         self.spread = np.ones(self.Z.shape[1])
         if spread_coverage is not None:
             self.spread, loo_coverage = self._calibrate_spread(spread_coverage)
@@ -253,7 +252,11 @@ class ResamplingEstimator:
         # a member j of nearest impact i's neighbourhood, scaled about its median c_i and moved by the trend:
         # c_i + s (R_j − c_i) + m(x) = base[i] + member[j] + m(x), two tables made once (a query: two look-ups)
         self._base = (1.0 - self.spread) * self.R_quantiles[1]
-        self._member = self.spread * (self.Z - self.shift * self.M)
+        self._member = self.spread * self._residuals()
+
+    def _residuals(self) -> np.ndarray:
+        """(n, 41) each training outcome about its cross-fitted trend (shifted outputs) or as it is."""
+        return self.Z - self.shift * self.M
 
     def _calibrate_spread(self, target: float) -> tuple[np.ndarray, np.ndarray]:
         """Per output, the factor on the members' deviations from their neighbourhood's median that gives the
@@ -262,16 +265,22 @@ class ResamplingEstimator:
         unscaled. Neighbourhoods chosen for the CRPS of all 41 outputs are too wide for some and too narrow for
         others (749 v2 impacts: count 0.92, m1 0.89 out of fold); scaling about the median keeps the median and
         each member's rank, so the joint structure of the samples stays."""
-        n, k = len(self.U), self.k
-        own = np.arange(n)
-        _, nb = self._tree.query(self.S, k=2)
-        nearest = np.where(nb[:, 0] == own, nb[:, 1], nb[:, 0])
-        _, rows = self._tree.query(self.S[nearest], k=min(n, k + 1))
-        rows = np.take_along_axis(rows, np.argsort(rows == own[:, None], axis=1, kind="stable"), axis=1)[:, :k]
-        lo, med, hi = np.quantile(self.Z[rows] - self.shift * self.M[rows], [0.1, 0.5, 0.9], axis=1)
-        y = self.Z - self.shift * self.M               # each impact about its own (cross-fitted) trend
+        y = self._residuals()                          # each impact about its own (cross-fitted) trend
+        lo, med, hi = np.quantile(y[self._loo_neighbourhoods(self.k)], [0.1, 0.5, 0.9], axis=1)
         cover = np.array([covered(y, med + g * (lo - med), med + g * (hi - med)).mean(axis=0) for g in SPREAD_GRID])
         return SPREAD_GRID[np.abs(cover - target).argmin(axis=0)], cover[np.abs(SPREAD_GRID - 1.0).argmin()]
+
+    def _loo_neighbourhoods(self, k: int) -> np.ndarray:
+        """(n, ≤ k) each training impact's neighbourhood as a new impact beside it would get it: the k nearest
+        to its nearest other impact, itself left out (for the leave-one-out scores of _select and
+        _calibrate_spread)."""
+        n = len(self.U)
+        own = np.arange(n)
+        _, nb = self._tree.query(self.S, k=min(n, k + 2))
+        nearest = np.where(nb[:, 0] == own, nb[:, 1], nb[:, 0])          # nearest other impact
+        rows = nb[nearest]                                               # its neighbourhood
+        rows = np.take_along_axis(rows, np.argsort(rows == own[:, None], axis=1, kind="stable"), axis=1)
+        return rows[:, :k]
 
     def _set_space(self) -> None:
         # training impacts sit in the trend space at their cross-fitted (out-of-fold) trend, like new data
@@ -313,11 +322,7 @@ class ResamplingEstimator:
         n = len(self.U)
         ks = [k] if k is not None else [c for c in K_CANDIDATES if c < n - 1] or [n - 2]
         shifts = [shift] if shift is not None else [True, False]
-        own = np.arange(n)
-        _, nb = self._tree.query(self.S, k=min(n, max(ks) + 2))
-        nearest = np.where(nb[:, 0] == own, nb[:, 1], nb[:, 0])          # nearest other impact
-        rows = nb[nearest]                                               # its neighbourhood
-        rows = np.take_along_axis(rows, np.argsort(rows == own[:, None], axis=1, kind="stable"), axis=1)
+        rows = self._loo_neighbourhoods(max(ks))
         table = []
         for kk in ks:
             members = rows[:, :kk]
