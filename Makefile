@@ -4,7 +4,7 @@ VENV  := .venv
 PY    := $(VENV)/bin/python
 YADE  := $(PY) /usr/bin/yade -n -j1 -x
 STAMP := $(VENV)/.setup-done
-APT_PACKAGES := yade python3-venv python3-numba python3-numpy python3-scipy python3-matplotlib python3-h5py \
+APT_PACKAGES := yade util-linux python3-venv python3-numba python3-numpy python3-scipy python3-matplotlib python3-h5py \
 	python3-sklearn python3-pandas python3-networkx python3-dask python3-distributed \
 	python3-rasterio python3-tqdm python3-pytest python3-optuna \
 	python3-nbclient python3-nbformat python3-ipykernel

@@ -6,13 +6,14 @@ Dask sends the same call to workers of a LocalCluster or of any scheduler (e.g. 
 from __future__ import annotations
 
 import logging
+import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Iterable, Iterator, Protocol
 
 from rockfrag.validation import InputError, check_integer
 
-from . import runner
+from . import runner, stop
 from .batch_table import result_name
 from .runner import ImpactCommand
 from .spec import Point
@@ -38,6 +39,7 @@ class LocalExecutor:
         running = set()
         try:
             while True:
+                stop.check()
                 # keep at most `jobs` impacts submitted, so an interrupt leaves no queue behind
                 for p in todo:
                     running.add(pool.submit(runner.run_point, p, command))
@@ -45,14 +47,18 @@ class LocalExecutor:
                         break
                 if not running:
                     return
-                done, running = wait(running, return_when=FIRST_COMPLETED)
+                done = ()
+                while not done:       # with a timeout: a requested stop is seen within stop.POLL_S
+                    done, running = wait(running, timeout=stop.POLL_S, return_when=FIRST_COMPLETED)
+                    stop.check()
                 for fut in done:
                     yield fut.result()
         finally:
             for fut in running:
                 fut.cancel()
-            runner.terminate_all()
+            runner.terminate_all()     # also kills an impact a thread is starting now
             pool.shutdown(wait=True)
+            runner.accept_impacts()
 
 
 class DaskExecutor:
@@ -78,8 +84,14 @@ class DaskExecutor:
         try:
             # one task per impact; pure=False: the same point may be run again on purpose after a failure
             futures = [client.submit(runner.run_point, p, command, pure=False) for p in points]
-            for fut in as_completed(futures):
-                yield fut.result()
+            finished = as_completed(futures)
+            while not finished.is_empty():
+                stop.check()
+                batch = finished.next_batch(block=False)
+                if not batch:
+                    time.sleep(stop.POLL_S)
+                for fut in batch:
+                    yield fut.result()
         finally:
             client.cancel(futures)
             if self.client is None:
@@ -105,6 +117,7 @@ class CollectExecutor:
 
     def run(self, points: Iterable[Point], command: ImpactCommand) -> Iterator[dict]:
         for p in points:
+            stop.check()
             f = self.dir / f"{result_name(p.index)}.json"
             if not f.exists():
                 continue

@@ -6,13 +6,11 @@ becomes a plain-dict record (JSON-serialisable, exact float round trip) that the
 """
 from __future__ import annotations
 
-import ctypes
 import json
 import math
 import os
 import shlex
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -32,13 +30,10 @@ ENV_COMMAND = "ROCKFALL_IMPACT_CMD"
 ENERGY_TERMS = ("kinetic", "strain", "friction", "damping", "cracking", "total")
 ERROR_CHARS = 2000
 
-_libc = ctypes.CDLL(None, use_errno=True)
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:
-    # An impact must not outlive the runner thread that waits for it (SIGKILL of the sweep included).
-    _libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+# An impact must not outlive the runner thread that waits for it (SIGKILL of the sweep included): setpriv
+# (util-linux) sets the parent-death signal and execs the impact. Not a preexec_fn: Python code between fork and
+# exec can deadlock in a process with threads, and the pool's threads start impacts while others run.
+DIE_WITH_PARENT = ("setpriv", "--pdeathsig", "KILL", "--") if shutil.which("setpriv") else ()
 
 
 def default_python() -> str:
@@ -67,6 +62,8 @@ class ImpactCommand:
         argv = tuple(a.format(repo=repo, python=default_python()) for a in shlex.split(text))
         if not argv:
             raise InputError("--impact-cmd: empty")
+        if not os.access(Path(repo, argv[0]), os.X_OK) and shutil.which(argv[0]) is None:
+            raise InputError(f"--impact-cmd: {argv[0]!r} is not a program on PATH or an executable file")
         if timeout_s is not None:
             timeout_s = check_number("--timeout", timeout_s, 0, math.inf, lo_open=True, unit="s")
         return cls(argv, str(repo), timeout_s, code_version(repo))
@@ -81,11 +78,22 @@ def impact_options(point: Point) -> list[str]:
 
 _live: set[subprocess.Popen] = set()
 _live_lock = threading.Lock()
+_accepting = True         # False from terminate_all() until the next accept_impacts(): new impacts are killed
+
+
+def accept_impacts() -> None:
+    """Let impacts run again (an executor calls it when its threads have ended after terminate_all)."""
+    global _accepting
+    with _live_lock:
+        _accepting = True
 
 
 def terminate_all() -> None:
-    """Kill the impacts this process started and that still run (on interrupt)."""
+    """Kill the impacts this process started and that still run, and any a runner thread is starting now (on
+    interrupt: that thread may be inside Popen while this runs)."""
+    global _accepting
     with _live_lock:
+        _accepting = False
         for p in list(_live):
             p.kill()
 
@@ -94,10 +102,12 @@ def _run(argv: list[str], cwd: str, timeout_s: float | None) -> tuple[int | None
     """Run argv; return (exit code or None on timeout, stderr, wall s, CPU s of the process and its children)."""
     with tempfile.TemporaryFile("w+") as err:
         t0 = time.perf_counter()
-        proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=err, text=True,
-                                preexec_fn=_die_with_parent)
+        proc = subprocess.Popen([*DIE_WITH_PARENT, *argv], cwd=cwd, stdout=subprocess.DEVNULL, stderr=err,
+                                text=True)
         with _live_lock:
             _live.add(proc)
+            if not _accepting:
+                proc.kill()
         expired = threading.Event()
 
         def expire():

@@ -21,6 +21,7 @@ from .executors import Executor
 from .runner import REJECTED, ImpactCommand
 from .spec import SweepSpec
 from .spool import Spool
+from .stop import deferred_interrupts
 from .store import check_store, load_records, write_store
 from .versions import Provenance, admit, current_simulator
 
@@ -178,30 +179,31 @@ def run_sweep(spec: SweepSpec, out: str | Path, executor: Executor, command: Imp
             _refresher(bar, stop)
         last = time.monotonic()
         n_failed = sum(r["status"] != "ok" for i, r in records.items() if i not in redo)
-        try:
-            for rec in (executor.run(pending, command) if pending else ()):
-                n_run += 1
-                if rec["status"] == REJECTED:
-                    rejected.append(f"point {rec['index']}: {rec['error']}")
-                    bar.set_postfix(failed=n_failed, rejected=len(rejected), refresh=False)
-                    continue
-                spool.put(rec)
-                records[rec["index"]] = rec
-                unmerged.append(rec["index"])
-                bar.update(1)
-                rate = bar.format_dict["rate"]
-                n_failed += rec["status"] != "ok"
-                bar.set_postfix(failed=n_failed, per_hour=f"{3600 * rate:.0f}" if rate else "?", refresh=False)
-                if time.monotonic() - last >= checkpoint_s:
+        with deferred_interrupts():
+            try:
+                for rec in (executor.run(pending, command) if pending else ()):
+                    n_run += 1
+                    if rec["status"] == REJECTED:
+                        rejected.append(f"point {rec['index']}: {rec['error']}")
+                        bar.set_postfix(failed=n_failed, rejected=len(rejected), refresh=False)
+                        continue
+                    spool.put(rec)
+                    records[rec["index"]] = rec
+                    unmerged.append(rec["index"])
+                    bar.update(1)
+                    rate = bar.format_dict["rate"]
+                    n_failed += rec["status"] != "ok"
+                    bar.set_postfix(failed=n_failed, per_hour=f"{3600 * rate:.0f}" if rate else "?", refresh=False)
+                    if time.monotonic() - last >= checkpoint_s:
+                        write_store(out, spec, records, provenance)
+                        spool.remove(unmerged)
+                        unmerged, last = [], time.monotonic()
+            finally:
+                stop.set()
+                bar.close()
+                unmerged = spool.load_into(records)    # also a result spooled just before an interrupt
+                if unmerged or not out.exists():
                     write_store(out, spec, records, provenance)
                     spool.remove(unmerged)
-                    unmerged, last = [], time.monotonic()
-        finally:
-            stop.set()
-            bar.close()
-            unmerged = spool.load_into(records)    # also a result spooled just before an interrupt
-            if unmerged or not out.exists():
-                write_store(out, spec, records, provenance)
-                spool.remove(unmerged)
         n_ok = sum(r["status"] == "ok" for r in records.values())
         return SweepSummary(spec.n_points, n_run, n_ok, len(records) - n_ok, tuple(rejected))

@@ -58,6 +58,8 @@ def test_a_sweep_with_failed_points_exits_1(small_spec, tmp_path, capsys):
     (["--timeout", "nan"], "--timeout = nan: must be a number in (0, inf] s"),
     (["--checkpoint", "-1"], "--checkpoint = -1.0: must be a number in [0, inf) s"),
     (["--checkpoint", "nan"], "--checkpoint = nan: must be a number in [0, inf) s"),
+    (["--impact-cmd", "no-such-impact-program -x"],
+     "--impact-cmd: 'no-such-impact-program' is not a program on PATH or an executable file"),
 ])
 def test_refused_options_exit_2_naming_the_range(small_spec, tmp_path, capsys, argv, message):
     spec = _one_line_spec(small_spec)

@@ -142,19 +142,23 @@ def test_retry_failed_and_interrupt(small_spec, tmp_path):
     assert run_sweep(spec, db, LocalExecutor(2), cmd, progress=False).n_failed == 16
     s = run_sweep(spec, db, LocalExecutor(2), CMD, progress=False, retry_failed=True)
     assert (s.n_run, s.n_ok) == (16, 16)
-    # SIGINT / SIGTERM: finished impacts are stored, running ones killed, exit 130
-    db2 = tmp_path / "i.h5"
+    # SIGINT / SIGTERM: finished impacts are stored, running ones killed, exit 130 -- whenever it comes (a signal
+    # that raised in the main thread where it happened to be once left a future's lock held: the sweep hung)
     env = os.environ | {"FAKE_IMPACT_SLEEP": "0.3"}
-    argv = [sys.executable, "-m", "database", "run", str(tmp_path / "spec.json"), "--out", str(db2), "-j", "2",
-            "--quiet", "--impact-cmd", FAKE_CMD, "--allow-dirty"]
-    proc = subprocess.Popen(argv, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True)
-    t0 = time.monotonic()
-    while _done(db2) < 2 and time.monotonic() - t0 < 60:
-        time.sleep(0.01)
-    proc.send_signal(signal.SIGTERM)
-    err = proc.communicate(timeout=20)[1]
-    assert proc.returncode == 130 and "run the same command again to resume" in err
-    assert 2 <= check_store(db2, spec).n_stored < 16 and not spool_dir(db2).exists()
+    for k, (signum, after, delay) in enumerate([(signal.SIGTERM, 2, 0), (signal.SIGTERM, 1, 0.13),
+                                                (signal.SIGINT, 3, 0.29)]):
+        db2 = tmp_path / f"i{k}.h5"
+        argv = [sys.executable, "-m", "database", "run", str(tmp_path / "spec.json"), "--out", str(db2), "-j", "2",
+                "--quiet", "--impact-cmd", FAKE_CMD, "--allow-dirty"]
+        proc = subprocess.Popen(argv, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True)
+        t0 = time.monotonic()
+        while _done(db2) < after and time.monotonic() - t0 < 60:
+            time.sleep(0.01)
+        time.sleep(delay)
+        proc.send_signal(signum)
+        err = proc.communicate(timeout=20)[1]
+        assert proc.returncode == 130 and "run the same command again to resume" in err, (signum, err)
+        assert after <= check_store(db2, spec).n_stored < 16 and not spool_dir(db2).exists()
 
 
 def test_scale_check_report(tmp_path):
