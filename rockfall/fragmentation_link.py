@@ -34,7 +34,9 @@ def load_fragmentation(fc: FragmentationConfig) -> tuple[Any, Any]:
     return model, mod.ImpactBatch
 
 
-BLOCK_MATERIAL = ("young_c", "cohesion", "friction_deg", "tensile", "ks_kn")     # [fragmentation] keys
+# [fragmentation] keys: fragmentation.material.BLOCK_MATERIAL, copied so that a run without fragmentation never
+# imports the module (tests/rockfall/test_fragmentation.py ties the two)
+BLOCK_MATERIAL = ("young_c", "cohesion", "friction_deg", "tensile", "ks_kn")
 
 
 def _check_material(fc: FragmentationConfig, model: Any, rtol: float = 0.05) -> None:

@@ -199,3 +199,10 @@ def test_a_run_refuses_a_block_material_outside_the_model_before_tracing(tmp_pat
     assert model is not None                                          # the scene's Table 6-1 material is inside
     with pytest.raises(RockfallInputError, match="--material: calibration result .* not found"):
         calibrated_material(tmp_path / "none.json")
+
+
+def test_the_tracer_asks_for_the_block_material_the_models_take():
+    """rockfall keeps its own copy of the keys so a run without fragmentation never imports the module."""
+    from fragmentation.material import BLOCK_MATERIAL
+    from rockfall.fragmentation_link import BLOCK_MATERIAL as tracer_keys
+    assert tracer_keys == BLOCK_MATERIAL
