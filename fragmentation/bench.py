@@ -50,7 +50,7 @@ def random_batch(model: FragmentationModel, n: int, seed: int = 0) -> ImpactBatc
     velocity = X[:, [5]] * (np.cos(theta)[:, None] * t - np.sin(theta)[:, None] * normal)
     return ImpactBatch(young_c=X[:, 0], cohesion=X[:, 1], friction_deg=X[:, 2], tensile=X[:, 3],
                        ground_young=X[:, 4], velocity=velocity, normal=normal, cor_n=0.5, cor_s=0.8,
-                       block_radius=0.3, block_mass=290.0)
+                       block_radius=0.3, block_mass=290.0, ks_kn=X[:, 7] if X.shape[1] > 7 else None)
 
 
 def time_per_impact(model: FragmentationModel, n: int, repeats: int, sample: bool = False) -> float:

@@ -109,6 +109,8 @@ def test_ks_kn_becomes_an_input_when_the_store_varies_it(tmp_path):
     model = train_model(from_frame(df), "resample", k=5)
     assert model.inputs[-1] == "ks_kn" and model.metadata["input_ranges"]["ks_kn"] == [0.1, 0.4]
     batch = random_batch(model, 3, seed=1)
+    assert ((0.1 <= batch.ks_kn) & (batch.ks_kn <= 0.4)).all()     # the benchmarks' batches give it
+    batch.ks_kn = None
     with pytest.raises(InputError, match=r"ks_kn is required by this model .*\[0.1, 0.4\]"):
         model.predict(batch)
     batch.ks_kn = np.array([0.2, 0.3, 0.5])
