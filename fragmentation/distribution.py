@@ -77,7 +77,8 @@ def to_z(n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray, sp
 def from_z(z: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of to_z: (count, fractions, local velocities), not yet made consistent."""
     count = np.exp(np.clip(z[..., 0], 0.0, 12.0))
-    fractions = np.clip(z[..., 1:N_LARGEST + 1], 0.0, None) ** 3
+    root = np.clip(z[..., 1:N_LARGEST + 1], 0.0, None)
+    fractions = root * root * root           # not ** 3: numpy's pow is ten times slower
     v = z[..., N_LARGEST + 1:] * speed.reshape(speed.shape + (1,) * (z.ndim - 1))
     return count, fractions, v.reshape(z.shape[:-1] + (N_LARGEST, 3))
 
@@ -141,19 +142,21 @@ class TrendEnsemble:
                 Us = np.vstack([U, draws])
                 # the student fits a noise-free function: a small decay, more units than a member
                 self.student = self._mlp(self.student_hidden, 1e-4, self.seed).fit(Us, self.members_mean(Us))
-                # its forward pass in float32: half the time of sklearn's float64 one (a query's trend needs
-                # ~1e-4 of the outputs' spread, not 1e-15)
-                self.student_f32 = [(w.astype(np.float32), b.astype(np.float32))
-                                    for w, b in zip(self.student.coefs_, self.student.intercepts_)]
+        # The network that answers queries (the one member, or the student) runs its forward pass in float32:
+        # under half the time of sklearn's float64 predict with its checks (a query's trend needs ~1e-4 of the
+        # outputs' spread, not 1e-15). An undistilled ensemble (cross-fitting folds) averages its members.
+        net = self.student if self.student is not None else (self.nets[0] if self.members == 1 else None)
+        self.forward_f32 = None if net is None else [(w.astype(np.float32), b.astype(np.float32))
+                                                     for w, b in zip(net.coefs_, net.intercepts_)]
         return self
 
     def members_mean(self, U: np.ndarray) -> np.ndarray:
         return np.mean([m.predict(U).reshape(len(U), -1) for m in self.nets], axis=0)
 
     def predict(self, U: np.ndarray) -> np.ndarray:
-        if self.student is None:
+        if self.forward_f32 is None:
             return self.members_mean(U)
-        (W1, b1), (W2, b2) = self.student_f32
+        (W1, b1), (W2, b2) = self.forward_f32
         return (np.tanh(U.astype(np.float32) @ W1 + b1) @ W2 + b2).astype(np.float64)
 
 

@@ -46,6 +46,12 @@ def make_consistent(fragmented: np.ndarray, n_fragments: np.ndarray, fractions: 
     return n, f, v
 
 
+def _finite(a: np.ndarray) -> np.ndarray:
+    """a as floats, NaN → 0 (copied only when there is one: resampled outcomes never hold one)."""
+    a = np.asarray(a, dtype=float)
+    return a if np.isfinite(a).all() else np.nan_to_num(a)
+
+
 def make_outcome_consistent(n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray,
                             speed: np.ndarray, min_fraction: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A sampled DEM-like outcome (intact blocks keep their chips and velocities) → one that obeys the
@@ -55,8 +61,8 @@ def make_outcome_consistent(n_fragments: np.ndarray, fractions: np.ndarray, v_lo
     together where a sample would exceed it)."""
     n = np.maximum(np.rint(np.nan_to_num(np.asarray(n_fragments, dtype=float), nan=1.0)), 1.0).astype(np.int64)
     listed = np.arange(N_LARGEST)[None, :] < np.minimum(n, N_LARGEST)[:, None]
-    f = np.where(listed, np.clip(np.nan_to_num(np.asarray(fractions, dtype=float)), min_fraction, None), 0.0)
-    v = np.where(listed[:, :, None], np.nan_to_num(np.asarray(v_local, dtype=float)), 0.0)
+    f = np.where(listed, np.clip(_finite(fractions), min_fraction, None), 0.0)
+    v = np.where(listed[:, :, None], _finite(v_local), 0.0)
     unsorted = (np.diff(f, axis=1) > 0).any(axis=1)        # resampled outcomes mostly are sorted already
     if unsorted.any():
         order = np.argsort(-f[unsorted], axis=1, kind="stable")

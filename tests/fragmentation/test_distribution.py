@@ -187,6 +187,8 @@ def test_trend_ensemble_is_chosen_again_on_its_own_cross_fitted_trend_and_distil
     U = ens.estimator.U
     assert np.abs(trend.predict(U) - trend.members_mean(U)).mean() < 0.1    # the student follows the mean
     np.testing.assert_allclose(trend.predict(U), trend.student.predict(U), atol=1e-4)   # its float32 pass
+    single = TrendEnsemble(hidden=8, alpha=0.1, max_iter=200).fit(U, trend.predict(U))
+    np.testing.assert_allclose(single.predict(U), single.nets[0].predict(U), atol=1e-4)      # one network: float32 too
     batch = random_batch(ens, 50, seed=3)
     s = ens.predict(batch, rng=np.random.default_rng(1))
     v = consistency_violations(s.n_fragments, s.mass / batch.block_mass[:, None], s.velocity, np.ones(50))
