@@ -106,6 +106,25 @@ def covered(y: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return (y >= lo - tol) & (y <= hi + tol)
 
 
+def randomised_coverage(ens: np.ndarray, y: np.ndarray, lo: float = 0.1, hi: float = 0.9) -> np.ndarray:
+    """Expected share of outcomes y (...) whose randomised PIT under the ensembles ens (..., k) lies in [lo, hi]:
+    where y sits on an atom of the forecast (an intact count of 1, a fraction of 1: many members equal to it)
+    the PIT is uniform over [F(y−), F(y)], and the overlap with [lo, hi] is what counts. A calibrated forecast
+    scores hi − lo whatever its atoms; the plain interval coverage (`covered`) counts every outcome on an
+    atom inside the interval as covered, so atoms push it above hi − lo.
+
+    >>> ens = np.array([[1.0] * 5 + [2.0, 3.0, 4.0, 5.0, 6.0]])     # half the forecast on the atom at 1
+    >>> randomised_coverage(ens, np.array([1.0])).round(3).tolist(), covered(np.array([1.0]), 1.0, 5.6).tolist()
+    ([0.8], [True])
+    """
+    tol = TIE_TOL * np.maximum(np.abs(y), 1.0)[..., None]
+    below = (ens < y[..., None] - tol).mean(axis=-1)                 # F(y−)
+    upto = (ens <= y[..., None] + tol).mean(axis=-1)                 # F(y)
+    overlap = np.clip(np.minimum(upto, hi) - np.maximum(below, lo), 0.0, None)
+    width = upto - below
+    return np.where(width > 0, overlap / np.where(width > 0, width, 1.0), ((below >= lo) & (below <= hi)) * 1.0)
+
+
 class TrendEnsemble:
     """The trend m(x): the mean of `members` tanh MLPs (L-BFGS) that differ only in their initial weights, which
     is smoother and nearer the conditional mean than any one of them (5-fold CV on the first 749 impacts of

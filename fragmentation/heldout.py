@@ -8,6 +8,10 @@ method's intact row is fraction 1 at zero velocity).
 Per output, over all points and all their seeds' outcomes y:
 - CRPS: E|X − y| − ½ E|X − X'| over the method's samples X (a point forecast has CRPS = |x − y|);
 - coverage: the share of y inside the method's 10-90 % sample interval (ideal 0.8; a point forecast —);
+  beside it the randomised coverage, the expected share of randomised PITs in [0.1, 0.9]: outcomes on an atom
+  of the forecast (a count of 1 or of every particle, an intact fraction of 1) are all inside an interval that
+  reaches the atom, so a calibrated forecast with atoms has a plain coverage above 0.8 but a randomised one
+  of 0.8 (distribution.randomised_coverage);
 - median error: mean |median prediction − y|, beside the DEM's own seed scatter, the mean absolute
   deviation of the seeds about their median (`seed MAD`, the floor no model beats); the ratio is the
   issue's target (≤ 1.5);
@@ -32,7 +36,7 @@ from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
 from .dataset import Dataset
-from .distribution import covered, crps_ensemble, model_features
+from .distribution import covered, crps_ensemble, model_features, randomised_coverage
 from .model import FragmentationModel
 from .schema import FRAGMENTED_THRESHOLD, N_LARGEST
 
@@ -105,18 +109,21 @@ def consistency_violations(n: np.ndarray, f: np.ndarray, v: np.ndarray, speed: n
 
 def _score(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) -> dict:
     """Per-output metrics of one method; Y[p] is (seeds, 13) of point p."""
-    crps, cover, err = [], [], []
+    crps, cover, pit, err = [], [], [], []
     for p, y in enumerate(Y):
         err.append(np.abs(median[p] - y))
         if samples is None:
             crps.append(np.abs(median[p] - y))
             continue
         ens = samples[:, p, :].T                                   # (13, S)
-        crps.append(crps_ensemble(np.broadcast_to(ens, (len(y),) + ens.shape), y))
+        members = np.broadcast_to(ens, (len(y),) + ens.shape)
+        crps.append(crps_ensemble(members, y))
         lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
         cover.append(covered(y, lo, hi))
+        pit.append(randomised_coverage(members, y))
     out = {"crps": np.concatenate(crps).mean(axis=0), "median_mae": np.concatenate(err).mean(axis=0)}
     out["coverage_10_90"] = np.concatenate(cover).mean(axis=0) if cover else np.full(13, np.nan)
+    out["coverage_10_90_randomised"] = np.concatenate(pit).mean(axis=0) if pit else np.full(13, np.nan)
     return out
 
 
@@ -126,20 +133,22 @@ def _floor(Y: list[np.ndarray], truth: np.ndarray | None) -> dict:
     mad = np.concatenate([np.abs(y - np.median(y, axis=0)) for y in Y]).mean(axis=0)
     if max(len(y) for y in Y) < 2:
         mad = np.full(Y[0].shape[1], np.nan)             # one seed per point: the scatter is unknown
-    crps, cover = [], []
+    crps, cover, pit = [], [], []
     for p, y in enumerate(Y):
         if truth is not None:
             ens = truth[:, p, :].T
             crps.append(crps_ensemble(np.broadcast_to(ens, (len(y),) + ens.shape), y))
             lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
             cover.append(covered(y, lo, hi))
+            pit.append(randomised_coverage(np.broadcast_to(ens, (len(y),) + ens.shape), y))
         elif len(y) > 1:
             for s in range(len(y)):
                 others = np.delete(y, s, axis=0).T
                 crps.append(crps_ensemble(others, y[s])[None, :])
     out = {"seed_mad": mad,
            "crps": np.concatenate(crps).mean(axis=0) if crps else np.full(13, np.nan),
-           "coverage_10_90": np.concatenate(cover).mean(axis=0) if cover else np.full(13, np.nan)}
+           "coverage_10_90": np.concatenate(cover).mean(axis=0) if cover else np.full(13, np.nan),
+           "coverage_10_90_randomised": np.concatenate(pit).mean(axis=0) if pit else np.full(13, np.nan)}
     return out
 
 
@@ -200,12 +209,15 @@ def targets(res: dict, name: str = "resample") -> dict:
     crps = np.asarray(m["crps"])
     ratio = np.asarray(m["median_mae_over_seed_mad"], dtype=float)
     cover = np.asarray(m["coverage_10_90"])
+    pit = np.asarray(m.get("coverage_10_90_randomised", np.full(len(cover), np.nan)), dtype=float)
     nn1, mean = (np.asarray(res["methods"][k]["crps"]) for k in ("1-nearest-neighbour", "training mean"))
     v = m.get("violations", {})
     return {"stage1_accuracy_ge_0.95": m["stage1_accuracy"] >= 0.95,
             "median_mae_le_1.5_seed_mad": None if not np.isfinite(ratio).all() else bool((ratio <= 1.5).all()),
             "crps_better_than_1nn_and_mean": bool(((crps < nn1) & (crps < mean)).all()),
             "coverage_75_85": None if not np.isfinite(cover).all() else bool(((cover >= 0.75) & (cover <= 0.85)).all()),
+            "randomised_coverage_75_85": None if not np.isfinite(pit).all() else
+            bool(((pit >= 0.75) & (pit <= 0.85)).all()),
             "no_consistency_violation": (sum(val for k, val in v.items() if k != "n_samples") == 0) if v else None}
 
 
@@ -221,6 +233,8 @@ def markdown(res: dict, title: str) -> str:
            f"Floor: {res['floor']['kind']}.", ""]
     for key, label in (("crps", "CRPS (lower is better; the floor is the DEM's own scatter)"),
                        ("coverage_10_90", "coverage of the 10-90 % interval (ideal 0.80)"),
+                       ("coverage_10_90_randomised", "randomised coverage of the 10-90 % interval (ideal 0.80 "
+                        "also where outcomes sit on an atom of the forecast)"),
                        ("median_mae", "mean absolute error of the median prediction"),
                        ("median_mae_over_seed_mad", "median error / DEM seed MAD (target ≤ 1.5)")):
         out += [f"## {label}", "", "| output | " + " | ".join(names) + " | floor |",

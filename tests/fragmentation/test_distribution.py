@@ -5,7 +5,7 @@ import pytest
 from fragmentation import ImpactBatch, train_model
 from fragmentation.bench import random_batch
 from fragmentation.dataset import from_frame
-from fragmentation.distribution import crps_ensemble
+from fragmentation.distribution import covered, crps_ensemble, randomised_coverage
 from fragmentation.heldout import consistency_violations, evaluate_heldout, group_points, point_inputs, targets
 from fragmentation.learning import truth_sampler
 from fragmentation.schema import N_LARGEST
@@ -101,6 +101,10 @@ def test_heldout_targets_on_the_synthetic_database(report):
     assert np.median(m["median_mae_over_seed_mad"]) < 2.0
     t = targets(report)
     assert t["no_consistency_violation"] and t["crps_better_than_1nn_and_mean"]
+    pit = np.asarray(m["coverage_10_90_randomised"])
+    assert t["randomised_coverage_75_85"] == bool(((pit >= 0.75) & (pit <= 0.85)).all())
+    assert 0.74 <= np.mean(floor["coverage_10_90_randomised"]) <= 0.86  # the truth's own: 0.8
+    assert pit.min() >= 0.55
 
 
 def test_ks_kn_becomes_an_input_when_the_store_varies_it(tmp_path):
@@ -203,7 +207,6 @@ def test_trend_ensemble_is_chosen_again_on_its_own_cross_fitted_trend_and_distil
 def test_coverage_counts_an_outcome_equal_to_the_interval_to_the_last_bits_as_covered():
     # the DEM stores an intact block's m1 as 1 ± 2e-15, the model says exactly 1: a tie, not a miss (m1's
     # held-out coverage was 0.685 with the exact comparison on 749 v2 impacts)
-    from fragmentation.distribution import covered
     one = np.ones(3)
     assert covered(np.array([1 - 2e-15, 1 + 2e-15, 1 - 1e-6]), one, one).tolist() == [True, True, False]
     assert covered(np.array([600.0, 599.0]), np.array([600.0, 600.0]), np.array([600.0, 600.0])).tolist() == [True, False]
@@ -229,3 +232,15 @@ def test_spread_is_scaled_per_output_to_the_leave_one_out_coverage_keeping_media
     for bad in (0.0, 1.0, 80):
         with pytest.raises(ValueError, match=r"spread_coverage must lie in \(0, 1\) or be None"):
             ResamplingEstimator(ds, spread_coverage=bad, **opts)
+
+
+def test_randomised_coverage_is_the_nominal_one_for_a_calibrated_forecast_with_an_atom():
+    rng = np.random.default_rng(0)
+
+    def draw(shape):            # 40 % intact (count 1), the rest spread: the forecast is the truth's law
+        return np.where(rng.random(shape) < 0.4, 1.0, np.exp(rng.normal(3.0, 1.0, shape)))
+    ens, y = draw((20000, 200)), draw(20000)
+    plain = covered(y, *np.quantile(ens, [0.1, 0.9], axis=1)).mean()
+    assert plain == pytest.approx(0.90, abs=0.01)                 # every intact outcome counts as covered
+    assert randomised_coverage(ens, y).mean() == pytest.approx(0.80, abs=0.01)
+    assert randomised_coverage(ens, 10 * ens.max(axis=1)).max() == 0.0     # beyond every member: a miss
