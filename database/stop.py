@@ -2,7 +2,8 @@
 
 An exception raised from a signal handler lands wherever the main thread happens to be: between acquiring and
 releasing a future's lock inside concurrent.futures.wait, say, which then stays held, so the worker that
-finishes that future blocks on it and the pool's shutdown waits for ever (a CI run hung so after SIGTERM).
+finishes that future blocks on it and the pool's shutdown waits for ever (the likely cause of a CI run whose
+sweep did not stop within 20 s of SIGTERM; not reproduced here in 104 tries of the old code).
 While a sweep waits for impacts, a signal therefore only records the request; the executor's wait loop looks
 every POLL_S and raises KeyboardInterrupt there. A second signal raises at once (the user insists).
 
