@@ -62,9 +62,29 @@ SPREAD_GRID = np.linspace(0.2, 4.0, 381)      # candidate factors on a neighbour
 DISTILL_POINTS = 4000                         # uniform draws in the input box a TrendEnsemble's student learns at
 
 
-def model_features(X: np.ndarray) -> np.ndarray:
-    """dataset.features of the 7 Table 5-2 inputs, plus K_s/K_n as it is when X has an 8th column."""
+FEATURE_SETS = ("inputs", "energy")          # what the trend and the neighbourhoods see (model_features)
+
+
+def model_features(X: np.ndarray, feature_set: str = "inputs") -> np.ndarray:
+    """dataset.features of the 7 Table 5-2 inputs, plus K_s/K_n as it is when X has an 8th column.
+
+    "energy" adds three groups a small network would otherwise have to find: log10 of V_n² E_c / T² and of
+    V_n² E_c / C² — the impact's kinetic energy density over the bonds' tensile and shear strain-energy
+    capacity (∝ T²/E_c, C²/E_c; the bond stored energy that decides breakage, CASE_STUDIES.md, Argyle) — and
+    log10 of the contact's effective modulus E_c E_g / (E_c + E_g), a harmonic mean that is not linear in the
+    logs. An option (ResamplingEstimator feature_set), not the default: on 888 database-v2 impacts 5-fold CV
+    (two fold splits) gave CRPS of the count −6.2 % and −3.4 %, of m1 −7.6 % and −2.8 %, but the held-out set
+    +15 % and +4.5 % (docs/benchmarks/fragmentation.md §5.9); decided again on the finished database.
+
+    >>> X = np.array([[27e9, 385e6, 60.0, 110e6, 20e9, 40.0, 90.0]])
+    >>> model_features(X).shape, model_features(X, "energy").shape, round(float(model_features(X, "energy")[0, -1]), 3)
+    ((1, 8), (1, 11), 10.06)
+    """
     F = features(X[:, :7])
+    if feature_set == "energy":
+        vn2 = (X[:, 5] * np.sin(np.radians(X[:, 6]))) ** 2
+        F = np.column_stack([F, np.log10(vn2 * X[:, 0] / X[:, 3] ** 2), np.log10(vn2 * X[:, 0] / X[:, 1] ** 2),
+                             np.log10(X[:, 0] * X[:, 4] / (X[:, 0] + X[:, 4]))])
     return np.column_stack([F, X[:, 7]]) if X.shape[1] > 7 else F
 
 
@@ -190,7 +210,11 @@ class ResamplingEstimator:
     def __init__(self, ds: Dataset, threshold: float = FRAGMENTED_THRESHOLD, use_ks_kn: bool = False,
                  k: int | None = None, shift: bool | None = None, hidden: int = 32, alpha: float | None = None,
                  seed: int = 0, max_iter: int = 3000, folds: int = 5, metric: str | None = None,
-                 trend_members: int = 1, spread_coverage: float | None = SPREAD_COVERAGE):
+                 trend_members: int = 1, spread_coverage: float | None = SPREAD_COVERAGE,
+                 feature_set: str = "inputs"):
+        if feature_set not in FEATURE_SETS:
+            raise ValueError(f"feature_set must be one of {FEATURE_SETS}, got {feature_set!r}")
+        self.feature_set = feature_set
         if metric is not None and metric not in METRICS:
             raise ValueError(f"metric must be one of {METRICS} or None (chosen), got {metric!r}")
         if isinstance(trend_members, bool) or not isinstance(trend_members, int) or trend_members < 1:
@@ -203,7 +227,7 @@ class ResamplingEstimator:
         X = np.column_stack([ds.X, ds.ks_kn]) if use_ks_kn else ds.X
         if len(X) < 4:
             raise ValueError(f"resample needs at least 4 training impacts, got {len(X)}")
-        F = model_features(X)
+        F = model_features(X, feature_set)
         self.f_mean, self.f_std = F.mean(axis=0), _std(F)
         U = (F - self.f_mean) / self.f_std
         Z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5])
@@ -250,6 +274,7 @@ class ResamplingEstimator:
         self._set_space()
         self.selection = best["selection"] | {
             "metric": self.metric, "hidden": hidden, "alpha": best["alpha"], "trend_members": trend_members,
+            "feature_set": feature_set,
             "loo_crps_by_trend_and_metric": [{k: r[k] for k in ("alpha", "metric", "loo_crps")} for r in table]}
         if trend_members > 1:
             self.selection |= {"loo_crps_one_network": best["loo_crps_one_network"],
@@ -327,6 +352,7 @@ class ResamplingEstimator:
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self.__dict__.setdefault("metric", "features")     # files written before the metric was chosen
+        self.__dict__.setdefault("feature_set", "inputs")  # ... and before the energy features
         self.__dict__.setdefault("S", self.U)
         self.__dict__.setdefault("spread", np.ones(self.Z.shape[1]))   # files before the spread was scaled
         self._build()
@@ -360,7 +386,7 @@ class ResamplingEstimator:
     @property
     def description(self) -> str:
         return (f"trend-shifted resampling of whole DEM outcomes: k = {self.k} nearest impacts ({self.metric} "
-                "metric), "
+                f"metric, {self.feature_set} features), "
                 f"{int(self.shift.sum())} of 41 outputs shifted by an MLP trend (chosen by leave-one-out "
                 "CRPS); samples are real outcomes made consistent"
                 + ("" if np.all(self.spread == 1.0) else ", their spread about the neighbourhood median scaled "
@@ -369,7 +395,7 @@ class ResamplingEstimator:
 
     def _locate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nearest training impact, shift × trend m(x)) of each query."""
-        U = (model_features(X) - self.f_mean) / self.f_std
+        U = (model_features(X, self.feature_set) - self.f_mean) / self.f_std
         m = self._trend(U) if self.shift.any() or self.metric == "trend" else None
         # On large stores an approximate look-up (within 1.5 × the nearest distance; 99.5 % exact on 2,048
         # impacts) halves the query time: what matters is the neighbourhood, which a near-nearest impact

@@ -244,3 +244,16 @@ def test_randomised_coverage_is_the_nominal_one_for_a_calibrated_forecast_with_a
     assert plain == pytest.approx(0.90, abs=0.01)                 # every intact outcome counts as covered
     assert randomised_coverage(ens, y).mean() == pytest.approx(0.80, abs=0.01)
     assert randomised_coverage(ens, 10 * ens.max(axis=1)).max() == 0.0     # beyond every member: a miss
+
+
+def test_the_energy_feature_set_is_an_option_recorded_in_the_model():
+    from fragmentation.distribution import ResamplingEstimator
+    ds = from_frame(synthetic_frame(space_filling_inputs(128, seed=2), seed=2))
+    model = train_model(ds, "resample", k=5, alpha=0.1, metric="features", feature_set="energy")
+    est = model.estimator
+    assert est.feature_set == "energy" and est.selection["feature_set"] == "energy" and est.U.shape[1] == 11
+    assert "energy features" in model.metadata["description"]
+    assert model.predict(random_batch(model, 20, seed=1), rng=np.random.default_rng(0)).mass.shape == (20, N_LARGEST)
+    assert train_model(ds, "resample", k=5, alpha=0.1, metric="features").estimator.U.shape[1] == 8   # default
+    with pytest.raises(ValueError, match=r"feature_set must be one of \('inputs', 'energy'\), got 'logs'"):
+        ResamplingEstimator(ds, feature_set="logs")
