@@ -14,6 +14,7 @@ from rockfrag import version_text
 from rockfrag.cli import run_main
 from rockfrag.validation import InputError, check_integer
 
+from .distribution import FEATURE_SETS
 from .nn import HIDDEN_SIZES
 from .schema import FRAGMENTED_THRESHOLD, INPUTS
 
@@ -60,6 +61,10 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--trend-members", type=int, default=1,
                    help="resample: networks averaged in the trend, distilled into one for prediction "
                         "(distribution.TrendEnsemble; 1: one network)")
+    t.add_argument("--feature-set", choices=FEATURE_SETS, default="inputs",
+                   help="resample: what the trend and the neighbourhoods see; energy adds the impact's energy "
+                        "density over the bonds' strain-energy capacity and the effective contact modulus "
+                        "(distribution.model_features)")
     t.add_argument("--interp-scattered", action="store_true",
                    help="data not on a full grid (database v2): interpolate on a grid made from them (interp.py) "
                         "instead of refusing")
@@ -184,7 +189,8 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         nn = {"sizes": tuple(args.hidden), "folds": args.folds, "seed": args.seed, "max_iter": args.max_iter}
         run_train(args.database, args.test_database, args.out, methods, args.threshold, nn,
                   args.interp_scattered, args.force,
-                  {"seed": args.seed, "trend_members": args.trend_members}, note=args.note)
+                  {"seed": args.seed, "trend_members": args.trend_members, "feature_set": args.feature_set},
+                  note=args.note)
     elif args.command == "predict":
         from .predict import run_predict
         check_integer("--samples", args.samples, 1)

@@ -108,6 +108,10 @@ def test_train_exit_codes(tmp_path, capsys):
     assert main(["train", "--database", str(train), "--test-database", str(tmp_path / "six.csv"),
                  "--out", str(tmp_path / "o")]) == 2
     assert "6 usable impacts; a held-out test set needs at least 40" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:                                # a feature set that does not exist
+        main(["train", "--database", str(train), "--no-evaluation", "--out", str(tmp_path / "o"),
+              "--feature-set", "logs"])
+    assert e.value.code == 2 and "--feature-set: invalid choice: 'logs'" in capsys.readouterr().err
     # a store too small for the network's cross-validation: the others are written, exit 1 (was 0)
     pd.read_csv(train).head(12).to_csv(tmp_path / "small.csv", index=False)
     code = main(["train", "--database", str(tmp_path / "small.csv"), "--test-database", str(test),
