@@ -107,6 +107,13 @@ def consistency_violations(n: np.ndarray, f: np.ndarray, v: np.ndarray, speed: n
             "count_below_1": int((n < 1).sum())}
 
 
+def _against(ens: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(CRPS, covered, randomised coverage) of the outcomes y (seeds, 13) under one point's ensemble (13, S)."""
+    members = np.broadcast_to(ens, (len(y),) + ens.shape)
+    lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
+    return crps_ensemble(members, y), covered(y, lo, hi), randomised_coverage(members, y)
+
+
 def _score(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) -> dict:
     """Per-output metrics of one method; Y[p] is (seeds, 13) of point p."""
     crps, cover, pit, err = [], [], [], []
@@ -115,12 +122,8 @@ def _score(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) 
         if samples is None:
             crps.append(np.abs(median[p] - y))
             continue
-        ens = samples[:, p, :].T                                   # (13, S)
-        members = np.broadcast_to(ens, (len(y),) + ens.shape)
-        crps.append(crps_ensemble(members, y))
-        lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
-        cover.append(covered(y, lo, hi))
-        pit.append(randomised_coverage(members, y))
+        for acc, value in zip((crps, cover, pit), _against(samples[:, p, :].T, y)):
+            acc.append(value)
     out = {"crps": np.concatenate(crps).mean(axis=0), "median_mae": np.concatenate(err).mean(axis=0)}
     out["coverage_10_90"] = np.concatenate(cover).mean(axis=0) if cover else np.full(13, np.nan)
     out["coverage_10_90_randomised"] = np.concatenate(pit).mean(axis=0) if pit else np.full(13, np.nan)
@@ -136,11 +139,8 @@ def _floor(Y: list[np.ndarray], truth: np.ndarray | None) -> dict:
     crps, cover, pit = [], [], []
     for p, y in enumerate(Y):
         if truth is not None:
-            ens = truth[:, p, :].T
-            crps.append(crps_ensemble(np.broadcast_to(ens, (len(y),) + ens.shape), y))
-            lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
-            cover.append(covered(y, lo, hi))
-            pit.append(randomised_coverage(np.broadcast_to(ens, (len(y),) + ens.shape), y))
+            for acc, value in zip((crps, cover, pit), _against(truth[:, p, :].T, y)):
+                acc.append(value)
         elif len(y) > 1:
             for s in range(len(y)):
                 others = np.delete(y, s, axis=0).T
