@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 from rockfrag.validation import InputError
@@ -22,6 +23,9 @@ def fsync_dir(path: Path) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+_LEFTOVER = re.compile(r"\.p\d{7}\.json\.\d+\.tmp")   # atomic_write's temporary name of a spool record
 
 
 def atomic_write(path: Path, data: bytes) -> None:
@@ -48,13 +52,15 @@ class Spool:
         atomic_write(self._file(record["index"]), json.dumps(doc).encode())
 
     def load(self) -> dict[int, dict]:
-        """Records spooled so far; leftovers of interrupted writes (dot-files) are removed."""
+        """Records spooled so far; leftovers of interrupted writes are removed (the store's lock keeps any
+        other sweep from writing here), other hidden files are left alone."""
         if not self.dir.exists():
             return {}
         out = {}
         for f in sorted(self.dir.iterdir()):
             if f.name.startswith("."):
-                f.unlink()
+                if _LEFTOVER.fullmatch(f.name):
+                    f.unlink()
                 continue
             try:
                 doc = json.loads(f.read_text())
