@@ -162,12 +162,20 @@ $(PIPE)/db/adaptive_%/spec.toml: $(PIPE)/db/adaptive_%/model/resample.joblib.pro
 $(PIPE)/db/v2_adaptive_%.h5.provenance.json: $(PIPE)/db/adaptive_%/spec.toml | $(STAMP)
 	$(PIPELINE) store $< --out $(call adapt_store,$*) -j $(DB_JOBS)
 
-# 4. fragmentation models on the space-filling and the adaptive stores (train reuses a model of the same data)
+# 4. fragmentation models on the space-filling and the adaptive stores (train reuses a model of the same data);
+# the resample options (trend ensemble, energy features) are chosen first by cross-validation on the training
+# stores alone (fragmentation/selection.py; resumes by fold) — the held-out store only reports
 TRAIN_STORES := $(STORE) $(ADAPT_STORES)
-$(MODELS)/resample.joblib.provenance.json: $(TRAIN_STORES:%=%.provenance.json) $(TEST_STORE).provenance.json | $(STAMP)
+RESAMPLE_OPTIONS := $(MODELS)/select/options.json
+$(RESAMPLE_OPTIONS): $(TRAIN_STORES:%=%.provenance.json) | $(STAMP)
+	$(PY) -m fragmentation select --database $(TRAIN_STORES) --out $(@D)
+	$(PIPELINE) stamp $@ --inputs $(TRAIN_STORES) --command "fragmentation select"
+$(MODELS)/resample.joblib.provenance.json: $(TRAIN_STORES:%=%.provenance.json) $(TEST_STORE).provenance.json \
+		$(RESAMPLE_OPTIONS) | $(STAMP)
 	$(PY) -m fragmentation train --database $(TRAIN_STORES) --test-database $(TEST_STORE) --out $(MODELS) \
-		--interp-scattered
-	$(PIPELINE) stamp $(MODELS)/resample.joblib --inputs $(TRAIN_STORES) $(TEST_STORE) --command "fragmentation train"
+		--interp-scattered --resample-options $(RESAMPLE_OPTIONS)
+	$(PIPELINE) stamp $(MODELS)/resample.joblib --inputs $(TRAIN_STORES) $(TEST_STORE) $(RESAMPLE_OPTIONS) \
+		--command "fragmentation train --resample-options"
 
 # 5. the quarry scene, run configurations with the calibrated material, rockfall runs and the comparison
 # `rockfall scene` writes the rasters, quarry_intact.toml, then quarry_fragmentation.toml: the last one stands

@@ -1,4 +1,4 @@
-"""Command line: `python -m fragmentation train|predict|info|evaluate|design|learning-curve|bench|synth ...`.
+"""Command line: `python -m fragmentation train|select|predict|info|evaluate|design|learning-curve|bench|synth ...`.
 
 Exit codes (rockfrag.cli): 0 done; 1 training failed or incomplete; 2 input refused (the message names the
 option or field and its allowed range).
@@ -65,11 +65,27 @@ def _parser() -> argparse.ArgumentParser:
                    help="resample: what the trend and the neighbourhoods see; energy adds the impact's energy "
                         "density over the bonds' strain-energy capacity and the effective contact modulus "
                         "(distribution.model_features)")
+    t.add_argument("--resample-options", type=Path, metavar="OPTIONS.json",
+                   help="resample: the options chosen by `select` (its options.json); they replace "
+                        "--trend-members and --feature-set")
     t.add_argument("--interp-scattered", action="store_true",
                    help="data not on a full grid (database v2): interpolate on a grid made from them (interp.py) "
                         "instead of refusing")
     t.add_argument("--force", action="store_true", help="re-train even if matching model files exist")
     t.add_argument("--note", help="a note stored in the model files and the report (what the model is)")
+
+    c = sub.add_parser("select", formatter_class=_FMT,
+                       help="choose resample options by K-fold cross-validation on training stores alone",
+                       description=__import__("fragmentation.selection", fromlist=["x"]).__doc__)
+    c.add_argument("--database", type=Path, required=True, nargs="+",
+                   help="training database(s); never the held-out set")
+    c.add_argument("--out", type=Path, required=True, help="output directory (options.json, selection.md, cv/)")
+    c.add_argument("--candidates", help="JSON list of option sets, cheapest first (default: one network and a "
+                                        "10-network trend, each with the inputs and the energy features)")
+    c.add_argument("--folds", type=int, default=5)
+    c.add_argument("--seed", type=int, default=1, help="fold split seed")
+    c.add_argument("--tolerance", type=float, default=0.01,
+                   help="an earlier candidate within this relative score of the best is chosen")
 
     p = sub.add_parser("predict", formatter_class=_FMT, help="samples of the outcome of each impact of a CSV",
                        description=__import__("fragmentation.predict", fromlist=["x"]).__doc__)
@@ -187,10 +203,25 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         check_integer("--max-iter", args.max_iter, 1)
         check_integer("--trend-members", args.trend_members, 1)
         nn = {"sizes": tuple(args.hidden), "folds": args.folds, "seed": args.seed, "max_iter": args.max_iter}
+        resample = {"seed": args.seed, "trend_members": args.trend_members, "feature_set": args.feature_set}
+        if args.resample_options is not None:
+            from .selection import read_options
+            resample |= read_options(args.resample_options)
         run_train(args.database, args.test_database, args.out, methods, args.threshold, nn,
-                  args.interp_scattered, args.force,
-                  {"seed": args.seed, "trend_members": args.trend_members, "feature_set": args.feature_set},
-                  note=args.note)
+                  args.interp_scattered, args.force, resample, note=args.note)
+    elif args.command == "select":
+        import json
+        from .selection import CANDIDATES, markdown, run_select
+        from .train import read_datasets
+        try:
+            candidates = list(CANDIDATES) if args.candidates is None else json.loads(args.candidates)
+        except ValueError as exc:
+            raise InputError(f"--candidates is not JSON ({exc})") from None
+        check_integer("--folds", args.folds, 2)
+        check_integer("--seed", args.seed, 0)
+        doc = run_select(read_datasets(args.database, "--database"), args.out, candidates, args.folds, args.seed,
+                         args.tolerance)
+        print(markdown(doc) + f"chosen: {json.dumps(doc['chosen'])} → {args.out / 'options.json'}")
     elif args.command == "predict":
         from .predict import run_predict
         check_integer("--samples", args.samples, 1)

@@ -159,14 +159,14 @@ class TrendEnsemble:
     (True, (200, 2))
     """
 
-    def __init__(self, hidden: int, alpha: float, *, max_iter: int = 3000, seed: int = 0, members: int = 1,
-                 distill_points: int | None = None, student_hidden: int = 64):
-        self.hidden, self.alpha, self.max_iter, self.seed = hidden, alpha, max_iter, seed
+    def __init__(self, hidden: int | tuple[int, ...], alpha: float, *, max_iter: int = 3000, seed: int = 0,
+                 members: int = 1, distill_points: int | None = None, student_hidden: int = 64):
+        self.hidden, self.alpha, self.max_iter, self.seed = _layers(hidden), alpha, max_iter, seed
         self.members, self.distill_points, self.student_hidden = members, distill_points, student_hidden
         self.student = None
 
-    def _mlp(self, hidden: int, alpha: float, seed: int) -> MLPRegressor:
-        return MLPRegressor(hidden_layer_sizes=(hidden,), activation="tanh", solver="lbfgs", alpha=alpha,
+    def _mlp(self, hidden: tuple[int, ...], alpha: float, seed: int) -> MLPRegressor:
+        return MLPRegressor(hidden_layer_sizes=hidden, activation="tanh", solver="lbfgs", alpha=alpha,
                             max_iter=self.max_iter, random_state=seed)
 
     def fit(self, U: np.ndarray, Y: np.ndarray, distill: bool = True) -> "TrendEnsemble":
@@ -180,7 +180,7 @@ class TrendEnsemble:
                 draws = lo + (hi - lo) * np.random.default_rng(self.seed).random((n_draws, U.shape[1]))
                 Us = np.vstack([U, draws])
                 # the student fits a noise-free function: a small decay, more units than a member
-                self.student = self._mlp(self.student_hidden, 1e-4, self.seed).fit(Us, self.members_mean(Us))
+                self.student = self._mlp((self.student_hidden,), 1e-4, self.seed).fit(Us, self.members_mean(Us))
         # The network that answers queries (the one member, or the student) runs its forward pass in float32:
         # under half the time of sklearn's float64 predict with its checks (a query's trend needs ~1e-4 of the
         # outputs' spread, not 1e-15). An undistilled ensemble (cross-fitting folds) averages its members.
@@ -195,8 +195,20 @@ class TrendEnsemble:
     def predict(self, U: np.ndarray) -> np.ndarray:
         if self.forward_f32 is None:
             return self.members_mean(U)
-        (W1, b1), (W2, b2) = self.forward_f32
-        return (np.tanh(U.astype(np.float32) @ W1 + b1) @ W2 + b2).astype(np.float64)
+        a = U.astype(np.float32)
+        for W, b in self.forward_f32[:-1]:
+            a = np.tanh(a @ W + b)
+        W, b = self.forward_f32[-1]
+        return (a @ W + b).astype(np.float64)
+
+
+def _layers(hidden: int | tuple[int, ...] | list[int]) -> tuple[int, ...]:
+    """Hidden layer sizes as a tuple: one int is one layer (a JSON list of options gives a list)."""
+    whole = isinstance(hidden, (int, np.integer)) and not isinstance(hidden, bool)
+    layers = (hidden,) if whole else tuple(hidden) if isinstance(hidden, (tuple, list)) else ()
+    if not layers or not all(isinstance(h, (int, np.integer)) and not isinstance(h, bool) and h >= 1 for h in layers):
+        raise ValueError(f"hidden must be a positive integer or a sequence of them (layer sizes), got {hidden!r}")
+    return tuple(int(h) for h in layers)
 
 
 class ResamplingEstimator:
@@ -208,13 +220,15 @@ class ResamplingEstimator:
     members, the median and quantiles are m(x) plus per-neighbourhood constants, also made once."""
 
     def __init__(self, ds: Dataset, threshold: float = FRAGMENTED_THRESHOLD, use_ks_kn: bool = False,
-                 k: int | None = None, shift: bool | None = None, hidden: int = 32, alpha: float | None = None,
+                 k: int | None = None, shift: bool | None = None, hidden: int | tuple[int, ...] = 32,
+                 alpha: float | None = None,
                  seed: int = 0, max_iter: int = 3000, folds: int = 5, metric: str | None = None,
                  trend_members: int = 1, spread_coverage: float | None = SPREAD_COVERAGE,
                  feature_set: str = "inputs"):
         if feature_set not in FEATURE_SETS:
             raise ValueError(f"feature_set must be one of {FEATURE_SETS}, got {feature_set!r}")
         self.feature_set = feature_set
+        _layers(hidden)                                   # refused here, not at the first fit
         if metric is not None and metric not in METRICS:
             raise ValueError(f"metric must be one of {METRICS} or None (chosen), got {metric!r}")
         if isinstance(trend_members, bool) or not isinstance(trend_members, int) or trend_members < 1:

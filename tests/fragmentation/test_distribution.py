@@ -257,3 +257,20 @@ def test_the_energy_feature_set_is_an_option_recorded_in_the_model():
     assert train_model(ds, "resample", k=5, alpha=0.1, metric="features").estimator.U.shape[1] == 8   # default
     with pytest.raises(ValueError, match=r"feature_set must be one of \('inputs', 'energy'\), got 'logs'"):
         ResamplingEstimator(ds, feature_set="logs")
+
+
+def test_the_trend_may_have_several_hidden_layers_answered_in_float32():
+    from fragmentation.distribution import ResamplingEstimator, TrendEnsemble
+    rng = np.random.default_rng(0)
+    U = rng.uniform(-1, 1, (150, 3))
+    Y = np.column_stack([np.sin(2 * U[:, 0]) * U[:, 1], U[:, 2] ** 2])
+    deep = TrendEnsemble(hidden=(8, 6), alpha=0.1, max_iter=300).fit(U, Y)
+    assert deep.nets[0].hidden_layer_sizes == (8, 6) and len(deep.forward_f32) == 3
+    np.testing.assert_allclose(deep.predict(U), deep.nets[0].predict(U), atol=1e-4)
+    assert TrendEnsemble(hidden=[8], alpha=0.1).hidden == (8,)              # a JSON list of options
+    ds = from_frame(synthetic_frame(space_filling_inputs(64, seed=5), seed=5))
+    model = train_model(ds, "resample", k=5, alpha=0.1, metric="features", hidden=[6, 6])
+    assert model.estimator.trend.nets[0].hidden_layer_sizes == (6, 6)
+    for bad in (0, (8, 0), (), "32", True):
+        with pytest.raises(ValueError, match=r"hidden must be a positive integer or a sequence of them"):
+            ResamplingEstimator(ds, hidden=bad)

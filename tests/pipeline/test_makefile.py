@@ -56,7 +56,7 @@ def box(tmp_path: Path) -> Path:
     (tmp_path / ".venv").mkdir()
     (tmp_path / ".venv/.setup-done").touch()
     for d in ("out/pipeline/materials/250", "out/pipeline/db/adaptive_1/model", "out/pipeline/db/adaptive_2/model",
-              "out/pipeline/models", "out/pipeline/scene/quarry",
+              "out/pipeline/models/select", "out/pipeline/scene/quarry",
               "out/pipeline/maps/quarry_with", "out/pipeline/maps/quarry_without", "out/pipeline/maps/comparison",
               "calibration/results/granite", "calibration/results/sandstone"):
         (tmp_path / d).mkdir(parents=True, exist_ok=True)
@@ -73,6 +73,8 @@ ADAPTIVE = [  # the adaptive stage of the default ADAPT_BATCHES = 1 2, in the or
     f"--no-evaluation --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 --out {DB}/adaptive_2/model",
     f"--database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 --batch 2 --n 512 --seed 2 --out {DB}/adaptive_2",
     f"pipeline store {DB}/adaptive_2/spec.toml --out {DB}/v2_adaptive_2.h5"]
+SELECT = (f"fragmentation select --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 {DB}/v2_adaptive_2.h5 "
+          "--out out/pipeline/models/select")
 FINAL_TRAIN = (f"fragmentation train --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 {DB}/v2_adaptive_2.h5 "
                f"--test-database {DB}/v2_test.h5")
 
@@ -85,7 +87,7 @@ def test_fresh_clone_dry_run_shows_the_whole_chain() -> None:
     lines = _make(ROOT, "-n", "-W", "calibration/materials/sandstone.toml", "maps")
     text = " ".join(line.strip().rstrip("\\").strip() for line in lines)     # continued recipe lines joined
     order = ["pipeline material calibration/materials/sandstone.toml", "pipeline is-current", "calibration run",
-             "calibration-result", "pipeline store database/specs/v2_train.toml", *ADAPTIVE, FINAL_TRAIN,
+             "calibration-result", "pipeline store database/specs/v2_train.toml", *ADAPTIVE, SELECT, FINAL_TRAIN,
              "pipeline map-config", "rockfall run out/pipeline/maps/quarry_with.toml", "rockfall compare"]
     positions = [text.find(step) for step in order]
     assert -1 not in positions, [s for s, p in zip(order, positions) if p < 0]
@@ -95,6 +97,7 @@ def test_fresh_clone_dry_run_shows_the_whole_chain() -> None:
             and "pipeline store database/specs/v2_test.toml" not in line and " stamp " not in line
             and "database/data/v2/v2_test.h5" not in line] == []    # its own resumption from the committed copy
     assert text.count("v2_test.h5 --out out/pipeline/models") == 1
+    assert "--resample-options out/pipeline/models/select/options.json" in text.split(FINAL_TRAIN)[1]
 
 
 def test_up_to_date_pipeline_runs_nothing(box: Path) -> None:
@@ -120,9 +123,9 @@ def test_changed_sweep_spec_resumes_it_and_retrains_without_recalibrating(box: P
     _newer(box / "database/specs/v2_train.toml")
     runs = _runs(_make(box, "-n", "maps", "calibrations"))
     batch = ["fragmentation train", "fragmentation design", "pipeline store"]    # model, design, store
-    assert _steps(runs) == ["pipeline store", *batch, *batch, "fragmentation train", "pipeline map-config",
-                            "rockfall run", "rockfall compare"], runs
-    assert "v2_train.toml" in runs[0] and "adaptive_2/spec.toml" in runs[6] and "--test-database" in runs[7]
+    assert _steps(runs) == ["pipeline store", *batch, *batch, "fragmentation select", "fragmentation train",
+                            "pipeline map-config", "rockfall run", "rockfall compare"], runs
+    assert "v2_train.toml" in runs[0] and "adaptive_2/spec.toml" in runs[6] and "--test-database" in runs[8]
 
 
 def test_new_resolution_recalibrates_every_material(box: Path) -> None:
@@ -134,7 +137,7 @@ def test_new_resolution_recalibrates_every_material(box: Path) -> None:
 
 
 def test_changed_store_retrains(box: Path) -> None:
-    _newer(box / "out/pipeline/db/v2_test.h5.provenance.json")
+    _newer(box / "out/pipeline/db/v2_test.h5.provenance.json")        # the held-out store: no new choice of options
     steps = [" ".join(r.split(" -m ")[1].split()[0:2]) for r in _runs(_make(box, "-n", "maps"))]
     assert steps == ["fragmentation train", "pipeline map-config", "rockfall run", "rockfall compare"]
 
@@ -142,8 +145,8 @@ def test_changed_store_retrains(box: Path) -> None:
 def test_changed_adaptive_store_redesigns_only_the_later_batches(box: Path) -> None:
     _newer(box / f"{DB}/v2_adaptive_1.h5.provenance.json")
     runs = _runs(_make(box, "-n", "maps"))
-    assert _steps(runs) == ["fragmentation train", "fragmentation design", "pipeline store", "fragmentation train",
-                            "pipeline map-config", "rockfall run", "rockfall compare"], runs
+    assert _steps(runs) == ["fragmentation train", "fragmentation design", "pipeline store", "fragmentation select",
+                            "fragmentation train", "pipeline map-config", "rockfall run", "rockfall compare"], runs
     assert runs[0].endswith(f"--out {DB}/adaptive_2/model") and f"--model {DB}/adaptive_2/model/" in runs[1]
 
 
@@ -154,7 +157,8 @@ def test_more_batches_learn_from_every_store_before_them(box: Path) -> None:
     assert runs[0].endswith(f"--database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 {DB}/v2_adaptive_2.h5 "
                             f"--out {DB}/adaptive_3/model")
     assert "--batch 3 --n 64" in " ".join(lines) and FINAL_TRAIN.replace(
-        "v2_adaptive_2.h5", f"v2_adaptive_2.h5 {DB}/v2_adaptive_3.h5") in runs[3]
+        "v2_adaptive_2.h5", f"v2_adaptive_2.h5 {DB}/v2_adaptive_3.h5") in runs[4]
+    assert SELECT.replace("v2_adaptive_2.h5", f"v2_adaptive_2.h5 {DB}/v2_adaptive_3.h5") in runs[3]
     out = subprocess.run(["make", "-C", str(box), "-n", "maps", "ADAPT_BATCHES=1 3"], capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 2 and 'ADAPT_BATCHES = "1 3": must count 1, 2, ...' in out.stderr

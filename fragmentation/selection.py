@@ -1,0 +1,178 @@
+"""Choosing the resample model's options on the training stores alone, by K-fold cross-validation.
+
+The held-out store is never read here: options are decided on the training impacts and the held-out set only
+reports (issue 13). Each candidate option set is scored by out-of-fold forecasts of the 13 judged outputs
+(heldout.OUTPUT_NAMES) — a fold's impacts predicted by a model trained on the other folds, with its own inner
+choices (decay, metric, k) made inside by its leave-one-out CRPS: the CRPS of the k moved neighbours, the
+error of their median and the 10-90 % coverage of single outcomes (one seed per training impact).
+
+The choice: the lowest mean over the 13 outputs of the CRPS relative to the first candidate's (the outputs
+have different units); a candidate listed earlier within `tolerance` of that lowest wins, so list candidates
+cheapest first (one network before an ensemble). A killed run resumes: each fold's out-of-fold arrays are kept
+in OUT/cv/<key>/fold_<j>.npz, the key a hash of the options, the data, the folds and the split seed.
+"""
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from sklearn.model_selection import KFold
+from tqdm import tqdm
+
+from rockfrag.validation import InputError
+
+from .dataset import Dataset
+from .distribution import FEATURE_SETS, ResamplingEstimator, covered, crps_ensemble, from_z
+from .heldout import OUTPUT_NAMES, outputs13
+
+# cheapest first: one network, then the energy features, then the 10-network trend (20× the training cost)
+CANDIDATES = ({}, {"feature_set": "energy"}, {"trend_members": 10}, {"trend_members": 10, "feature_set": "energy"})
+TOLERANCE = 0.01
+COUNT_BANDS = ((0, 2.5), (2.5, 100), (100, 500), (500, np.inf))     # intact, transition, pulverised
+# ResamplingEstimator's options (the data, its threshold and K_s/K_n come from the training stores)
+OPTION_KEYS = tuple(p for p in inspect.signature(ResamplingEstimator).parameters
+                    if p not in ("ds", "threshold", "use_ks_kn"))
+
+
+def check_candidates(candidates: list[dict]) -> list[dict]:
+    """Candidates as a list of option dicts of ResamplingEstimator; unknown keys refused by name."""
+    if not isinstance(candidates, list) or not candidates or not all(isinstance(c, dict) for c in candidates):
+        raise InputError(f"--candidates must be a non-empty JSON list of option objects, got {candidates!r}")
+    for c in candidates:
+        bad = sorted(set(c) - set(OPTION_KEYS))
+        if bad:
+            raise InputError(f"--candidates: unknown option(s) {bad}; allowed {', '.join(OPTION_KEYS)}")
+        if c.get("feature_set", "inputs") not in FEATURE_SETS:
+            raise InputError(f"--candidates: feature_set must be one of {FEATURE_SETS}, got {c['feature_set']!r}")
+    return candidates
+
+
+def _fold_forecast(ds: Dataset, train: np.ndarray, held: np.ndarray, options: dict) -> dict[str, np.ndarray]:
+    est = ResamplingEstimator(ds.subset(train), use_ks_kn=ds.varies_ks_kn, **options)
+    Xq = ds.inputs_for(8 if est.use_ks_kn else 7)[held]
+    E = est.ensemble(Xq) * est.z_std + est.z_mean                     # (m, k, 41) moved neighbours
+    count, fractions, v = from_z(E, Xq[:, 5])
+    ens = np.moveaxis(outputs13(count, fractions, v), 1, 2)            # (m, 13, k)
+    y = outputs13(ds.n_fragments[held], ds.fractions[held], ds.v_local[held])
+    lo, hi = np.quantile(ens, [0.1, 0.9], axis=-1)
+    return {"held": held, "median": np.median(ens, axis=-1), "crps": crps_ensemble(ens, y),
+            "covered": covered(y, lo, hi), "k": np.array(est.k)}
+
+
+def cross_validate(ds: Dataset, options: dict, folds: int = 5, seed: int = 1, cache: Path | None = None,
+                   progress: tqdm | None = None) -> dict:
+    """Out-of-fold scores of one option set: per-output means of median error, CRPS and coverage (13 outputs),
+    and the count's and m1's median error by band of the true count (where the error sits)."""
+    n = len(ds.X)
+    if folds < 2 or folds > n:
+        raise InputError(f"folds must lie in [2, {n}] (the training impacts), got {folds}")
+    median, crps, cover = np.empty((n, 13)), np.empty((n, 13)), np.empty((n, 13), bool)
+    cpu, ks = 0.0, []
+    for j, (train, held) in enumerate(KFold(folds, shuffle=True, random_state=seed).split(ds.X)):
+        path = None if cache is None else cache / f"fold_{j}.npz"
+        if path is not None and path.is_file():
+            with np.load(path) as f:
+                r = {key: f[key] for key in f.files}
+        else:
+            t0 = time.process_time()
+            r = _fold_forecast(ds, train, held, options)
+            r["cpu_s"] = np.array(time.process_time() - t0)
+            if path is not None:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_name(f".{path.name}.tmp.npz")
+                np.savez(tmp, **r)
+                tmp.replace(path)
+        median[r["held"]], crps[r["held"]], cover[r["held"]] = r["median"], r["crps"], r["covered"]
+        cpu += float(r["cpu_s"])
+        ks.append(int(r["k"]))
+        if progress is not None:
+            progress.update(1)
+    y = outputs13(ds.n_fragments, ds.fractions, ds.v_local)
+    err = np.abs(median - y)
+    bands = []
+    for lo, hi in COUNT_BANDS:
+        s = (ds.n_fragments > lo) & (ds.n_fragments <= hi)
+        bands.append({"count_band": [lo, None if np.isinf(hi) else hi], "impacts": int(s.sum()),
+                      "median_mae_count": float(err[s, 0].mean()) if s.any() else None,
+                      "median_mae_m1": float(err[s, 1].mean()) if s.any() else None,
+                      "coverage_count": float(cover[s, 0].mean()) if s.any() else None,
+                      "coverage_m1": float(cover[s, 1].mean()) if s.any() else None})
+    return {"options": options, "n_impacts": n, "folds": folds, "split_seed": seed, "cpu_s": cpu, "k": ks,
+            "outputs": list(OUTPUT_NAMES), "median_mae": err.mean(axis=0).tolist(),
+            "crps": crps.mean(axis=0).tolist(), "coverage_10_90": cover.mean(axis=0).tolist(), "by_count": bands}
+
+
+def choose(results: list[dict], tolerance: float = TOLERANCE) -> tuple[int, list[float]]:
+    """(index of the chosen candidate, each one's score): the score is the mean over the outputs of CRPS over
+    the first candidate's; the first candidate within (1 + tolerance) of the lowest score is chosen.
+
+    >>> r = [{"crps": [1.0, 2.0]}, {"crps": [0.995, 1.99]}, {"crps": [0.9, 1.8]}]
+    >>> choose(r)[0], choose(r, tolerance=0.2)[0]
+    (2, 0)
+    """
+    ref = np.asarray(results[0]["crps"], dtype=float)
+    ref = np.where(ref > 0, ref, 1.0)
+    scores = [float(np.mean(np.asarray(r["crps"], dtype=float) / ref)) for r in results]
+    best = min(scores)
+    return next(i for i, s in enumerate(scores) if s <= best * (1.0 + tolerance)), scores
+
+
+def _key(ds: Dataset, options: dict, folds: int, seed: int) -> str:
+    text = json.dumps({"options": options, "data": ds.content_sha256, "folds": folds, "seed": seed}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def markdown(doc: dict) -> str:
+    """The candidates' table: score, CRPS / median error / coverage of the leading outputs, CPU."""
+    lead = [OUTPUT_NAMES.index(o) for o in ("n_fragments", "m1", "v1z")]
+    rows = ["| candidate | score (mean CRPS / first's) | CRPS count, m1, v1z | median error count, m1, v1z | "
+            "coverage count, m1, mean of 13 | CPU s |", "|---|---|---|---|---|---|"]
+    for i, (r, s) in enumerate(zip(doc["results"], doc["scores"])):
+        mark = " **chosen**" if i == doc["chosen_index"] else ""
+        rows.append(f"| `{json.dumps(r['options'])}`{mark} | {s:.4f} | "
+                    + ", ".join(f"{r['crps'][j]:.4g}" for j in lead) + " | "
+                    + ", ".join(f"{r['median_mae'][j]:.4g}" for j in lead) + " | "
+                    + f"{r['coverage_10_90'][0]:.3f}, {r['coverage_10_90'][1]:.3f}, "
+                    + f"{np.mean(r['coverage_10_90']):.3f} | {r['cpu_s']:.0f} |")
+    return "\n".join(rows) + "\n"
+
+
+def run_select(ds: Dataset, out: Path, candidates: list[dict] = list(CANDIDATES), folds: int = 5, seed: int = 1,
+               tolerance: float = TOLERANCE, provenance: dict | None = None) -> dict:
+    """Cross-validate every candidate (resumable), choose, and write OUT/options.json and OUT/selection.md."""
+    candidates = check_candidates(candidates)
+    if not 0.0 <= tolerance < 1.0:
+        raise InputError(f"--tolerance must lie in [0, 1), got {tolerance}")
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    with tqdm(total=folds * len(candidates), desc="select: candidate folds", unit="fold", file=sys.stderr,
+              mininterval=10) as bar:
+        for options in candidates:
+            results.append(cross_validate(ds, options, folds, seed, out / "cv" / _key(ds, options, folds, seed), bar))
+    chosen, scores = choose(results, tolerance)
+    doc = {"chosen": candidates[chosen], "chosen_index": chosen, "scores": scores, "tolerance": tolerance,
+           "criterion": "mean over the 13 outputs of out-of-fold CRPS over the first candidate's; the first "
+                        "candidate within the tolerance of the lowest",
+           "data_content_sha256": ds.content_sha256, "n_impacts": len(ds.X), "results": results,
+           **({"provenance": provenance} if provenance else {})}
+    (out / "options.json").write_text(json.dumps(doc, indent=1) + "\n")
+    (out / "selection.md").write_text(f"# Resample options chosen by {folds}-fold cross-validation on {len(ds.X)} "
+                                      f"training impacts\n\n{doc['criterion']} (tolerance {tolerance}).\n\n"
+                                      + markdown(doc))
+    return doc
+
+
+def read_options(path: Path) -> dict:
+    """The chosen options of a `select` output (options.json), for `train --resample-options`."""
+    try:
+        doc = json.loads(Path(path).read_text())
+        chosen = doc["chosen"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"--resample-options {path}: not an options.json of `python -m fragmentation select` "
+                         f"({type(exc).__name__}: {exc})") from None
+    return check_candidates([chosen])[0]

@@ -1,0 +1,75 @@
+"""Choosing resample options by cross-validation on the training impacts alone (fragmentation.selection)."""
+import json
+
+import numpy as np
+import pytest
+
+from fragmentation import selection
+from fragmentation.__main__ import main
+from fragmentation.dataset import from_frame
+from fragmentation.distribution import ResamplingEstimator, crps_ensemble, from_z
+from fragmentation.heldout import outputs13
+from fragmentation.model import load_model
+from fragmentation.synthetic import space_filling_inputs, synthetic_frame
+from rockfrag.validation import InputError
+
+FAST = {"k": 5, "alpha": 0.1, "metric": "features", "max_iter": 200}
+CANDS = [dict(FAST), dict(FAST, feature_set="energy")]
+
+
+@pytest.fixture(scope="module")
+def frame():
+    return synthetic_frame(space_filling_inputs(128, seed=3), seed=3, scatter=1.0)
+
+
+def test_out_of_fold_scores_are_those_of_a_model_trained_without_the_fold(frame):
+    ds = from_frame(frame)
+    r = selection.cross_validate(ds, FAST, folds=3, seed=1)
+    assert len(r["crps"]) == 13 and r["n_impacts"] == 128 and sum(b["impacts"] for b in r["by_count"]) == 128
+    from sklearn.model_selection import KFold
+    train, held = next(KFold(3, shuffle=True, random_state=1).split(ds.X))
+    est = ResamplingEstimator(ds.subset(train), use_ks_kn=ds.varies_ks_kn, **FAST)
+    E = est.ensemble(ds.X[held]) * est.z_std + est.z_mean
+    ens = np.moveaxis(outputs13(*from_z(E, ds.X[held, 5])), 1, 2)
+    y = outputs13(ds.n_fragments[held], ds.fractions[held], ds.v_local[held])
+    fold = selection._fold_forecast(ds, train, held, FAST)
+    np.testing.assert_allclose(fold["crps"], crps_ensemble(ens, y))
+    np.testing.assert_allclose(fold["median"], np.median(ens, axis=-1))
+
+
+def test_select_chooses_resumes_and_train_takes_the_choice(frame, tmp_path, monkeypatch):
+    ds = from_frame(frame)
+    doc = selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1)
+    assert doc["scores"][0] == pytest.approx(1.0) and doc["chosen"] == CANDS[doc["chosen_index"]]
+    best = min(doc["scores"])
+    assert doc["scores"][doc["chosen_index"]] <= best * 1.01
+    assert "**chosen**" in (tmp_path / "sel" / "selection.md").read_text()
+    assert len(list((tmp_path / "sel" / "cv").glob("*/fold_*.npz"))) == 6
+    # a second run (a killed one resumed) reads the folds and fits nothing
+    monkeypatch.setattr(selection, "_fold_forecast", lambda *a: pytest.fail("refitted a finished fold"))
+    again = selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1)
+    assert again["scores"] == doc["scores"]
+    # the energy candidate forced, then read by train
+    forced = json.loads((tmp_path / "sel" / "options.json").read_text()) | {"chosen": CANDS[1]}
+    (tmp_path / "forced.json").write_text(json.dumps(forced))
+    frame.to_csv(tmp_path / "train.csv", index=False)
+    assert main(["train", "--methods", "resample", "--no-evaluation", "--database", str(tmp_path / "train.csv"),
+                 "--resample-options", str(tmp_path / "forced.json"), "--out", str(tmp_path / "m")]) == 0
+    model = load_model(tmp_path / "m" / "resample.joblib")
+    assert model.metadata["options"]["feature_set"] == "energy" and model.estimator.k == 5
+
+
+def test_choice_rule_and_refused_candidates(tmp_path):
+    assert selection.choose([{"crps": [2.0, 4.0]}, {"crps": [1.0, 2.0]}]) == (1, [1.0, 0.5])
+    assert selection.choose([{"crps": [1.0]}, {"crps": [0.995]}])[0] == 0          # within 1 %: the cheaper
+    with pytest.raises(InputError, match=r"unknown option\(s\) \['members'\]"):
+        selection.check_candidates([{"members": 3}])
+    with pytest.raises(InputError, match="feature_set must be one of"):
+        selection.check_candidates([{"feature_set": "logs"}])
+    with pytest.raises(InputError, match="non-empty JSON list"):
+        selection.check_candidates([])
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(InputError, match="--resample-options .*not an options.json"):
+        selection.read_options(tmp_path / "bad.json")
+    assert main(["select", "--database", str(tmp_path / "none.h5"), "--out", str(tmp_path / "s"),
+                 "--candidates", "[{\"k\": 5}"]) == 2
