@@ -21,10 +21,19 @@ class Dataset:
     block_radius: float      # R_db, m
     content_sha256: str      # sha256 of the arrays above (identifies the training data)
     ks_kn: np.ndarray | None = None   # (n,) K_s/K_n of each impact (an input when the store varies it)
+    n_particles: np.ndarray | None = None   # (n,) spheres in each impact's block (the count's ceiling)
 
     def __post_init__(self) -> None:
         if self.ks_kn is None:
             self.ks_kn = np.full(len(self.X), np.nan)
+        if self.n_particles is None:
+            self.n_particles = np.full(len(self.X), np.nan)
+
+    @property
+    def block_particles(self) -> float | None:
+        """The one particle count of every block of the data, or None (unknown, or blocks differ)."""
+        n = self.n_particles
+        return float(n[0]) if len(n) and np.isfinite(n).all() and np.ptp(n) == 0 else None
 
     @property
     def varies_ks_kn(self) -> bool:
@@ -40,7 +49,7 @@ class Dataset:
 
     def subset(self, rows: np.ndarray) -> "Dataset":
         return _dataset(self.X[rows], self.n_fragments[rows], self.fractions[rows], self.v_local[rows],
-                        self.block_radius, self.ks_kn[rows])
+                        self.block_radius, self.ks_kn[rows], self.n_particles[rows])
 
     def concat(self, other: "Dataset") -> "Dataset":
         if other.block_radius != self.block_radius:
@@ -48,16 +57,18 @@ class Dataset:
         return _dataset(*(np.concatenate([a, b]) for a, b in
                           ((self.X, other.X), (self.n_fragments, other.n_fragments),
                            (self.fractions, other.fractions), (self.v_local, other.v_local))),
-                        self.block_radius, np.concatenate([self.ks_kn, other.ks_kn]))
+                        self.block_radius, np.concatenate([self.ks_kn, other.ks_kn]),
+                        np.concatenate([self.n_particles, other.n_particles]))
 
 
 def _dataset(X: np.ndarray, n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray,
-             block_radius: float, ks_kn: np.ndarray | None = None) -> Dataset:
+             block_radius: float, ks_kn: np.ndarray | None = None, n_particles: np.ndarray | None = None) -> Dataset:
     ks_kn = np.full(len(X), np.nan) if ks_kn is None else np.asarray(ks_kn, dtype=float)
+    n_particles = np.full(len(X), np.nan) if n_particles is None else np.asarray(n_particles, dtype=float)
     h = hashlib.sha256()
     for a in (X, n_fragments, fractions, v_local, np.array([block_radius])):
         h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
-    ds = Dataset(X, n_fragments, fractions, v_local, block_radius, "", ks_kn)
+    ds = Dataset(X, n_fragments, fractions, v_local, block_radius, "", ks_kn, n_particles)
     if ds.varies_ks_kn:          # a constant K_s/K_n leaves the hash of the 7-input data as it was
         h.update(np.ascontiguousarray(ks_kn, dtype=np.float64).tobytes())
     ds.content_sha256 = h.hexdigest()
@@ -72,8 +83,9 @@ def from_frame(df: pd.DataFrame) -> Dataset:
     block_mass = ok["block_mass"].to_numpy(dtype=float)
     v = np.stack([ok[cols].to_numpy(dtype=float) for cols in VEL_COLS], axis=1)
     ks_kn = ok["ks_kn"].to_numpy(dtype=float) if "ks_kn" in ok.columns else None
+    n_particles = ok["n_particles"].to_numpy(dtype=float) if "n_particles" in ok.columns else None
     return _dataset(X, ok["n_fragments"].to_numpy(dtype=float), mass / block_mass[:, None],
-                    v.reshape(len(ok), N_LARGEST, 3), database_block_radius(ok), ks_kn)
+                    v.reshape(len(ok), N_LARGEST, 3), database_block_radius(ok), ks_kn, n_particles)
 
 
 def features(X: np.ndarray) -> np.ndarray:

@@ -3,8 +3,9 @@
 A DEM impact is a random experiment: at fixed inputs the outcome scatters with the packing seed. This
 method predicts that distribution instead of one number per output.
 
-Outcome of an impact: z = (log n_fragments, (m_i/M)^(1/3) of the 10 largest, v_i/V of their 30 local
-velocity components) — 41 values in which the trends are smooth and the scatter roughly homogeneous.
+Outcome of an impact: z = (the count's logit log(n / (N + 1 − n)) over the block's N spheres — its log where N
+is not known —, (m_i/M)^(1/3) of the 10 largest, v_i/V of their 30 local velocity components) — 41 values in
+which the trends are smooth and the scatter roughly homogeneous (the logit: to_z).
 - A trend m(x): one small MLP (tanh, L-BFGS) of all 41 z on the standardised features (dataset.features,
   plus K_s/K_n when the store varies it), fitted by least squares: the conditional mean.
 - The scatter is the DEM's own: a sample at x is the whole outcome z_j of one of the k training impacts
@@ -63,6 +64,7 @@ DISTILL_POINTS = 4000                         # uniform draws in the input box a
 
 
 FEATURE_SETS = ("inputs", "energy")          # what the trend and the neighbourhoods see (model_features)
+COUNT_TRANSFORMS = ("log", "logit")          # the count's z (to_z); logit needs the blocks' particle count
 
 
 def model_features(X: np.ndarray, feature_set: str = "inputs") -> np.ndarray:
@@ -88,15 +90,32 @@ def model_features(X: np.ndarray, feature_set: str = "inputs") -> np.ndarray:
     return np.column_stack([F, X[:, 7]]) if X.shape[1] > 7 else F
 
 
-def to_z(n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray, speed: np.ndarray) -> np.ndarray:
-    """(n, 41) transformed outcomes: log count, cube roots of the mass fractions, velocities over V."""
+def to_z(n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray, speed: np.ndarray,
+         n_max: float | None = None) -> np.ndarray:
+    """(n, 41) transformed outcomes: the count's log (n_max None) or logit, cube roots of the mass fractions,
+    velocities over V. The logit log(n / (N + 1 − n)) of a block of N spheres opens the pulverised end that the
+    log crowds against its ceiling (500 and 590 of 600 fragments: log 6.21 and 6.38, logit 1.60 and 3.98).
+
+    >>> z = to_z(np.array([1.0, 300.5, 600.0]), np.ones((3, 10)), np.zeros((3, 10, 3)), np.ones(3), n_max=600)
+    >>> z[:, 0].round(3).tolist(), from_z(z, np.ones(3), n_max=600)[0].round(6).tolist()
+    ([-6.397, 0.0, 6.397], [1.0, 300.5, 600.0])
+    """
     v = v_local.reshape(len(speed), -1) / speed[:, None]
-    return np.column_stack([np.log(np.maximum(n_fragments, 1.0)), np.cbrt(np.clip(fractions, 0.0, None)), v])
+    if n_max is None:
+        count = np.log(np.maximum(n_fragments, 1.0))
+    else:
+        n = np.clip(n_fragments, 1.0, n_max)
+        count = np.log(n / (n_max + 1.0 - n))
+    return np.column_stack([count, np.cbrt(np.clip(fractions, 0.0, None)), v])
 
 
-def from_z(z: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def from_z(z: np.ndarray, speed: np.ndarray, n_max: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of to_z: (count, fractions, local velocities), not yet made consistent."""
-    count = np.exp(np.clip(z[..., 0], 0.0, 12.0))
+    if n_max is None:
+        count = np.exp(np.clip(z[..., 0], 0.0, 12.0))
+    else:
+        bound = np.log(n_max)
+        count = (n_max + 1.0) / (1.0 + np.exp(-np.clip(z[..., 0], -bound, bound)))
     root = np.clip(z[..., 1:N_LARGEST + 1], 0.0, None)
     fractions = root * root * root           # not ** 3: numpy's pow is ten times slower
     v = z[..., N_LARGEST + 1:] * speed.reshape(speed.shape + (1,) * (z.ndim - 1))
@@ -224,10 +243,18 @@ class ResamplingEstimator:
                  alpha: float | None = None,
                  seed: int = 0, max_iter: int = 3000, folds: int = 5, metric: str | None = None,
                  trend_members: int = 1, spread_coverage: float | None = SPREAD_COVERAGE,
-                 feature_set: str = "inputs"):
+                 feature_set: str = "inputs", count_transform: str | None = None):
         if feature_set not in FEATURE_SETS:
             raise ValueError(f"feature_set must be one of {FEATURE_SETS}, got {feature_set!r}")
+        if count_transform is None:            # the logit where the blocks' particle count is known
+            count_transform = "log" if ds.block_particles is None else "logit"
+        if count_transform not in COUNT_TRANSFORMS:
+            raise ValueError(f"count_transform must be one of {COUNT_TRANSFORMS}, got {count_transform!r}")
+        if count_transform == "logit" and ds.block_particles is None:
+            raise ValueError("count_transform 'logit' needs one particle count for every block of the training data "
+                             "(the database's n_particles column); use count_transform 'log'")
         self.feature_set = feature_set
+        self.n_max = ds.block_particles if count_transform == "logit" else None
         _layers(hidden)                                   # refused here, not at the first fit
         if metric is not None and metric not in METRICS:
             raise ValueError(f"metric must be one of {METRICS} or None (chosen), got {metric!r}")
@@ -244,7 +271,7 @@ class ResamplingEstimator:
         F = model_features(X, feature_set)
         self.f_mean, self.f_std = F.mean(axis=0), _std(F)
         U = (F - self.f_mean) / self.f_std
-        Z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5])
+        Z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5], self.n_max)
         self.z_mean, self.z_std = Z.mean(axis=0), _std(Z)
         self.Z = (Z - self.z_mean) / self.z_std
         self.z_range = (self.Z.min(axis=0), self.Z.max(axis=0))     # a shifted sample stays inside it
@@ -288,7 +315,7 @@ class ResamplingEstimator:
         self._set_space()
         self.selection = best["selection"] | {
             "metric": self.metric, "hidden": hidden, "alpha": best["alpha"], "trend_members": trend_members,
-            "feature_set": feature_set,
+            "feature_set": feature_set, "count_transform": count_transform,
             "loo_crps_by_trend_and_metric": [{k: r[k] for k in ("alpha", "metric", "loo_crps")} for r in table]}
         if trend_members > 1:
             self.selection |= {"loo_crps_one_network": best["loo_crps_one_network"],
@@ -367,6 +394,7 @@ class ResamplingEstimator:
         self.__dict__.update(state)
         self.__dict__.setdefault("metric", "features")     # files written before the metric was chosen
         self.__dict__.setdefault("feature_set", "inputs")  # ... and before the energy features
+        self.__dict__.setdefault("n_max", None)            # ... and before the count's logit
         self.__dict__.setdefault("S", self.U)
         self.__dict__.setdefault("spread", np.ones(self.Z.shape[1]))   # files before the spread was scaled
         self._build()
@@ -400,7 +428,8 @@ class ResamplingEstimator:
     @property
     def description(self) -> str:
         return (f"trend-shifted resampling of whole DEM outcomes: k = {self.k} nearest impacts ({self.metric} "
-                f"metric, {self.feature_set} features), "
+                f"metric, {self.feature_set} features, "
+                + ("log count" if self.n_max is None else f"count as its logit in 1…{self.n_max:g}") + "), "
                 f"{int(self.shift.sum())} of 41 outputs shifted by an MLP trend (chosen by leave-one-out "
                 "CRPS); samples are real outcomes made consistent"
                 + ("" if np.all(self.spread == 1.0) else ", their spread about the neighbourhood median scaled "
@@ -444,7 +473,7 @@ class ResamplingEstimator:
     def predict_raw(self, X: np.ndarray, rng: np.random.Generator | None = None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         z = self.median_z(X) if rng is None else self.sample_z(X, rng)
-        count, fractions, v = from_z(z, X[:, 5])
+        count, fractions, v = from_z(z, X[:, 5], self.n_max)
         return fractions[:, 0] < self.threshold, count, fractions, v
 
 

@@ -9,7 +9,8 @@ error of their median and the 10-90 % coverage of single outcomes (one seed per 
 The choice: the lowest mean over the 13 outputs of the CRPS relative to the first candidate's (the outputs
 have different units); a candidate listed earlier within `tolerance` of that lowest wins, so list candidates
 cheapest first (one network before an ensemble). A killed run resumes: each fold's out-of-fold arrays are kept
-in OUT/cv/<key>/fold_<j>.npz, the key a hash of the options, the data, the folds and the split seed.
+in OUT/cv/<key>/fold_<j>.npz, the key a hash of the options, the data, the folds, the split seed and the committed
+fragmentation sources (an uncommitted tree keeps nothing).
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from sklearn.model_selection import KFold
 from tqdm import tqdm
 
 from rockfrag.validation import InputError
+from rockfrag.version import code_version, is_dirty, source_version
 
 from .dataset import Dataset
 from .distribution import FEATURE_SETS, ResamplingEstimator, covered, crps_ensemble, from_z
@@ -56,7 +58,7 @@ def _fold_forecast(ds: Dataset, train: np.ndarray, held: np.ndarray, options: di
     est = ResamplingEstimator(ds.subset(train), use_ks_kn=ds.varies_ks_kn, **options)
     Xq = ds.inputs_for(8 if est.use_ks_kn else 7)[held]
     E = est.ensemble(Xq) * est.z_std + est.z_mean                     # (m, k, 41) moved neighbours
-    count, fractions, v = from_z(E, Xq[:, 5])
+    count, fractions, v = from_z(E, Xq[:, 5], est.n_max)
     ens = np.moveaxis(outputs13(count, fractions, v), 1, 2)            # (m, 13, k)
     y = outputs13(ds.n_fragments[held], ds.fractions[held], ds.v_local[held])
     lo, hi = np.quantile(ens, [0.1, 0.9], axis=-1)
@@ -122,8 +124,9 @@ def choose(results: list[dict], tolerance: float = TOLERANCE) -> tuple[int, list
     return next(i for i, s in enumerate(scores) if s <= best * (1.0 + tolerance)), scores
 
 
-def _key(ds: Dataset, options: dict, folds: int, seed: int) -> str:
-    text = json.dumps({"options": options, "data": ds.content_sha256, "folds": folds, "seed": seed}, sort_keys=True)
+def _key(ds: Dataset, options: dict, folds: int, seed: int, code: str) -> str:
+    text = json.dumps({"options": options, "data": ds.content_sha256, "folds": folds, "seed": seed, "code": code},
+                      sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -149,16 +152,21 @@ def run_select(ds: Dataset, out: Path, candidates: list[dict] = list(CANDIDATES)
     if not 0.0 <= tolerance < 1.0:
         raise InputError(f"--tolerance must lie in [0, 1), got {tolerance}")
     out.mkdir(parents=True, exist_ok=True)
+    # a fold's results are reused only by the same committed fragmentation sources (an option's default, the
+    # count's transform say, may change between versions); an uncommitted tree recomputes every fold
+    code = source_version(("fragmentation",))
     results = []
     with tqdm(total=folds * len(candidates), desc="select: candidate folds", unit="fold", file=sys.stderr,
               mininterval=10) as bar:
         for options in candidates:
-            results.append(cross_validate(ds, options, folds, seed, out / "cv" / _key(ds, options, folds, seed), bar))
+            cache = None if is_dirty(code) else out / "cv" / _key(ds, options, folds, seed, code)
+            results.append(cross_validate(ds, options, folds, seed, cache, bar))
     chosen, scores = choose(results, tolerance)
     doc = {"chosen": candidates[chosen], "chosen_index": chosen, "scores": scores, "tolerance": tolerance,
            "criterion": "mean over the 13 outputs of out-of-fold CRPS over the first candidate's; the first "
                         "candidate within the tolerance of the lowest",
            "data_content_sha256": ds.content_sha256, "n_impacts": len(ds.X), "results": results,
+           "fragmentation_source": code, "code_version": code_version(),
            **({"provenance": provenance} if provenance else {})}
     (out / "options.json").write_text(json.dumps(doc, indent=1) + "\n")
     (out / "selection.md").write_text(f"# Resample options chosen by {folds}-fold cross-validation on {len(ds.X)} "

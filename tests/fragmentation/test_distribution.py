@@ -274,3 +274,27 @@ def test_the_trend_may_have_several_hidden_layers_answered_in_float32():
     for bad in (0, (8, 0), (), "32", True):
         with pytest.raises(ValueError, match=r"hidden must be a positive integer or a sequence of them"):
             ResamplingEstimator(ds, hidden=bad)
+
+
+def test_the_count_is_modelled_as_its_logit_over_the_blocks_particles():
+    from fragmentation.distribution import ResamplingEstimator, from_z, to_z
+    from fragmentation.synthetic import N_PARTICLES
+    frame = synthetic_frame(space_filling_inputs(128, seed=6), seed=6, scatter=1.0)
+    ds = from_frame(frame)
+    logit = train_model(ds, "resample", k=5, alpha=0.1, metric="features")
+    est = logit.estimator
+    assert est.n_max == N_PARTICLES and est.selection["count_transform"] == "logit"
+    assert f"logit in 1…{N_PARTICLES}" in logit.metadata["description"]
+    s = logit.predict_local(np.tile(ds.X[:20], (15, 1)), rng=np.random.default_rng(0))
+    assert 1 <= s.n_fragments.min() and s.n_fragments.max() <= N_PARTICLES
+    # the stored counts round-trip through z, and the log is kept where the particle count is unknown
+    z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5], est.n_max)
+    np.testing.assert_allclose(from_z(z, ds.X[:, 5], est.n_max)[0], ds.n_fragments, rtol=1e-9)
+    no_n = from_frame(frame.drop(columns="n_particles"))
+    assert no_n.block_particles is None
+    assert ResamplingEstimator(no_n, k=5, alpha=0.1, metric="features").n_max is None
+    with pytest.raises(ValueError, match="count_transform 'logit' needs one particle count"):
+        ResamplingEstimator(no_n, count_transform="logit")
+    with pytest.raises(ValueError, match=r"count_transform must be one of \('log', 'logit'\), got 'sqrt'"):
+        ResamplingEstimator(ds, count_transform="sqrt")
+    assert train_model(ds, "resample", k=5, alpha=0.1, metric="features", count_transform="log").estimator.n_max is None

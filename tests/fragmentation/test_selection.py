@@ -30,7 +30,8 @@ def test_out_of_fold_scores_are_those_of_a_model_trained_without_the_fold(frame)
     train, held = next(KFold(3, shuffle=True, random_state=1).split(ds.X))
     est = ResamplingEstimator(ds.subset(train), use_ks_kn=ds.varies_ks_kn, **FAST)
     E = est.ensemble(ds.X[held]) * est.z_std + est.z_mean
-    ens = np.moveaxis(outputs13(*from_z(E, ds.X[held, 5])), 1, 2)
+    assert est.n_max == ds.block_particles > 1                              # the count's logit by default
+    ens = np.moveaxis(outputs13(*from_z(E, ds.X[held, 5], est.n_max)), 1, 2)
     y = outputs13(ds.n_fragments[held], ds.fractions[held], ds.v_local[held])
     fold = selection._fold_forecast(ds, train, held, FAST)
     np.testing.assert_allclose(fold["crps"], crps_ensemble(ens, y))
@@ -39,7 +40,12 @@ def test_out_of_fold_scores_are_those_of_a_model_trained_without_the_fold(frame)
 
 def test_select_chooses_resumes_and_train_takes_the_choice(frame, tmp_path, monkeypatch):
     ds = from_frame(frame)
+    monkeypatch.setattr(selection, "source_version", lambda paths: "0123abcd-dirty")
+    selection.run_select(ds, tmp_path / "dirty", CANDS[:1], folds=3, seed=1)
+    assert not (tmp_path / "dirty" / "cv").exists()                 # an uncommitted tree keeps no folds
+    monkeypatch.setattr(selection, "source_version", lambda paths: "0123abcd")
     doc = selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1)
+    assert doc["fragmentation_source"] == "0123abcd"
     assert doc["scores"][0] == pytest.approx(1.0) and doc["chosen"] == CANDS[doc["chosen_index"]]
     best = min(doc["scores"])
     assert doc["scores"][doc["chosen_index"]] <= best * 1.01
@@ -49,6 +55,9 @@ def test_select_chooses_resumes_and_train_takes_the_choice(frame, tmp_path, monk
     monkeypatch.setattr(selection, "_fold_forecast", lambda *a: pytest.fail("refitted a finished fold"))
     again = selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1)
     assert again["scores"] == doc["scores"]
+    monkeypatch.setattr(selection, "source_version", lambda paths: "4567ef01")   # other sources: refitted
+    with pytest.raises(pytest.fail.Exception, match="refitted a finished fold"):
+        selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1)
     # the energy candidate forced, then read by train
     forced = json.loads((tmp_path / "sel" / "options.json").read_text()) | {"chosen": CANDS[1]}
     (tmp_path / "forced.json").write_text(json.dumps(forced))
