@@ -160,7 +160,10 @@ def run_select(ds: Dataset, out: Path, candidates: list[dict] = list(CANDIDATES)
               mininterval=10) as bar:
         for options in candidates:
             cache = None if is_dirty(code) else out / "cv" / _key(ds, options, folds, seed, code)
-            results.append(cross_validate(ds, options, folds, seed, cache, bar))
+            try:
+                results.append(cross_validate(ds, options, folds, seed, cache, bar))
+            except ValueError as exc:               # an option's value refused by ResamplingEstimator
+                raise InputError(f"--candidates {json.dumps(options)}: {exc}") from None
     chosen, scores = choose(results, tolerance)
     doc = {"chosen": candidates[chosen], "chosen_index": chosen, "scores": scores, "tolerance": tolerance,
            "criterion": "mean over the 13 outputs of out-of-fold CRPS over the first candidate's; the first "

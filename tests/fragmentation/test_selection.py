@@ -77,6 +77,9 @@ def test_choice_rule_and_refused_candidates(tmp_path):
         selection.check_candidates([{"feature_set": "logs"}])
     with pytest.raises(InputError, match="non-empty JSON list"):
         selection.check_candidates([])
+    ds = from_frame(synthetic_frame(space_filling_inputs(16, seed=1), seed=1))
+    with pytest.raises(InputError, match=r'--candidates \{"trend_members": 0\}: trend_members must be an integer'):
+        selection.run_select(ds, tmp_path / "s0", [{"trend_members": 0}], folds=2)
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(InputError, match="--resample-options .*not an options.json"):
         selection.read_options(tmp_path / "bad.json")
