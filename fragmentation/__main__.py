@@ -74,9 +74,13 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--force", action="store_true", help="re-train even if matching model files exist")
     t.add_argument("--note", help="a note stored in the model files and the report (what the model is)")
 
+    # its description is not selection.__doc__: importing selection (heldout, matplotlib) would slow every command
     c = sub.add_parser("select", formatter_class=_FMT,
                        help="choose resample options by K-fold cross-validation on training stores alone",
-                       description=__import__("fragmentation.selection", fromlist=["x"]).__doc__)
+                       description="K-fold cross-validation of candidate resample option sets on the training "
+                                   "stores alone; the lowest mean CRPS over the 13 judged outputs relative to the "
+                                   "first candidate wins, an earlier one within --tolerance of it (list them "
+                                   "cheapest first). Resumes by fold (fragmentation/selection.py).")
     c.add_argument("--database", type=Path, required=True, nargs="+",
                    help="training database(s); never the held-out set")
     c.add_argument("--out", type=Path, required=True, help="output directory (options.json, selection.md, cv/)")
