@@ -11,7 +11,7 @@ APT_PACKAGES := yade util-linux python3-venv python3-numba python3-numpy python3
 
 .PHONY: setup test demo rockfall-demo impact-demo fragmentation-models validation \
 	calibrate-granite clean-cache materials calibrations database adaptive models learning-curve maps \
-	pipeline-status readme-figures db-snapshot \
+	pipeline-status readme-figures db-snapshot demo-model \
 	case-california case-rossing case-argyle cases
 
 setup: $(STAMP)
@@ -33,9 +33,13 @@ test: setup
 # The main job on the bundled default scene: the quarry slope with and without fragmentation, one DEM impact.
 demo: setup rockfall-demo impact-demo
 
-MODEL := fragmentation/models/nn.joblib
+# the demo's fragmentation model: the distributional model of database v2 (fragmentation/models/v2/README.md,
+# refreshed from the pipeline by `make demo-model`), asked about the sandstone this package calibrated
+MODEL         := fragmentation/models/v2/resample.joblib
+DEMO_MATERIAL := calibration/results/sandstone/result.json
 rockfall-demo: setup
-	$(PY) -m rockfall demo out/rockfall_demo $(if $(wildcard $(MODEL)),--model $(MODEL),)
+	$(PY) -m rockfall demo out/rockfall_demo $(if $(wildcard $(MODEL)),--model $(MODEL),) \
+		$(if $(wildcard $(DEMO_MATERIAL)),--material $(DEMO_MATERIAL),)
 
 # The README's figures (docs/images/) from the demo's outputs: run after the demo's model or scene changes.
 README_FIGURES := rockfall_comparison:rockfall_demo/comparison/comparison \
@@ -210,6 +214,13 @@ calibrate-granite: $(CAL_RESULTS)/granite/result.json
 database: $(STORE).provenance.json $(TEST_STORE).provenance.json adaptive
 adaptive: $(ADAPT_MODELS) $(ADAPT_SPECS) $(ADAPT_STORES:%=%.provenance.json)
 models: $(MODELS)/resample.joblib.provenance.json
+# the demo's model (committed, $(dir $(MODEL))) from the pipeline's: the resample model, its held-out report and
+# the cross-validated choice of its options; then `make readme-figures`
+DEMO_MODEL_FILES := resample.joblib resample.json evaluation.md evaluation.json distribution.png parity.png
+demo-model: models
+	mkdir -p $(dir $(MODEL))select
+	cp $(addprefix $(MODELS)/,$(DEMO_MODEL_FILES)) $(dir $(MODEL))
+	cp $(MODELS)/select/options.json $(MODELS)/select/selection.md $(dir $(MODEL))select/
 # error against training impacts on the v2 stores: space-filling prefixes against pool-based adaptive batches
 # (fragmentation/learning_pool.py; the Makefile's adaptive batches are the real design stage)
 learning-curve: $(MODELS)/learning_curve/learning_curve_real.json

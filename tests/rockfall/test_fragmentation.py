@@ -201,6 +201,27 @@ def test_a_run_refuses_a_block_material_outside_the_model_before_tracing(tmp_pat
         calibrated_material(tmp_path / "none.json")
 
 
+def test_the_demo_asks_its_distributional_v2_model_about_the_calibrated_sandstone():
+    """`make demo`'s model (Makefile MODEL) is database v2's distributional model, trained on 600-sphere blocks
+    (the calibration's resolution), and takes the calibrated sandstone (DEMO_MATERIAL) as it is."""
+    import re
+    from pathlib import Path
+    from rockfall.config import FragmentationConfig
+    from rockfall.demo import calibrated_material
+    from rockfall.fragmentation_link import load_fragmentation
+    root = Path(__file__).resolve().parents[2]
+    make = (root / "Makefile").read_text()
+    model_path = root / re.search(r"^MODEL +:= *(\S+)", make, re.M).group(1)
+    material = root / re.search(r"^DEMO_MATERIAL +:= *(\S+)", make, re.M).group(1)
+    assert model_path == root / "fragmentation/models/v2/resample.joblib"
+    fc = FragmentationConfig(enabled=True, backend="module", model=str(model_path), clamp=True,
+                             **calibrated_material(material))
+    model, _ = load_fragmentation(fc)                      # refuses a material outside the model's box
+    assert model.distributional and "ks_kn" in model.inputs
+    assert model.metadata["database"]["file"] == "v2_train.h5" and model.metadata["database"]["n_impacts"] >= 1000
+    assert model.estimator.n_max == 600                    # the count's ceiling: the 600-sphere block
+
+
 def test_the_tracer_asks_for_the_block_material_the_models_take():
     """rockfall keeps its own copy of the keys so a run without fragmentation never imports the module."""
     from fragmentation.material import BLOCK_MATERIAL
