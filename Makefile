@@ -239,8 +239,8 @@ pipeline-status:
 CASES_OUT := out/cases
 case-california case-rossing case-argyle: case-%: setup
 	$(PY) -m cases $* cases/$*.toml --out $(CASES_OUT)/$*
-# California's fragmentation model is the pipeline's (cases/california.toml): make builds it first (the database
-# v2 sweeps resume from their committed partial stores, then `make models`)
-case-california: $(MODELS)/resample.joblib.provenance.json
+# California's fragmentation model is the demo's, committed (cases/california.toml; `make demo-model` refreshes it
+# from the pipeline's, then run the case again)
+case-california: $(MODEL)
 
 cases: case-california case-rossing case-argyle

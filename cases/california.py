@@ -1,13 +1,16 @@
 """California quarry slope (§6.2): the bundled quarry scene (rockfall/scenes/quarry.toml) traced without and
 with fragmentation, the block material from the pipeline's sandstone calibration (or a stand-in, flagged);
-invasion areas, the barrier's design values, and whether small fragments cross the barrier faster and higher
-than large ones (the reference's finding). Spread over the tracer's stochastic seeds (restitution, friction,
+invasion areas, the barrier's design values, and whether small fragments fly faster and higher than the intact
+blocks of the run without fragmentation (the reference's finding, §6.2.3.4). Spread over the tracer's stochastic seeds (restitution, friction,
 start velocity), each seed one pair of runs."""
 from __future__ import annotations
 
+import hashlib
+import json
 import tomllib
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pandas as pd
 
@@ -15,6 +18,7 @@ from rockfall.compare import compare_runs
 from rockfall.config import load_config
 from rockfall.run import run as run_rockfall
 from rockfall.scenes.quarry import PARAMS, make_scene
+from rockfall.tracer import E_IMPACT
 from rockfrag.stats import median_range
 from rockfrag.validation import InputError
 
@@ -25,6 +29,60 @@ from .steps_material import material_for_model
 def _barrier(run_dir: Path) -> pd.DataFrame:
     path = run_dir / "barrier_crossings.csv"
     return pd.read_csv(path) if path.is_file() else pd.DataFrame(columns=["generation", "energy", "height", "speed", "mass"])
+
+
+def _run_key(cfg, model: Path | None) -> str:
+    h = hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True, default=str).encode())
+    if model is not None:
+        h.update(hashlib.sha256(model.read_bytes()).digest())
+    return h.hexdigest()[:10]
+
+
+def _flight_means(run_dir: Path, small_fragments: bool) -> tuple[float, float]:
+    """Time-weighted mean speed (m/s) and height above the ground (m) along the trajectories of the run's intact
+    blocks, or of its small fragments (generation > 0, mass at most the median fragment's): the reference's
+    comparison (§6.2.3.4: small fragments against the blocks of the run without fragmentation)."""
+    with h5py.File(run_dir / "trajectories.h5", "r") as f:
+        pts = {k: f["points"][k][()] for k in ("block", "time", "speed", "height")}
+        gen, mass = f["blocks"]["generation"][()], f["blocks"]["mass"][()]
+    if small_fragments:
+        frag = gen > 0
+        chosen = frag & (mass <= np.median(mass[frag])) if frag.any() else frag
+    else:
+        chosen = gen == 0
+    order = np.lexsort((pts["time"], pts["block"]))
+    blk, t = pts["block"][order], pts["time"][order]
+    dt = np.where(blk[1:] == blk[:-1], np.diff(t), 0.0)        # a point stands for the time to the block's next
+    w = np.append(dt, 0.0) * chosen[blk]
+    if w.sum() <= 0:
+        return np.nan, np.nan
+    return (float(np.average(pts["speed"][order], weights=w)), float(np.average(pts["height"][order], weights=w)))
+
+
+def _leaving_over_arriving(run_dir: Path) -> dict[str, float]:
+    """Median speed leaving an impact over the speed arriving: for the fragments of a run with fragmentation,
+    their launch speed over the parent's speed at the breaking impact (small/large: at most/above the median
+    fragment's mass fraction); for the blocks of a run without, the speed at the point recorded after their
+    first impact over the speed at it."""
+    with h5py.File(run_dir / "trajectories.h5", "r") as f:
+        pts = {k: f["points"][k][()] for k in ("block", "time", "speed", "event")}
+        gen, parent, mass = (f["blocks"][k][()] for k in ("generation", "parent", "mass"))
+    order = np.lexsort((pts["time"], pts["block"]))
+    blk, speed, event = pts["block"][order], pts["speed"][order], pts["event"][order]
+    new_block = np.r_[True, blk[1:] != blk[:-1]]
+    first, last = np.full(len(gen), np.nan), np.full(len(gen), np.nan)
+    first[blk[new_block]] = speed[new_block]
+    last[blk[np.r_[new_block[1:], True]]] = speed[np.r_[new_block[1:], True]]
+    frag = np.where(gen > 0)[0]
+    if len(frag):
+        ratio, share = first[frag] / last[parent[frag]], mass[frag] / mass[parent[frag]]
+        small = share <= np.median(share)
+        return {"small": float(np.median(ratio[small])), "large": float(np.median(ratio[~small]))}
+    impact = np.where((event == E_IMPACT) & np.r_[np.zeros(1, bool), blk[1:] == blk[:-1]])[0]
+    impact = impact[impact + 1 < len(blk)]
+    impact = impact[blk[impact + 1] == blk[impact]]
+    firsts = impact[np.r_[True, blk[impact][1:] != blk[impact][:-1]]]
+    return {"intact": float(np.median(speed[firsts + 1] / speed[firsts]))}
 
 
 def run(case_path: Path, out_dir: Path) -> dict:
@@ -47,7 +105,9 @@ def run(case_path: Path, out_dir: Path) -> dict:
                 fc.backend, fc.model, fc.clamp = "module", str(model.resolve()), True
                 for k in ("young_c", "cohesion", "friction_deg", "tensile", "ks_kn"):
                     setattr(fc, k, mat[k])
-            d = out_dir / f"seed{seed}" / key
+            # a finished run is kept (a killed case resumes) under a key of what made it: the whole run
+            # configuration and the model file's content (`make demo-model` rewrites it in place)
+            d = out_dir / f"seed{seed}" / f"{key}-{_run_key(cfg, model if key == 'with' else None)}"
             if not (d / "summary.json").is_file():
                 run_rockfall(cfg, d, progress=False)
             runs[key] = d
@@ -58,6 +118,8 @@ def run(case_path: Path, out_dir: Path) -> dict:
         small = frags[frags["mass"] <= frags["mass"].median()] if len(frags) else frags
         large_frag = frags[frags["mass"] > frags["mass"].median()] if len(frags) else frags
         q = case["barrier"]["design_percentile"]
+        (small_mean_speed, small_mean_height), (intact_mean_speed, intact_mean_height) = \
+            _flight_means(runs["with"], small_fragments=True), _flight_means(runs["without"], small_fragments=False)
         rows.append({
             "seed": seed, "invasion_without_m2": cmp["invasion_area_without_m2"],
             "invasion_with_m2": cmp["invasion_area_with_m2"], "ratio": cmp["area_ratio_with_over_without"],
@@ -70,13 +132,21 @@ def run(case_path: Path, out_dir: Path) -> dict:
             "small_fragment_height": small["height"].median() if len(small) else np.nan,
             "large_fragment_height": large_frag["height"].median() if len(large_frag) else np.nan,
             "intact_speed": bw["speed"].median() if len(bw) else np.nan,
-            "intact_height": bw["height"].median() if len(bw) else np.nan})
+            "intact_height": bw["height"].median() if len(bw) else np.nan,
+            "small_fragment_mean_speed": small_mean_speed, "intact_mean_speed": intact_mean_speed,
+            "small_fragment_mean_height": small_mean_height, "intact_mean_height": intact_mean_height,
+            **{f"leaving_over_arriving_{k}": v for run_dir in (runs["with"], runs["without"])
+               for k, v in _leaving_over_arriving(run_dir).items()}})
     df = pd.DataFrame(rows)
     df.to_csv(out_dir / "seeds.csv", index=False)
     stats = {c: median_range(df[c].dropna()) for c in df.columns if c != "seed" and df[c].notna().any()}
-    n_faster = int((df["small_fragment_speed"] > df["large_fragment_speed"]).sum())
-    n_higher = int((df["small_fragment_height"] > df["large_fragment_height"]).sum())
-    faster, higher = n_faster == len(df), n_higher == len(df)      # agrees only when it holds for every seed
+    # the reference's finding: small fragments against the intact blocks of the run without fragmentation;
+    # beside it, small against large fragments at the barrier. Agrees only when it holds for every seed.
+    n_faster = int((df["small_fragment_mean_speed"] > df["intact_mean_speed"]).sum())
+    n_higher = int((df["small_fragment_mean_height"] > df["intact_mean_height"]).sum())
+    faster, higher = n_faster == len(df), n_higher == len(df)
+    n_faster_large = int((df["small_fragment_speed"] > df["large_fragment_speed"]).sum())
+    n_higher_large = int((df["small_fragment_height"] > df["large_fragment_height"]).sum())
     q = case["barrier"]["design_percentile"]
     flag = "" if mat["calibrated"] else " — material is a stand-in, NOT calibrated"
     table = [f"| quantity | this package: median (min–max) over seeds {case['seeds']} | reference | agrees? | reason |",
@@ -88,14 +158,27 @@ def run(case_path: Path, out_dir: Path) -> dict:
              f"{fmt(stats['barrier_energy_with_kJ'], 1)} | — | — | design value of this scene |",
              f"| barrier bounce height, {q:g}th percentile, without / with (m) | {fmt(stats['barrier_height_without_m'], 2)} / "
              f"{fmt(stats['barrier_height_with_m'], 2)} | — | — | design value of this scene |",
-             f"| small fragments faster at the barrier than large ones (m/s) | small {fmt(stats['small_fragment_speed'], 1)}, "
-             f"large {fmt(stats['large_fragment_speed'], 1)} | yes | {'yes' if faster else 'no'} | small faster in {n_faster} of {len(df)} seeds |",
-             f"| small fragments higher at the barrier than large ones (m) | small {fmt(stats['small_fragment_height'], 2)}, "
-             f"large {fmt(stats['large_fragment_height'], 2)} | yes | {'yes' if higher else 'no'} | small higher in {n_higher} of {len(df)} seeds |",
+             f"| mean speed along the trajectories: small fragments / intact blocks without fragmentation (m/s) | "
+             f"{fmt(stats['small_fragment_mean_speed'], 1)} / {fmt(stats['intact_mean_speed'], 1)} | small fragments faster | "
+             f"{'yes' if faster else 'no'} | small faster in {n_faster} of {len(df)} seeds |",
+             f"| mean height above the slope along the trajectories: small fragments / intact blocks (m) | "
+             f"{fmt(stats['small_fragment_mean_height'], 2)} / {fmt(stats['intact_mean_height'], 2)} | small fragments higher | "
+             f"{'yes' if higher else 'no'} | small higher in {n_higher} of {len(df)} seeds |",
+             f"| median speed at the barrier: small / large fragments / intact blocks (m/s) | "
+             f"{fmt(stats['small_fragment_speed'], 1)} / {fmt(stats['large_fragment_speed'], 1)} / {fmt(stats['intact_speed'], 1)} | — | — | "
+             f"small faster than large in {n_faster_large} of {len(df)} seeds |",
+             f"| median height at the barrier: small / large fragments / intact blocks (m) | "
+             f"{fmt(stats['small_fragment_height'], 2)} / {fmt(stats['large_fragment_height'], 2)} / {fmt(stats['intact_height'], 2)} | — | — | "
+             f"small higher than large in {n_higher_large} of {len(df)} seeds |",
+             f"| speed leaving the impact / arriving: small / large fragments at the breaking impact, intact blocks at "
+             f"their first | {fmt(stats['leaving_over_arriving_small'], 2)} / {fmt(stats['leaving_over_arriving_large'], 2)}, "
+             f"{fmt(stats['leaving_over_arriving_intact'], 2)} | — | — | what the fragments start with (the module's DEM "
+             f"velocities) against the intact rebound (the scene's restitution) |",
              f"\nmaterial: {mat['name']} from {mat['source']}{flag}; model {case['model']['path']}; "
              f"{case['scene']['blocks_per_cell']} block(s) per source cell; small/large = fragments crossing the barrier "
-             f"below/above their median mass."]
+             f"below/above their median mass (along the trajectories: of all fragments); means weighted by time."]
     summary = {"case": "california", "material": mat, "model": case["model"]["path"], "seeds": rows,
                "stats": stats, "small_faster": faster, "small_higher": higher}
-    write_outputs(out_dir, case, summary, table)
+    write_outputs(out_dir, case, summary, table,
+                  inputs=(model, *([ROOT / mat["source"]] if mat["calibrated"] else [])))
     return summary
