@@ -16,7 +16,6 @@ from pathlib import Path
 
 import matplotlib
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from .dataset import Dataset, from_frame, read_database
 from .evaluate import evaluate
@@ -56,17 +55,16 @@ def random_batch(model: FragmentationModel, n: int, seed: int = 0) -> ImpactBatc
 
 def time_per_impact(model: FragmentationModel, n: int, repeats: int, sample: bool = False) -> float:
     """Median CPU time of model.predict per impact (s) over `repeats` calls on a batch of n impacts; with
-    `sample`, one random draw per impact (rng given) instead of the median prediction. On one BLAS thread, as
-    the tracer calls it (rockfall.tracer._blas_controller)."""
+    `sample`, one random draw per impact (rng given) instead of the median prediction (on one BLAS thread,
+    as every prediction: model._blas)."""
     batch = random_batch(model, n, seed=n)
     rng = np.random.default_rng(0) if sample else None
     times = []
-    with threadpool_limits(limits=1, user_api="blas"):
-        model.predict(batch, clamp=True, rng=rng)  # warm-up
-        for _ in range(repeats):
-            t0 = time.process_time()
-            model.predict(batch, clamp=True, rng=rng)
-            times.append(time.process_time() - t0)
+    model.predict(batch, clamp=True, rng=rng)  # warm-up
+    for _ in range(repeats):
+        t0 = time.process_time()
+        model.predict(batch, clamp=True, rng=rng)
+        times.append(time.process_time() - t0)
     return float(np.median(times)) / n
 
 

@@ -33,7 +33,6 @@ from typing import Callable
 import matplotlib
 import numpy as np
 from scipy.spatial import cKDTree
-from threadpoolctl import threadpool_limits
 
 from .dataset import Dataset
 from .distribution import covered, crps_ensemble, model_features, randomised_coverage
@@ -82,10 +81,9 @@ def forecast_model(model: FragmentationModel, X: np.ndarray, n_samples: int, see
     if not model.distributional:
         return median, None, extras
     rng = np.random.default_rng(seed)
-    with threadpool_limits(limits=1, user_api="blas"):      # as the tracer calls it (rockfall.tracer)
-        t0 = time.process_time()
-        s = model.predict_local(np.tile(X, (n_samples, 1)), clamp=True, rng=rng)
-        extras["cpu_s_per_sample"] = (time.process_time() - t0) / (n_samples * len(X))
+    t0 = time.process_time()
+    s = model.predict_local(np.tile(X, (n_samples, 1)), clamp=True, rng=rng)
+    extras["cpu_s_per_sample"] = (time.process_time() - t0) / (n_samples * len(X))
     samples = outputs13(s.n_fragments, s.fractions, s.v_local).reshape(n_samples, len(X), 13)
     frag = s.fractions[:, 0].reshape(n_samples, len(X)) < model.metadata["fragmented_threshold"]
     extras["fragmented"] = frag.mean(axis=0) > 0.5

@@ -6,12 +6,14 @@ network) and `interp` (multilinear interpolation), point predictors that ignore 
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import joblib
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from rockfrag import code_version
 from rockfrag.validation import InputError
@@ -31,6 +33,15 @@ FORMAT_VERSION = 1
 _ESTIMATORS = {"nn": NeuralNetworkEstimator, "interp": InterpolationEstimator, "resample": ResamplingEstimator}
 _RANGE_RTOL = 1e-9       # round-off accepted at a range bound (e.g. θ = 90° computed from vectors)
 _INPUT_LABEL = {"velocity": "impact speed |velocity|", "incidence_deg": "incidence θ (from velocity and normal)"}
+
+
+@functools.cache
+def _blas() -> ThreadpoolController:
+    """Predictions run on one BLAS thread: their small matrix products leave OpenBLAS's other threads only
+    spinning (they doubled a prediction's CPU time, docs/benchmarks/fragmentation.md §5.1) and taking cores
+    from the tracers and DEM runs beside it. One controller per process (building it scans the libraries,
+    ~16 ms; a limit then costs ~0.1 ms)."""
+    return ThreadpoolController()
 
 
 @dataclass
@@ -166,11 +177,13 @@ class FragmentationModel:
             return LocalPrediction(np.zeros(0, bool), np.zeros(0, np.int64), np.zeros((0, N_LARGEST)),
                                    np.zeros((0, N_LARGEST, 3)), clamped)
         if self.distributional:
-            _, count, fractions, v = self.estimator.predict_raw(Xc, rng)
+            with _blas().limit(limits=1, user_api="blas"):
+                _, count, fractions, v = self.estimator.predict_raw(Xc, rng)
             n, f, v = make_outcome_consistent(count, fractions, v, Xc[:, 5], self.metadata["min_fraction"])
             return LocalPrediction(fragmented=f[:, 0] < self.metadata["fragmented_threshold"], n_fragments=n,
                                    fractions=f, v_local=v, clamped=clamped)
-        raw = self.estimator.predict_raw(Xc)
+        with _blas().limit(limits=1, user_api="blas"):
+            raw = self.estimator.predict_raw(Xc)
         n, f, v = make_consistent(*raw, min_fraction=self.metadata["min_fraction"])
         return LocalPrediction(fragmented=raw[0].astype(bool), n_fragments=n, fractions=f, v_local=v,
                                clamped=clamped)

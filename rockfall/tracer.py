@@ -203,14 +203,6 @@ def first_crossing(A: np.ndarray, V: np.ndarray, c: np.ndarray) -> np.ndarray:
     return np.where((disc < 0) | np.isnan(t), np.inf, t)
 
 
-def _blas_controller():
-    """The model's small matrix products run on one BLAS thread: OpenBLAS's others only spin on them (they
-    doubled the CPU time of a prediction, docs/benchmarks/fragmentation.md §5.1) and take cores from the
-    tracers and DEM runs beside this one."""
-    from threadpoolctl import ThreadpoolController
-    return ThreadpoolController()
-
-
 class Tracer:
     """Traces one batch of blocks from start to stop; `model` is a fragmentation model or None; `engine` one of
     ENGINES (the compiled kernels or the array code, bit-identical)."""
@@ -231,7 +223,6 @@ class Tracer:
         self.model, self.batch_cls = model, batch_cls
         # a distributional model draws one sample per impact from rng (None: its median); older models take none
         self.model_takes_rng = model is not None and "rng" in inspect.signature(model.predict).parameters
-        self.blas = _blas_controller() if model is not None else None
         gy, gx = np.gradient(self.ter.z, self.ter.h)  # node gradients for the start direction
         self.node_grad = (gx, gy)
         self._point_chunks: list = []   # the recorder's memory, reused from batch to batch
@@ -594,8 +585,7 @@ class Tracer:
                                **({} if fc.ks_kn is None else {"ks_kn": np.full(m, fc.ks_kn)}))
         try:
             extra = {"rng": self.frag_rng if fc.scatter else None} if self.model_takes_rng else {}
-            with self.blas.limit(limits=1, user_api="blas"):
-                pred = self.model.predict(batch, clamp=fc.clamp, **extra)
+            pred = self.model.predict(batch, clamp=fc.clamp, **extra)     # on one BLAS thread (model.py)
         except ValueError as e:
             raise RockfallInputError(f"fragmentation model refused an impact: {e}. Set [fragmentation] "
                                      "clamp = true to clamp inputs to its training ranges, or raise "

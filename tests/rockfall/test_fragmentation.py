@@ -82,12 +82,12 @@ def test_barrier_separates_fragments(frag_result):
     assert row["energy"] == pytest.approx(0.5 * row["mass"] * row["speed"] ** 2)
 
 
-def test_real_module_not_imported_when_off(tmp_path):
+def test_real_module_not_imported_when_off(tmp_path, monkeypatch):
     from rockfall.config import load_config
     from rockfall.fragmentation_link import load_fragmentation
     from tests.rockfall.helpers import write_scene_files
     cfg = load_config(write_scene_files(tmp_path)["config"])
-    sys.modules.pop("fragmentation", None)
+    monkeypatch.delitem(sys.modules, "fragmentation", raising=False)     # restored after the test
     assert load_fragmentation(cfg.fragmentation) == (None, None)
     cfg.fragmentation.enabled, cfg.fragmentation.backend = True, "test-double"
     model, batch_cls = load_fragmentation(cfg.fragmentation)
