@@ -47,6 +47,8 @@ def _main(argv: list[str] | None) -> int:
     b.add_argument("--repeats", type=int, default=3, help="timed runs per row (the median is reported)")
     b.add_argument("--work", type=Path, default=Path("out/rockfall_bench"), help="scene directory")
     b.add_argument("--model", type=Path, help="fragmentation model file for --case default/model (None: the test double)")
+    b.add_argument("--material", type=Path, help="--case default: calibration result (result.json) whose "
+                   "micro_parameters are the block material the model is asked about (None: the scene's)")
     b.add_argument("--engine", choices=("auto", "numpy", "numba"), default="auto",
                    help="tracer engine: compiled kernels (numba) or the array code (numpy, the reference)")
     a = ap.parse_args(argv)
@@ -71,7 +73,7 @@ def _main(argv: list[str] | None) -> int:
         from .bench import ACCURACY_HEADER, HEADER, run_case
         if a.case != "compile":
             print(ACCURACY_HEADER if a.case == "accuracy" else HEADER)
-        for line in run_case(a.case, a.work, a.repeats, a.model, a.engine):
+        for line in run_case(a.case, a.work, a.repeats, a.model, a.engine, a.material):
             print(line, flush=True)
     else:
         from .compare import compare_runs

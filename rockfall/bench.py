@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import RunConfig, StochasticConfig, load_config
-from .fragmentation_link import load_fragmentation
+from .fragmentation_link import calibrated_material, load_fragmentation
 from .scene import Scene, load_scene
 from .scenes.quarry import make_scene
 from .trajectories import runout
@@ -25,14 +25,18 @@ def _scene(work: Path, **geo):
 
 
 def time_trace(paths: dict, n_blocks: int, fragmentation: bool, repeats: int, record: bool,
-               batch: int = 10_000, seed: int = 0, model: Path | None = None, engine: str = "auto") -> dict:
+               batch: int = 10_000, seed: int = 0, model: Path | None = None, engine: str = "auto",
+               material: dict[str, float] | None = None) -> dict:
     """Median CPU time (this process) over repeats of tracing n_blocks source blocks drawn from the scene's sources;
     with fragmentation, the test double unless a model file is given. A first trace of a few blocks, untimed,
-    compiles (or loads from numba's cache) the kernels: the steady state is timed."""
+    compiles (or loads from numba's cache) the kernels: the steady state is timed. `material`: the block's
+    micro-parameters the model is asked about (fragmentation_link.calibrated_material), else the scene's."""
     cfg = load_config(paths["quarry_fragmentation" if fragmentation else "quarry_intact"])
     if fragmentation and model is not None:
         fc = cfg.fragmentation
         fc.backend, fc.model, fc.clamp = "module", str(model), True
+        for k, v in (material or {}).items():
+            setattr(fc, k, v)
     sc = load_scene(cfg)
     model, batch_cls = load_fragmentation(cfg.fragmentation)
     model_time = [0.0]
@@ -75,9 +79,9 @@ def row(cmd: str, label: str, r: dict) -> str:
     ny, nx = r["grid"]
     share = f"{100 * r['model_share']:.0f} %" if r["model_share"] > 0 else "–"
     label += f" [{r['engine']}]"
+    runout = ("– (all break)" if np.isnan(r["runout_p50"]) else f"{r['runout_p50']:.1f} / {r['runout_p95']:.1f}")
     return (f"| {label} | {nx}×{ny}, {r['cell']:g} m | {r['n']:,} | {r['time_s']:.2f} | {r['blocks_per_s']:,.0f} | "
-            f"{r['trajectories']:,} | {r['trajectories_per_s']:,.0f} | {share} | "
-            f"{r['runout_p50']:.1f} / {r['runout_p95']:.1f} | `{cmd}` |")
+            f"{r['trajectories']:,} | {r['trajectories_per_s']:,.0f} | {share} | {runout} | `{cmd}` |")
 
 
 HEADER = ("| case | grid | source blocks | CPU time (s, median of runs) | source blocks/s | trajectories (incl. "
@@ -149,9 +153,11 @@ def compile_seconds(engine: str) -> str:
     return f"first trace in the process (engine {engine}): {t[0]:.2f} CPU s, the next {t[1]:.3f} CPU s"
 
 
-def run_case(case: str, work: Path, repeats: int, model: Path | None = None, engine: str = "auto") -> list[str]:
+def run_case(case: str, work: Path, repeats: int, model: Path | None = None, engine: str = "auto",
+             material: Path | None = None) -> list[str]:
     cmd = f"python -m rockfall bench --case {case} --repeats {repeats}" + (f" --model {model}" if model else "") \
-        + (f" --engine {engine}" if engine != "auto" else "")
+        + (f" --material {material}" if material else "") + (f" --engine {engine}" if engine != "auto" else "")
+    block = calibrated_material(material) if material is not None else None
     rows = []
     if case == "accuracy":
         return accuracy_rows(cmd)
@@ -162,7 +168,7 @@ def run_case(case: str, work: Path, repeats: int, model: Path | None = None, eng
         frag_name = f"with fragmentation (model {model.name})" if model else "with fragmentation (test double)"
         for frag in (False, True):
             for rec in (False, True):
-                r = time_trace(p, 2400, frag, repeats, rec, model=model, engine=engine)
+                r = time_trace(p, 2400, frag, repeats, rec, model=model, engine=engine, material=block)
                 label = (frag_name if frag else "intact") + (", recording points" if rec else "")
                 rows.append(row(cmd, f"default quarry, {label}", r))
     elif case == "target":      # issue 10 item 6: every point recorded, 500 x 500 cells of 1 m

@@ -10,20 +10,9 @@ from rockfrag.validation import check_integer
 from .compare import compare_runs
 from .config import load_config
 from .errors import RockfallInputError
-from .fragmentation_link import BLOCK_MATERIAL, load_fragmentation
+from .fragmentation_link import calibrated_material, load_fragmentation
 from .run import run
 from .scenes.quarry import PARAMS, make_scene
-
-
-def calibrated_material(result: Path) -> dict[str, float]:
-    """The block material of a calibration result (its `micro_parameters`)."""
-    if not result.is_file():
-        raise RockfallInputError(f"--material: calibration result '{result}' not found")
-    mp = json.loads(result.read_text()).get("micro_parameters", {})
-    missing = [k for k in BLOCK_MATERIAL if k not in mp]
-    if missing:
-        raise RockfallInputError(f"--material {result}: micro_parameters lack {', '.join(missing)}")
-    return {k: float(mp[k]) for k in BLOCK_MATERIAL}
 
 
 def demo(out_dir: Path, model: Path | None = None, blocks_per_cell: int | None = None,

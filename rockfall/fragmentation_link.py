@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib
+import json
 import pickle
 from pathlib import Path
 from typing import Any
@@ -48,3 +49,14 @@ def _check_material(fc: FragmentationConfig, model: Any, rtol: float = 0.05) -> 
     if bad:
         raise RockfallInputError(f"[fragmentation] block material: the model {fc.model} cannot be asked about it: "
                                  + "; ".join(bad) + " (a calibration result's micro_parameters give the material)")
+
+
+def calibrated_material(result: Path) -> dict[str, float]:
+    """The block material of a calibration result (its `micro_parameters`)."""
+    if not result.is_file():
+        raise RockfallInputError(f"--material: calibration result '{result}' not found")
+    mp = json.loads(result.read_text()).get("micro_parameters", {})
+    missing = [k for k in BLOCK_MATERIAL if k not in mp]
+    if missing:
+        raise RockfallInputError(f"--material {result}: micro_parameters lack {', '.join(missing)}")
+    return {k: float(mp[k]) for k in BLOCK_MATERIAL}

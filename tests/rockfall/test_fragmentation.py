@@ -178,7 +178,8 @@ def test_a_run_refuses_a_block_material_outside_the_model_before_tracing(tmp_pat
     import json
     from pathlib import Path
     from rockfall.config import FragmentationConfig
-    from rockfall.demo import calibrated_material, demo
+    from rockfall.demo import demo
+    from rockfall.fragmentation_link import calibrated_material
     from rockfall.errors import RockfallInputError
     from rockfall.fragmentation_link import load_fragmentation
     root = Path(__file__).resolve().parents[2]
@@ -207,7 +208,7 @@ def test_the_demo_asks_its_distributional_v2_model_about_the_calibrated_sandston
     import re
     from pathlib import Path
     from rockfall.config import FragmentationConfig
-    from rockfall.demo import calibrated_material
+    from rockfall.fragmentation_link import calibrated_material
     from rockfall.fragmentation_link import load_fragmentation
     root = Path(__file__).resolve().parents[2]
     make = (root / "Makefile").read_text()
