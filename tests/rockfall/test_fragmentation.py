@@ -228,3 +228,22 @@ def test_the_tracer_asks_for_the_block_material_the_models_take():
     from fragmentation.material import BLOCK_MATERIAL
     from rockfall.fragmentation_link import BLOCK_MATERIAL as tracer_keys
     assert tracer_keys == BLOCK_MATERIAL
+
+
+def test_the_bench_asks_the_model_about_the_material_it_is_given(tmp_path):
+    """`rockfall bench --material`: the calibrated sandstone reaches the v2 model (without it the scene's
+    material, which has no K_s/K_n, is refused by name); a row with every block broken says so."""
+    from pathlib import Path
+    from rockfall.bench import _scene, row, time_trace
+    from rockfall.errors import RockfallInputError
+    from rockfall.fragmentation_link import calibrated_material
+    root = Path(__file__).resolve().parents[2]
+    model = root / "fragmentation/models/v2/resample.joblib"
+    paths = _scene(tmp_path)
+    with pytest.raises(RockfallInputError, match="ks_kn is an input of this model"):
+        time_trace(paths, 30, True, 1, False, model=model)
+    r = time_trace(paths, 30, True, 1, False, model=model,
+                   material=calibrated_material(root / "calibration/results/sandstone/result.json"))
+    assert r["trajectories"] > 30 and r["model_share"] > 0
+    line = row("cmd", "case", r | {"runout_p50": np.nan, "runout_p95": np.nan})
+    assert "– (all break)" in line and "nan" not in line
