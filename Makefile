@@ -57,10 +57,11 @@ impact-demo: setup
 		--particles 600 --out out/impact_demo/impact.json --plots out/impact_demo
 
 # The pipeline behind the bundled data: impact database (committed in database/data/), fragmentation models
-# (committed in fragmentation/models/). Each step resumes where it stopped.
+# (committed in fragmentation/models/v1/: the first round's stand-in; database v2 is the pipeline below). Each step
+# resumes where it stopped.
 fragmentation-models: setup
 	$(PY) -m fragmentation train --database database/data/reduced_grid_250.h5 \
-		--test-database database/data/offgrid_lhs40_250.h5 --out fragmentation/models
+		--test-database database/data/offgrid_lhs40_250.h5 --out fragmentation/models/v1
 
 # Impact runs beside the reference's Tables 4-1...4-3 (VALIDATION.md).
 validation: setup

@@ -169,7 +169,7 @@ def test_trend_and_neighbourhood_metric_are_chosen_by_leave_one_out_crps(resampl
         ResamplingEstimator(from_frame(synthetic_frame(space_filling_inputs(16, seed=2), seed=2)), metric="cosine")
     # a model file written before the metric was chosen searches the standardised features, as it did
     from pathlib import Path
-    old = load_model(Path(__file__).resolve().parents[2] / "fragmentation/models/resample.joblib")
+    old = load_model(Path(__file__).resolve().parents[2] / "fragmentation/models/v1/resample.joblib")
     assert old.estimator.metric == "features"
     assert old.predict_local(np.array([[27e9, 385e6, 60.0, 110e6, 20e9, 40.0, 70.0]])).n_fragments.shape == (1,)
 

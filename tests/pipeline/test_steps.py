@@ -14,7 +14,7 @@ from rockfrag.version import file_sha256
 from rockfrag.validation import InputError
 
 ROOT = Path(__file__).resolve().parents[2]
-MODEL_META = json.loads((ROOT / "fragmentation/models/nn.json").read_text())
+MODEL_META = json.loads((ROOT / "fragmentation/models/v1/nn.json").read_text())
 SPEC = {"fixed": {"ks_kn": 0.15, "n_particles": 250}}
 
 
@@ -89,12 +89,12 @@ def test_map_config_gives_rockfall_the_calibrated_material_and_the_model(tmp_pat
     paths = make_scene(tmp_path / "scene")
     res = tmp_path / "result.json"
     res.write_text((_calibrated(tmp_path) / "result_optuna-tpe.json").read_text())
-    out = steps.map_config(paths["quarry_fragmentation"], res, ROOT / "fragmentation/models/nn.joblib",
+    out = steps.map_config(paths["quarry_fragmentation"], res, ROOT / "fragmentation/models/v1/nn.joblib",
                            ROOT / "database/specs/reduced_grid_250.toml", tmp_path / "maps/quarry_with.toml", True)
     cfg = load_config(out)
     fc = cfg.fragmentation
     assert fc.enabled and fc.backend == "module" and fc.clamp
-    assert Path(fc.model) == (ROOT / "fragmentation/models/nn.joblib").resolve()
+    assert Path(fc.model) == (ROOT / "fragmentation/models/v1/nn.joblib").resolve()
     assert (fc.young_c, fc.cohesion, fc.friction_deg, fc.tensile, fc.ks_kn) == (59e9, 108.5e6, 57.0, 26.2e6, 0.15)
     assert Path(cfg.dtm).resolve() == (tmp_path / "scene/dtm.asc").resolve()
 

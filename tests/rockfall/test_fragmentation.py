@@ -184,7 +184,7 @@ def test_a_run_refuses_a_block_material_outside_the_model_before_tracing(tmp_pat
     from rockfall.fragmentation_link import load_fragmentation
     root = Path(__file__).resolve().parents[2]
     sandstone = root / "calibration/results/sandstone/result.json"
-    nn = root / "fragmentation/models/nn.joblib"
+    nn = root / "fragmentation/models/v1/nn.joblib"
     mat = calibrated_material(sandstone)
     assert mat == {k: json.loads(sandstone.read_text())["micro_parameters"][k] for k in mat} and len(mat) == 5
     # the shipped 250-sphere model's box starts at T = 10 MPa: the calibrated sandstone (5.5 MPa) is refused, even
