@@ -176,14 +176,13 @@ class FragmentationModel:
         if not len(Xc):
             return LocalPrediction(np.zeros(0, bool), np.zeros(0, np.int64), np.zeros((0, N_LARGEST)),
                                    np.zeros((0, N_LARGEST, 3)), clamped)
+        with _blas().limit(limits=1, user_api="blas"):
+            raw = self.estimator.predict_raw(Xc, rng) if self.distributional else self.estimator.predict_raw(Xc)
         if self.distributional:
-            with _blas().limit(limits=1, user_api="blas"):
-                _, count, fractions, v = self.estimator.predict_raw(Xc, rng)
+            _, count, fractions, v = raw
             n, f, v = make_outcome_consistent(count, fractions, v, Xc[:, 5], self.metadata["min_fraction"])
             return LocalPrediction(fragmented=f[:, 0] < self.metadata["fragmented_threshold"], n_fragments=n,
                                    fractions=f, v_local=v, clamped=clamped)
-        with _blas().limit(limits=1, user_api="blas"):
-            raw = self.estimator.predict_raw(Xc)
         n, f, v = make_consistent(*raw, min_fraction=self.metadata["min_fraction"])
         return LocalPrediction(fragmented=raw[0].astype(bool), n_fragments=n, fractions=f, v_local=v,
                                clamped=clamped)
