@@ -21,6 +21,7 @@ from rockfall.scenes.quarry import PARAMS, make_scene
 from rockfall.tracer import E_IMPACT
 from rockfrag.stats import median_range
 from rockfrag.validation import InputError
+from rockfrag.version import file_sha256
 
 from .common import ROOT, fmt, load_case, write_outputs
 from .steps_material import material_for_model
@@ -31,44 +32,47 @@ def _barrier(run_dir: Path) -> pd.DataFrame:
     return pd.read_csv(path) if path.is_file() else pd.DataFrame(columns=["generation", "energy", "height", "speed", "mass"])
 
 
-def _run_key(cfg, model: Path | None) -> str:
+def _run_key(cfg, model_sha256: str | None) -> str:
     h = hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True, default=str).encode())
-    if model is not None:
-        h.update(hashlib.sha256(model.read_bytes()).digest())
+    if model_sha256 is not None:
+        h.update(model_sha256.encode())
     return h.hexdigest()[:10]
 
 
-def _flight_means(run_dir: Path, small_fragments: bool) -> tuple[float, float]:
-    """Time-weighted mean speed (m/s) and height above the ground (m) along the trajectories of the run's intact
-    blocks, or of its small fragments (generation > 0, mass at most the median fragment's): the reference's
-    comparison (§6.2.3.4: small fragments against the blocks of the run without fragmentation)."""
+def _trajectories(run_dir: Path) -> dict[str, np.ndarray]:
+    """A run's trajectory points (block, time, speed, height, event), sorted by block and then time, and its
+    blocks' generation, parent and mass (indexed by block id)."""
     with h5py.File(run_dir / "trajectories.h5", "r") as f:
-        pts = {k: f["points"][k][()] for k in ("block", "time", "speed", "height")}
-        gen, mass = f["blocks"]["generation"][()], f["blocks"]["mass"][()]
+        pts = {k: f["points"][k][()] for k in ("block", "time", "speed", "height", "event")}
+        blocks = {k: f["blocks"][k][()] for k in ("generation", "parent", "mass")}
+    order = np.lexsort((pts["time"], pts["block"]))
+    return {k: v[order] for k, v in pts.items()} | blocks
+
+
+def _flight_means(traj: dict[str, np.ndarray], small_fragments: bool) -> tuple[float, float]:
+    """Time-weighted mean speed (m/s) and height above the ground (m) along the trajectories (_trajectories) of
+    the run's intact blocks, or of its small fragments (generation > 0, mass at most the median fragment's): the
+    reference's comparison (§6.2.3.4: small fragments against the blocks of the run without fragmentation)."""
+    gen, mass, blk, t = traj["generation"], traj["mass"], traj["block"], traj["time"]
     if small_fragments:
         frag = gen > 0
         chosen = frag & (mass <= np.median(mass[frag])) if frag.any() else frag
     else:
         chosen = gen == 0
-    order = np.lexsort((pts["time"], pts["block"]))
-    blk, t = pts["block"][order], pts["time"][order]
     dt = np.where(blk[1:] == blk[:-1], np.diff(t), 0.0)        # a point stands for the time to the block's next
     w = np.append(dt, 0.0) * chosen[blk]
     if w.sum() <= 0:
         return np.nan, np.nan
-    return (float(np.average(pts["speed"][order], weights=w)), float(np.average(pts["height"][order], weights=w)))
+    return (float(np.average(traj["speed"], weights=w)), float(np.average(traj["height"], weights=w)))
 
 
-def _leaving_over_arriving(run_dir: Path) -> dict[str, float]:
-    """Median speed leaving an impact over the speed arriving: for the fragments of a run with fragmentation,
-    their launch speed over the parent's speed at the breaking impact (small/large: at most/above the median
-    fragment's mass fraction); for the blocks of a run without, the speed at the point recorded after their
-    first impact over the speed at it."""
-    with h5py.File(run_dir / "trajectories.h5", "r") as f:
-        pts = {k: f["points"][k][()] for k in ("block", "time", "speed", "event")}
-        gen, parent, mass = (f["blocks"][k][()] for k in ("generation", "parent", "mass"))
-    order = np.lexsort((pts["time"], pts["block"]))
-    blk, speed, event = pts["block"][order], pts["speed"][order], pts["event"][order]
+def _leaving_over_arriving(traj: dict[str, np.ndarray]) -> dict[str, float]:
+    """Median speed leaving an impact over the speed arriving (_trajectories of one run): for the fragments of a
+    run with fragmentation, their launch speed over the parent's speed at the breaking impact (small/large: at
+    most/above the median fragment's mass fraction); for the blocks of a run without, the speed at the point
+    recorded after their first impact over the speed at it."""
+    gen, parent, mass = traj["generation"], traj["parent"], traj["mass"]
+    blk, speed, event = traj["block"], traj["speed"], traj["event"]
     new_block = np.r_[True, blk[1:] != blk[:-1]]
     first, last = np.full(len(gen), np.nan), np.full(len(gen), np.nan)
     first[blk[new_block]] = speed[new_block]
@@ -91,6 +95,7 @@ def run(case_path: Path, out_dir: Path) -> dict:
     if not model.is_file():
         raise InputError(f"model.path: fragmentation model '{model}' not found")
     mat = material_for_model(case, model)
+    model_sha256 = file_sha256(model)
     params = tomllib.loads(PARAMS.read_text())
     params["sources"]["blocks_per_cell"] = case["scene"]["blocks_per_cell"]
     paths = make_scene(out_dir / "scene", params)
@@ -107,7 +112,7 @@ def run(case_path: Path, out_dir: Path) -> dict:
                     setattr(fc, k, mat[k])
             # a finished run is kept (a killed case resumes) under a key of what made it: the whole run
             # configuration and the model file's content (`make demo-model` rewrites it in place)
-            d = out_dir / f"seed{seed}" / f"{key}-{_run_key(cfg, model if key == 'with' else None)}"
+            d = out_dir / f"seed{seed}" / f"{key}-{_run_key(cfg, model_sha256 if key == 'with' else None)}"
             if not (d / "summary.json").is_file():
                 run_rockfall(cfg, d, progress=False)
             runs[key] = d
@@ -118,8 +123,9 @@ def run(case_path: Path, out_dir: Path) -> dict:
         small = frags[frags["mass"] <= frags["mass"].median()] if len(frags) else frags
         large_frag = frags[frags["mass"] > frags["mass"].median()] if len(frags) else frags
         q = case["barrier"]["design_percentile"]
+        traj = {k: _trajectories(d) for k, d in runs.items()}
         (small_mean_speed, small_mean_height), (intact_mean_speed, intact_mean_height) = \
-            _flight_means(runs["with"], small_fragments=True), _flight_means(runs["without"], small_fragments=False)
+            _flight_means(traj["with"], small_fragments=True), _flight_means(traj["without"], small_fragments=False)
         rows.append({
             "seed": seed, "invasion_without_m2": cmp["invasion_area_without_m2"],
             "invasion_with_m2": cmp["invasion_area_with_m2"], "ratio": cmp["area_ratio_with_over_without"],
@@ -135,8 +141,7 @@ def run(case_path: Path, out_dir: Path) -> dict:
             "intact_height": bw["height"].median() if len(bw) else np.nan,
             "small_fragment_mean_speed": small_mean_speed, "intact_mean_speed": intact_mean_speed,
             "small_fragment_mean_height": small_mean_height, "intact_mean_height": intact_mean_height,
-            **{f"leaving_over_arriving_{k}": v for run_dir in (runs["with"], runs["without"])
-               for k, v in _leaving_over_arriving(run_dir).items()}})
+            **{f"leaving_over_arriving_{k}": v for t in traj.values() for k, v in _leaving_over_arriving(t).items()}})
     df = pd.DataFrame(rows)
     df.to_csv(out_dir / "seeds.csv", index=False)
     stats = {c: median_range(df[c].dropna()) for c in df.columns if c != "seed" and df[c].notna().any()}

@@ -130,7 +130,7 @@ def test_median_range_summarises_the_seeds_for_the_cases_and_the_calibration_stu
     assert rockfrag.stats.median_range([2.0, 8.0]) == {"median": 5.0, "min": 2.0, "max": 8.0, "n": 2}
 
 
-def _trajectories(path: Path, points: dict, blocks: dict) -> Path:
+def _write_trajectories(path: Path, points: dict, blocks: dict) -> Path:
     import h5py
     with h5py.File(path, "w") as f:
         for group, cols in (("points", points), ("blocks", blocks)):
@@ -141,24 +141,24 @@ def _trajectories(path: Path, points: dict, blocks: dict) -> Path:
 
 def test_california_measures_time_weighted_flight_means_and_launch_over_arrival(tmp_path: Path) -> None:
     """Hand-made trajectories: the California case's two measures of the reference's finding."""
-    from cases.california import _flight_means, _leaving_over_arriving
+    from cases.california import _flight_means, _leaving_over_arriving, _trajectories
     with_dir, without_dir = tmp_path / "with", tmp_path / "without"
     with_dir.mkdir(), without_dir.mkdir()
     # run with fragmentation: block 0 breaks arriving at 10 m/s into fragments 1-3 (mass 0.6, 0.2, 0.1 of it)
-    _trajectories(with_dir / "trajectories.h5",
+    _write_trajectories(with_dir / "trajectories.h5",
                   {"block": [0, 0, 1, 1, 2, 2, 3, 3], "time": [0, 1, 1, 2, 1, 3, 1, 2],
                    "speed": [4, 10, 5, 1, 3, 6, 2, 8], "height": [0, 0, 1, 0, 2, 0, 4, 0],
                    "event": [3, 1, 3, 4, 3, 4, 3, 4]},
                   {"generation": [0, 1, 1, 1], "parent": [-1, 0, 0, 0], "mass": [1.0, 0.6, 0.2, 0.1]})
-    r = _leaving_over_arriving(with_dir)
+    r = _leaving_over_arriving(_trajectories(with_dir))
     assert r == pytest.approx({"small": (3 / 10 + 2 / 10) / 2, "large": 5 / 10})
     # small fragments (mass ≤ the median fragment's, 0.2): 2 (3 m/s for 2 s) and 3 (2 m/s for 1 s)
-    speed, height = _flight_means(with_dir, small_fragments=True)
+    speed, height = _flight_means(_trajectories(with_dir), small_fragments=True)
     assert (speed, height) == pytest.approx(((3 * 2 + 2 * 1) / 3, (2 * 2 + 4 * 1) / 3))
     # run without: start, flight, first impact arriving at 10 m/s, next point 6 m/s, a second impact
-    _trajectories(without_dir / "trajectories.h5",
+    _write_trajectories(without_dir / "trajectories.h5",
                   {"block": [0] * 6, "time": [0, 1, 2, 3, 4, 5], "speed": [1, 5, 10, 6, 8, 4],
                    "height": [0, 3, 0, 1, 0, 1], "event": [3, 0, 1, 0, 1, 0]},
                   {"generation": [0], "parent": [-1], "mass": [1.0]})
-    assert _leaving_over_arriving(without_dir) == pytest.approx({"intact": 0.6})
-    assert _flight_means(without_dir, small_fragments=False) == pytest.approx(((1 + 5 + 10 + 6 + 8) / 5, (3 + 1) / 5))
+    assert _leaving_over_arriving(_trajectories(without_dir)) == pytest.approx({"intact": 0.6})
+    assert _flight_means(_trajectories(without_dir), small_fragments=False) == pytest.approx(((1 + 5 + 10 + 6 + 8) / 5, (3 + 1) / 5))
