@@ -127,17 +127,22 @@ $(TEST_STORE).provenance.json: $(DB_TEST_SPEC) | $(STAMP)
 	$(PIPELINE) store $(DB_TEST_SPEC) --out $(TEST_STORE) -j $(DB_JOBS)
 
 # End of a sitting: the partial stores copied into DB_SNAPSHOT_TO (default $(DB_COMMITTED), to be committed) and
-# verified there. A running sweep rewrites its store atomically at most a minute behind its spool, so a copy taken
+# verified there, with the adaptive batches designed so far (adaptive_k/). A running sweep rewrites its store atomically at most a minute behind its spool, so a copy taken
 # meanwhile is a whole store (never copy the spool: the sweep owns it).
 DB_SNAPSHOT_TO := $(DB_COMMITTED)
 db-snapshot: | $(STAMP)
 	@mkdir -p $(DB_SNAPSHOT_TO)
 	$(foreach s,$(wildcard $(STORE) $(TEST_STORE) $(ADAPT_STORES)),cp $(s) $(DB_SNAPSHOT_TO)/ && \
 		$(PY) -m database verify $(DB_SNAPSHOT_TO)/$(notdir $(s)) && ) true
+	$(foreach d,$(patsubst %/spec.toml,%,$(wildcard $(ADAPT_SPECS))),mkdir -p $(DB_SNAPSHOT_TO)/$(notdir $(d)) && \
+		cp $(d)/points.csv $(d)/design.json $(d)/spec.toml $(DB_SNAPSHOT_TO)/$(notdir $(d))/ && ) true
 
 # 3b. adaptive stage (active learning): batch k of N_ADAPT impacts goes where a resample model of $(STORE) and
 # the batches before k is most uncertain (fragmentation design next-batch; packing seeds 200000 + 10000 k + i),
-# as a points spec adaptive_k/spec.toml (+ points.csv), run into its own store v2_adaptive_k.h5 (resumes).
+# as a points spec adaptive_k/spec.toml (+ points.csv, design.json), run into its own store v2_adaptive_k.h5
+# (resumes). A batch is designed once: db-snapshot commits it ($(DB_COMMITTED)/adaptive_k/) beside its partial
+# store, and a later sitting, on any machine, takes it as it is when its design.json names the same training data
+# (--reuse; a retrained model need not rank candidates bit for bit alike elsewhere) and resumes that store.
 # The design models are trained without a held-out set: no design step reads $(TEST_STORE).
 N_ADAPT       := 512
 ADAPT_BATCHES := 1 2
@@ -160,11 +165,13 @@ $(PIPE)/db/adaptive_%/model/resample.joblib.provenance.json: \
 
 $(PIPE)/db/adaptive_%/spec.toml: $(PIPE)/db/adaptive_%/model/resample.joblib.provenance.json $(DB_SPEC) | $(STAMP)
 	$(PY) -m fragmentation design next-batch --template $(DB_SPEC) --model $(@D)/model/resample.joblib \
-		--database $(call adapt_from,$*) --batch $* --n $(N_ADAPT) --seed $* --out $(@D)
+		--database $(call adapt_from,$*) --batch $* --n $(N_ADAPT) --seed $* --out $(@D) \
+		--reuse $(DB_COMMITTED)/adaptive_$*
 	$(PIPELINE) stamp $@ --inputs $(DB_SPEC) $(@D)/model/resample.joblib $(@D)/points.csv \
 		--command "fragmentation design next-batch --batch $* --n $(N_ADAPT)"
 
 $(PIPE)/db/v2_adaptive_%.h5.provenance.json: $(PIPE)/db/adaptive_%/spec.toml | $(STAMP)
+	@$(call RESUME_FROM,$(call adapt_store,$*))
 	$(PIPELINE) store $< --out $(call adapt_store,$*) -j $(DB_JOBS)
 
 # 4. fragmentation models on the space-filling and the adaptive stores (train reuses a model of the same data);

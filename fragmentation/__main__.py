@@ -133,6 +133,10 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--database", type=Path, nargs="+", help="next-batch: the stores that model was trained on")
     d.add_argument("--batch", type=int, help="next-batch: the batch number k (1, 2, ...); its packing seeds are "
                                              "200000 + 10000 k + i")
+    d.add_argument("--reuse", type=Path,
+                   help="next-batch: a directory holding this batch as designed before (spec.toml, points.csv, "
+                        "design.json, e.g. committed at the end of a sitting): used as it is when its design.json "
+                        "names the same training data, spec, size and seed, else the batch is designed anew")
 
     lc = sub.add_parser("learning-curve", formatter_class=_FMT,
                         help="error against training impacts, space-filling vs adaptive: on the synthetic database, "

@@ -18,7 +18,8 @@ from rockfrag.validation import InputError, check_integer
 from .design import LOG_INPUTS, batch_first_seed, propose_batch
 from .schema import INPUTS
 
-BATCH_SPEC, BATCH_POINTS = "spec.toml", "points.csv"
+BATCH_SPEC, BATCH_POINTS, BATCH_RECORD = "spec.toml", "points.csv", "design.json"
+BATCH_FILES = (BATCH_POINTS, BATCH_RECORD, BATCH_SPEC)      # the spec last: the file make waits for
 
 
 def _template(path: Path) -> dict:
@@ -90,24 +91,47 @@ def batch_spec(template: dict, inputs: tuple[str, ...], batch: int, n: int, firs
             "varied": {k: box[k] for k in inputs}}
 
 
-def write_batch(out: Path, spec: dict, X: np.ndarray, comment: str) -> Path:
-    """out/spec.toml and out/points.csv (the rows of X in the order of spec's [varied], exact round trip),
-    checked by database.spec.load_spec before they replace any earlier ones."""
-    from database.spec import SpecError, load_spec
+def write_batch(out: Path, spec: dict, X: np.ndarray, comment: str, record: dict) -> Path:
+    """out/spec.toml, out/points.csv (the rows of X in the order of spec's [varied], exact round trip) and
+    out/design.json (record: what the batch was designed from), checked by database.spec.load_spec before they
+    replace any earlier ones."""
     names = list(spec["varied"])
     rows = [",".join(names)] + [",".join(repr(float(v)) for v in x) for x in np.asarray(X, dtype=float)]
+    return _place(out, {BATCH_POINTS: "\n".join(rows) + "\n", BATCH_SPEC: dumps(spec, comment),
+                        BATCH_RECORD: json.dumps(record, indent=1) + "\n"})
+
+
+def _place(out: Path, texts: dict[str, str]) -> Path:
+    """The batch's files staged beside out, checked, then moved in (a refused spec is never left behind)."""
+    from database.spec import SpecError, load_spec
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out, prefix=".design-") as tmp:
         staged = Path(tmp)
-        (staged / BATCH_POINTS).write_text("\n".join(rows) + "\n")
-        (staged / BATCH_SPEC).write_text(dumps(spec, comment))
+        for name in BATCH_FILES:
+            (staged / name).write_text(texts[name])
         try:
             load_spec(staged / BATCH_SPEC)
         except SpecError as exc:
             raise InputError(f"{out / BATCH_SPEC}: the database would refuse this spec: {exc}") from None
-        os.replace(staged / BATCH_POINTS, out / BATCH_POINTS)
-        os.replace(staged / BATCH_SPEC, out / BATCH_SPEC)        # last: the file make waits for
+        for name in BATCH_FILES:
+            os.replace(staged / name, out / name)
     return out / BATCH_SPEC
+
+
+def committed_batch(reuse: Path, record: dict) -> dict[str, str] | None:
+    """The texts of a batch designed before (reuse/: spec.toml, points.csv, design.json) if its design.json
+    equals record — the same batch, size, pool seed, spec and training data —, else None. A batch is designed
+    once: on another machine (other BLAS, other CPU) the model retrained on the same stores need not rank the
+    candidates bit for bit alike, and a different batch would orphan the committed partial store of this one."""
+    if not all((reuse / name).is_file() for name in BATCH_FILES):
+        return None
+    try:
+        stored = json.loads((reuse / BATCH_RECORD).read_text())
+    except json.JSONDecodeError:
+        return None
+    if stored != json.loads(json.dumps(record)):
+        return None
+    return {name: (reuse / name).read_text() for name in BATCH_FILES}
 
 
 def next_batch(args: argparse.Namespace, template: dict) -> str:
@@ -131,14 +155,24 @@ def next_batch(args: argparse.Namespace, template: dict) -> str:
                          f"{int(taken.min())}, already in --database (is this batch in there already?)")
     X = np.column_stack([train.X, train.ks_kn]) if len(model.inputs) > len(INPUTS) else train.X
     spec = batch_spec(template, model.inputs, args.batch, args.n, first)
+    record = {"batch": args.batch, "n": args.n, "seed": args.seed,
+              "training_content_sha256": train.content_sha256, "spec": spec}
+    if args.reuse is not None:
+        texts = committed_batch(args.reuse, record)
+        if texts is not None:
+            path = _place(args.out, texts)
+            return f"wrote {path}: batch {args.batch} as designed before ({args.reuse}, same training data and spec)"
+        note = f" ({args.reuse} holds no batch designed from these stores and this spec: designed anew)"
+    else:
+        note = ""
     pts, scores = propose_batch(model, args.n, X, seed=args.seed)        # columns: model.inputs, as spec's
     path = write_batch(args.out, spec, pts, (
         f"Written by `python -m fragmentation design next-batch --batch {args.batch}` from {args.template.name}, "
         f"the model {args.model.name} and {', '.join(Path(p).name for p in args.database)}.\n"
         f"Scores (uncertainty × distance) {scores.max():.3g} … {scores.min():.3g}; packing seeds "
-        f"{first} … {first + args.n - 1} (fragmentation.design.batch_first_seed)."))
-    return (f"wrote {path} and {BATCH_POINTS} ({args.n} points, scores {scores.max():.3g} … {scores.min():.3g}; "
-            f"packing seeds {first} … {first + args.n - 1})")
+        f"{first} … {first + args.n - 1} (fragmentation.design.batch_first_seed)."), record)
+    return (f"wrote {path}, {BATCH_POINTS} and {BATCH_RECORD} ({args.n} points, scores {scores.max():.3g} … "
+            f"{scores.min():.3g}; packing seeds {first} … {first + args.n - 1}){note}")
 
 
 def run_design(args: argparse.Namespace) -> str:

@@ -15,6 +15,7 @@ from fragmentation.design import (BATCH_SEED_STRIDE, MAX_BATCH, batch_first_seed
 from fragmentation.model import load_model
 from fragmentation.schema import INPUTS
 from fragmentation.synthetic import space_filling_inputs, synthetic_frame
+from fragmentation.train import read_datasets
 
 TEMPLATE = "database/specs/offgrid_lhs40_250.toml"
 
@@ -68,7 +69,7 @@ def test_next_batch_is_one_points_spec_at_the_proposed_points(design_model, tmp_
     store, model = design_model
     out = tmp_path / "adaptive_2"
     assert _next_batch(model, store, out, "--batch", "2", "--n", "32", "--seed", "5") == 0
-    assert sorted(p.name for p in out.iterdir()) == ["points.csv", "spec.toml"]     # nothing else left behind
+    assert sorted(p.name for p in out.iterdir()) == ["design.json", "points.csv", "spec.toml"]   # nothing else
     spec = load_spec(out / "spec.toml")
     pts = spec.points()
     assert spec.design == "points" and spec.n_points == 32
@@ -85,6 +86,31 @@ def test_next_batch_is_one_points_spec_at_the_proposed_points(design_model, tmp_
     first = spec.hash
     assert _next_batch(model, store, out, "--batch", "2", "--n", "32", "--seed", "5") == 0
     assert load_spec(out / "spec.toml").hash == first
+
+
+def test_next_batch_reuses_a_batch_designed_before_only_for_the_same_data(design_model, tmp_path, capsys):
+    """A committed batch is taken as it is (its partial store then resumes on any machine); designed anew when
+    its design.json names other training data or another pool seed."""
+    store, model = design_model
+    committed = tmp_path / "committed"
+    assert _next_batch(model, store, committed, "--batch", "1", "--n", "16", "--seed", "4") == 0
+    record = json.loads((committed / "design.json").read_text())
+    assert record["training_content_sha256"] == read_datasets([store], "--database").content_sha256
+    assert record["n"] == 16 and record["spec"] == tomllib.loads((committed / "spec.toml").read_text())
+    lines = (committed / "points.csv").read_text().splitlines()
+    lines[1] = lines[1].replace(lines[1].split(",")[-1], "45.0")          # mark the committed copy: not re-derived
+    (committed / "points.csv").write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    out = tmp_path / "adaptive_1"
+    assert _next_batch(model, store, out, "--batch", "1", "--n", "16", "--seed", "4", "--reuse", str(committed)) == 0
+    assert "as designed before" in capsys.readouterr().out
+    assert all((out / f).read_text() == (committed / f).read_text() for f in ("spec.toml", "points.csv", "design.json"))
+    assert load_spec(out / "spec.toml").varied_matrix()[0, -1] == 45.0
+    # another pool seed is another batch: designed anew, and said so
+    assert _next_batch(model, store, out, "--batch", "1", "--n", "16", "--seed", "5", "--reuse", str(committed)) == 0
+    assert "designed anew" in capsys.readouterr().out
+    assert json.loads((out / "design.json").read_text())["seed"] == 5
+    assert load_spec(out / "spec.toml").varied_matrix()[0, -1] != 45.0
 
 
 def test_next_batch_refusals_name_the_option(design_model, tmp_path, capsys):

@@ -69,6 +69,7 @@ ADAPTIVE = [  # the adaptive stage of the default ADAPT_BATCHES = 1 2, in the or
     f"fragmentation train --methods resample --no-evaluation --database {DB}/v2_train.h5 --out {DB}/adaptive_1/model",
     f"design next-batch --template database/specs/v2_train.toml --model {DB}/adaptive_1/model/resample.joblib",
     f"--database {DB}/v2_train.h5 --batch 1 --n 512 --seed 1 --out {DB}/adaptive_1",
+    "--reuse database/data/v2/adaptive_1",
     f"pipeline store {DB}/adaptive_1/spec.toml --out {DB}/v2_adaptive_1.h5",
     f"--no-evaluation --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 --out {DB}/adaptive_2/model",
     f"--database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 --batch 2 --n 512 --seed 2 --out {DB}/adaptive_2",
@@ -217,3 +218,8 @@ def test_snapshot_copies_and_verifies_each_store_there_is(box: Path) -> None:
     for name in ("v2_train.h5", "v2_adaptive_1.h5"):
         assert f"cp {DB}/{name} snap/" in lines and f"-m database verify snap/{name}" in lines
     assert "v2_test.h5" not in lines and "v2_adaptive_2.h5" not in lines
+    # the batch designed so far goes with its store (a later sitting elsewhere reuses it: --reuse)
+    (box / DB / "adaptive_2/spec.toml").unlink()
+    lines = " ".join(_make(box, "-n", "db-snapshot", "DB_SNAPSHOT_TO=snap"))
+    assert (f"cp {DB}/adaptive_1/points.csv {DB}/adaptive_1/design.json {DB}/adaptive_1/spec.toml snap/adaptive_1/"
+            in lines) and "adaptive_2" not in lines
