@@ -129,21 +129,29 @@ def _score(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) 
 
 
 def _floor(Y: list[np.ndarray], truth: np.ndarray | None) -> dict:
-    """The DEM's own scatter: seed MAD about the seeds' median, and the floor CRPS (truth samples when
-    known, else leave-one-seed-out ensembles of the other seeds)."""
+    """The DEM's own scatter: seed MAD about the seeds' median, and the floor CRPS and median error (truth
+    samples when known, else leave-one-seed-out: the other seeds as the ensemble, their median as the median).
+
+    The seed MAD is taken about each point's median of all its seeds, which sits nearer them than any
+    prediction made without them can: with 5 seeds the DEM's own median of the other four scores 1.31-1.43
+    times it on database v2's held-out set (docs/benchmarks/fragmentation.md §5.12), so that ratio, not 1, is
+    the floor of the target's median error / seed MAD."""
     mad = np.concatenate([np.abs(y - np.median(y, axis=0)) for y in Y]).mean(axis=0)
     if max(len(y) for y in Y) < 2:
         mad = np.full(Y[0].shape[1], np.nan)             # one seed per point: the scatter is unknown
-    crps, cover, pit = [], [], []
+    crps, cover, pit, err = [], [], [], []
     for p, y in enumerate(Y):
         if truth is not None:
             for acc, value in zip((crps, cover, pit), _against(truth[:, p, :].T, y)):
                 acc.append(value)
+            err.append(np.abs(y - np.median(truth[:, p, :], axis=0)))
         elif len(y) > 1:
             for s in range(len(y)):
-                others = np.delete(y, s, axis=0).T
-                crps.append(crps_ensemble(others, y[s])[None, :])
+                others = np.delete(y, s, axis=0)
+                crps.append(crps_ensemble(others.T, y[s])[None, :])
+                err.append(np.abs(y[s] - np.median(others, axis=0))[None, :])
     out = {"seed_mad": mad,
+           "median_mae": np.concatenate(err).mean(axis=0) if err else np.full(13, np.nan),
            "crps": np.concatenate(crps).mean(axis=0) if crps else np.full(13, np.nan),
            "coverage_10_90": np.concatenate(cover).mean(axis=0) if cover else np.full(13, np.nan),
            "coverage_10_90_randomised": np.concatenate(pit).mean(axis=0) if pit else np.full(13, np.nan)}
@@ -193,7 +201,7 @@ def evaluate_heldout(models: dict[str, FragmentationModel], train: Dataset, test
     res["floor"]["kind"] = "truth samples" if truth is not None else (
         "leave-one-seed-out" if max(len(r) for r in rows) > 1 else "unavailable (one seed per point)")
     mad = floor["seed_mad"]
-    for row in res["methods"].values():
+    for row in list(res["methods"].values()) + [res["floor"]]:
         ratio = np.asarray(row["median_mae"]) / np.where(mad > 0, mad, np.nan)
         row["median_mae_over_seed_mad"] = ratio.tolist()
     return res
@@ -233,16 +241,21 @@ def markdown(res: dict, title: str) -> str:
                        ("coverage_10_90", "coverage of the 10-90 % interval (ideal 0.80)"),
                        ("coverage_10_90_randomised", "randomised coverage of the 10-90 % interval (ideal 0.80 "
                         "also where outcomes sit on an atom of the forecast)"),
-                       ("median_mae", "mean absolute error of the median prediction"),
-                       ("median_mae_over_seed_mad", "median error / DEM seed MAD (target ≤ 1.5)")):
-        out += [f"## {label}", "", "| output | " + " | ".join(names) + " | floor |",
-                "|---|" + "---|" * (len(names) + 1)]
-        floor = res["floor"].get({"median_mae": "seed_mad", "median_mae_over_seed_mad": "_"}.get(key, key))
+                       ("median_mae", "mean absolute error of the median prediction (floor: the median of the "
+                        "other seeds, or the true median; seed MAD: the seeds about their own median, the target's "
+                        "unit)"),
+                       ("median_mae_over_seed_mad", "median error / DEM seed MAD (target ≤ 1.5; the floor is above "
+                        "1: the seed MAD is taken about a median of the very seeds it measures)")):
+        mad_column = key == "median_mae"
+        out += [f"## {label}", "", "| output | " + " | ".join(names) + " | floor |" + (" seed MAD |" if mad_column
+                                                                                     else ""),
+                "|---|" + "---|" * (len(names) + 1 + mad_column)]
+        floor = res["floor"].get(key)
         for j, o in enumerate(res["outputs"]):
             vals = [res["methods"][n][key][j] for n in names]
-            known = np.isfinite(res["floor"]["seed_mad"][j])
-            fl = floor[j] if floor is not None else (1.0 if key == "median_mae_over_seed_mad" and known else np.nan)
-            out.append(f"| {o} | " + " | ".join(_f(v) for v in vals) + f" | {_f(fl)} |")
+            fl = floor[j] if floor is not None else np.nan
+            out.append(f"| {o} | " + " | ".join(_f(v) for v in vals) + f" | {_f(fl)} |" +
+                       (f" {_f(res['floor']['seed_mad'][j])} |" if mad_column else ""))
         out.append("")
     out += ["## stage 1 (heavily fragmented by the majority of the seeds)", "",
             "| method | accuracy |", "|---|---|"]

@@ -6,7 +6,7 @@ from fragmentation import ImpactBatch, train_model
 from fragmentation.bench import random_batch
 from fragmentation.dataset import from_frame
 from fragmentation.distribution import covered, crps_ensemble, randomised_coverage
-from fragmentation.heldout import consistency_violations, evaluate_heldout, group_points, point_inputs, targets
+from fragmentation.heldout import _floor, consistency_violations, evaluate_heldout, group_points, point_inputs, targets
 from fragmentation.learning import truth_sampler
 from fragmentation.schema import N_LARGEST
 from fragmentation.synthetic import heldout_frame, space_filling_inputs, synthetic_frame
@@ -99,12 +99,26 @@ def test_heldout_targets_on_the_synthetic_database(report):
     assert 0.74 <= np.mean(floor["coverage_10_90"]) <= 0.86             # the truth's own intervals: 0.8
     assert m["stage1_accuracy"] >= 0.85
     assert np.median(m["median_mae_over_seed_mad"]) < 2.0
+    # the true median's error is the floor of the median error: above the seed MAD (taken about the seeds'
+    # own median), below the model's (nothing beats the truth)
+    ratio_floor = np.array(floor["median_mae_over_seed_mad"])
+    assert (ratio_floor > 1.0).all() and (ratio_floor < 1.6).all(), ratio_floor
+    assert (np.array(m["median_mae"]) >= 0.95 * np.array(floor["median_mae"])).all()
     t = targets(report)
     assert t["no_consistency_violation"] and t["crps_better_than_1nn_and_mean"]
     pit = np.asarray(m["coverage_10_90_randomised"])
     assert t["randomised_coverage_75_85"] == bool(((pit >= 0.75) & (pit <= 0.85)).all())
     assert 0.74 <= np.mean(floor["coverage_10_90_randomised"]) <= 0.86  # the truth's own: 0.8
     assert pit.min() >= 0.55
+
+
+def test_median_error_floor_is_the_median_of_the_other_seeds():
+    """Leave-one-seed-out: seeds 1, 2, 3, 4, 10 against the median of the other four err 2.5, 1.5, 0, 1.5, 7.5
+    (mean 2.6); about their own median 3 they deviate 2, 1, 0, 1, 7 (seed MAD 2.2)."""
+    y = np.repeat(np.array([1.0, 2.0, 3.0, 4.0, 10.0])[:, None], 13, axis=1)
+    floor = _floor([y, y + 5.0], None)
+    np.testing.assert_allclose(floor["median_mae"], 2.6)
+    np.testing.assert_allclose(floor["seed_mad"], 2.2)
 
 
 def test_ks_kn_becomes_an_input_when_the_store_varies_it(tmp_path):

@@ -1,0 +1,107 @@
+"""Where the resample model's median error of the leading outputs comes from (docs/benchmarks/fragmentation.md
+§5.12), on a training store alone (the held-out store stays unseen):
+
+    .venv/bin/python benchmarks/count_median.py --database TRAIN.h5 [--folds 5]
+
+1. K-fold CV of three medians of the count, m1, m2 and the largest fragment's velocity: the model's (the chosen
+   neighbourhood's median), its trend MLP's own prediction (the mean of z, transformed back) and a
+   gradient-boosted median of each z (HistGradientBoostingRegressor, quantile loss).
+2. On one model of the whole store: the leave-one-out median error and CRPS of the count, m1 and v1z for every
+   metric, k and shift on/off (ResamplingEstimator's own candidates), to see which of them limits the median.
+3. K-fold CV RMSE of the leading z (the count's logit, the three largest masses' cube roots, standardised) by the
+   trend network fitted to all 41 outputs (as in the model) and by one fitted to those 4 alone.
+One network per trend (the default options), one BLAS thread advised (OPENBLAS_NUM_THREADS=1).
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from sklearn.ensemble import HistGradientBoostingRegressor
+from sklearn.model_selection import KFold
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from fragmentation.distribution import (K_CANDIDATES, METRICS, N_LEAD, ResamplingEstimator,  # noqa: E402
+                                        TrendEnsemble, _std, crps_ensemble, from_z, model_features, to_z)
+from fragmentation.heldout import OUTPUT_NAMES, outputs13  # noqa: E402
+from fragmentation.train import read_datasets  # noqa: E402
+
+JUDGED = {"n_fragments": 0, "m1": 1, "m2": 2, "v1x": 11, "v1y": 12, "v1z": 13}   # output name: its column of z
+
+
+def _outputs(z: np.ndarray, speed: np.ndarray, n_max: float | None) -> np.ndarray:
+    return outputs13(*from_z(z, speed, n_max))
+
+
+def cv_medians(ds, folds: int) -> dict[str, dict[str, float]]:
+    n = len(ds.X)
+    y = outputs13(ds.n_fragments, ds.fractions, ds.v_local)
+    Z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5], ds.block_particles)
+    F = model_features(ds.X)
+    model, trend, boosted = np.empty((n, 13)), np.empty((n, 13)), np.empty((n, 13))
+    for train, held in KFold(folds, shuffle=True, random_state=1).split(ds.X):
+        est = ResamplingEstimator(ds.subset(train))
+        Xq, speed = ds.X[held], ds.X[held, 5]
+        model[held] = np.median(np.moveaxis(_outputs(est.ensemble(Xq) * est.z_std + est.z_mean, speed, est.n_max),
+                                            1, 2), axis=-1)
+        U = (model_features(Xq) - est.f_mean) / est.f_std
+        trend[held] = _outputs(est._trend(U) * est.z_std + est.z_mean, speed, est.n_max)
+        zq = np.tile(est.z_mean, (len(held), 1))       # the others at their mean: each output judged alone
+        for col in JUDGED.values():
+            zq[:, col] = HistGradientBoostingRegressor(loss="quantile", quantile=0.5, max_iter=400, learning_rate=0.05,
+                                                       random_state=0).fit(F[train], Z[train, col]).predict(F[held])
+        boosted[held] = _outputs(zq, speed, est.n_max)
+    return {name: {label: float(np.abs(pred[:, OUTPUT_NAMES.index(name)] - y[:, OUTPUT_NAMES.index(name)]).mean())
+                   for label, pred in (("model", model), ("trend", trend), ("boosted median", boosted))}
+            for name in JUDGED}
+
+
+def loo_table(ds) -> list[str]:
+    y = outputs13(ds.n_fragments, ds.fractions, ds.v_local)
+    est = ResamplingEstimator(ds)
+    rows = [f"model chosen: {est.metric} metric, k = {est.k}, count shifted: {bool(est.shift[0])}"]
+    for est.metric in METRICS:
+        est._set_space()
+        for k in K_CANDIDATES:
+            nb = est._loo_neighbourhoods(k)
+            for s in (0.0, 1.0):
+                z = (est.Z[nb] + s * (est.M[:, None, :] - est.M[nb])) * est.z_std + est.z_mean
+                ens = np.moveaxis(_outputs(z, ds.X[:, 5], est.n_max), 1, 2)
+                err, crps = np.abs(np.median(ens, axis=-1) - y).mean(axis=0), crps_ensemble(ens, y).mean(axis=0)
+                rows.append(f"{est.metric:8s} k={k:<3d} shift={int(s)}  median error count {err[0]:.1f} m1 {err[1]:.4f}"
+                            f" v1z {err[6]:.3f} | CRPS count {crps[0]:.1f} m1 {crps[1]:.4f} v1z {crps[6]:.3f}")
+    return rows
+
+
+def lead_rmse(ds, folds: int) -> dict[str, np.ndarray]:
+    F = model_features(ds.X)
+    U = (F - F.mean(axis=0)) / _std(F)
+    Z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5], ds.block_particles)
+    Z = (Z - Z.mean(axis=0)) / _std(Z)
+    out = {}
+    for label, cols in (("all 41 outputs", slice(None)), (f"the {N_LEAD} leading alone", slice(0, N_LEAD))):
+        P = np.empty((len(U), N_LEAD))
+        for train, held in KFold(folds, shuffle=True, random_state=1).split(U):
+            P[held] = TrendEnsemble(32, 0.1).fit(U[train], Z[train][:, cols]).predict(U[held])[:, :N_LEAD]
+        out[label] = np.sqrt(((P - Z[:, :N_LEAD]) ** 2).mean(axis=0))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--database", type=Path, nargs="+", required=True)
+    ap.add_argument("--folds", type=int, default=5)
+    a = ap.parse_args()
+    ds = read_datasets(a.database, "--database")
+    print(f"{len(ds.X)} training impacts; {a.folds}-fold CV, mean absolute error of the median:")
+    for name, r in cv_medians(ds, a.folds).items():
+        print(f"  {name:12s} " + "  ".join(f"{label} {v:.4g}" for label, v in r.items()))
+    print("leave-one-out on one model of the whole store:")
+    print("\n".join("  " + r for r in loo_table(ds)))
+    print(f"{a.folds}-fold CV RMSE of the leading z (count's logit, m1, m2, m3), a trend network (32 tanh, decay 0.1) of:")
+    for label, rmse in lead_rmse(ds, a.folds).items():
+        print(f"  {label:22s} " + " ".join(f"{v:.3f}" for v in rmse))
+
+
+if __name__ == "__main__":
+    main()
