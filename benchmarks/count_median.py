@@ -7,7 +7,9 @@
    neighbourhood's median), its trend MLP's own prediction (the mean of z, transformed back) and a
    gradient-boosted median of each z (HistGradientBoostingRegressor, quantile loss).
 2. On one model of the whole store: the leave-one-out median error and CRPS of the count, m1 and v1z for every
-   metric, k and shift on/off (ResamplingEstimator's own candidates), to see which of them limits the median.
+   metric, k and shift on/off (ResamplingEstimator's own candidates), with the model's neighbourhood (that of
+   the nearest other impact, a table made at training) or one centred on the impact itself (a k-nearest query
+   per prediction), to see which of them limits the median.
 3. K-fold CV RMSE of the leading z (the count's logit, the three largest masses' cube roots, standardised) by the
    trend network fitted to all 41 outputs (as in the model) and by one fitted to those 4 alone.
 One network per trend (the default options), one BLAS thread advised (OPENBLAS_NUM_THREADS=1).
@@ -60,16 +62,21 @@ def loo_table(ds) -> list[str]:
     y = outputs13(ds.n_fragments, ds.fractions, ds.v_local)
     est = ResamplingEstimator(ds)
     rows = [f"model chosen: {est.metric} metric, k = {est.k}, count shifted: {bool(est.shift[0])}"]
+    own = np.arange(len(ds.X))
     for est.metric in METRICS:
         est._set_space()
+        _, nearest = est._tree.query(est.S, k=max(K_CANDIDATES) + 1)
         for k in K_CANDIDATES:
-            nb = est._loo_neighbourhoods(k)
-            for s in (0.0, 1.0):
-                z = (est.Z[nb] + s * (est.M[:, None, :] - est.M[nb])) * est.z_std + est.z_mean
-                ens = np.moveaxis(_outputs(z, ds.X[:, 5], est.n_max), 1, 2)
-                err, crps = np.abs(np.median(ens, axis=-1) - y).mean(axis=0), crps_ensemble(ens, y).mean(axis=0)
-                rows.append(f"{est.metric:8s} k={k:<3d} shift={int(s)}  median error count {err[0]:.1f} m1 {err[1]:.4f}"
-                            f" v1z {err[6]:.3f} | CRPS count {crps[0]:.1f} m1 {crps[1]:.4f} v1z {crps[6]:.3f}")
+            # the model's table (the neighbourhood of the nearest other impact) or the k nearest to the impact itself
+            for where, nb in (("table", est._loo_neighbourhoods(k)),
+                              ("query", np.array([r[r != i][:k] for i, r in zip(own, nearest)]))):
+                for s in (0.0, 1.0):
+                    z = (est.Z[nb] + s * (est.M[:, None, :] - est.M[nb])) * est.z_std + est.z_mean
+                    ens = np.moveaxis(_outputs(z, ds.X[:, 5], est.n_max), 1, 2)
+                    err, crps = np.abs(np.median(ens, axis=-1) - y).mean(axis=0), crps_ensemble(ens, y).mean(axis=0)
+                    rows.append(f"{est.metric:8s} k={k:<3d} {where} shift={int(s)}  median error count {err[0]:.1f} "
+                                f"m1 {err[1]:.4f} v1z {err[6]:.3f} | CRPS count {crps[0]:.1f} m1 {crps[1]:.4f} "
+                                f"v1z {crps[6]:.3f}")
     return rows
 
 
