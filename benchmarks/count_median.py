@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from fragmentation.distribution import (K_CANDIDATES, METRICS, N_LEAD, ResamplingEstimator,  # noqa: E402
                                         TrendEnsemble, _std, crps_ensemble, from_z, model_features, to_z)
 from fragmentation.heldout import OUTPUT_NAMES, outputs13  # noqa: E402
+from fragmentation.selection import ensemble_outputs  # noqa: E402
 from fragmentation.train import read_datasets  # noqa: E402
 
 JUDGED = {"n_fragments": 0, "m1": 1, "m2": 2, "v1x": 11, "v1y": 12, "v1z": 13}   # output name: its column of z
@@ -44,8 +45,7 @@ def cv_medians(ds, folds: int) -> dict[str, dict[str, float]]:
     for train, held in KFold(folds, shuffle=True, random_state=1).split(ds.X):
         est = ResamplingEstimator(ds.subset(train))
         Xq, speed = ds.X[held], ds.X[held, 5]
-        model[held] = np.median(np.moveaxis(_outputs(est.ensemble(Xq) * est.z_std + est.z_mean, speed, est.n_max),
-                                            1, 2), axis=-1)
+        model[held] = np.median(ensemble_outputs(est, Xq), axis=-1)
         U = (model_features(Xq) - est.f_mean) / est.f_std
         trend[held] = _outputs(est._trend(U) * est.z_std + est.z_mean, speed, est.n_max)
         zq = np.tile(est.z_mean, (len(held), 1))       # the others at their mean: each output judged alone

@@ -15,8 +15,9 @@ import numpy as np
 from sklearn.model_selection import KFold
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from fragmentation.distribution import ResamplingEstimator, covered, crps_ensemble, from_z  # noqa: E402
+from fragmentation.distribution import ResamplingEstimator, covered, crps_ensemble  # noqa: E402
 from fragmentation.heldout import OUTPUT_NAMES, outputs13  # noqa: E402
+from fragmentation.selection import ensemble_outputs  # noqa: E402
 from fragmentation.train import read_datasets  # noqa: E402
 
 LATERAL = [i for i, o in enumerate(OUTPUT_NAMES) if o.endswith("y")]
@@ -32,8 +33,7 @@ def main() -> None:
     scores = {name: {s: np.empty_like(y) for s in ("crps", "median error", "coverage")} for name in ("k", "2k")}
     for train, held in KFold(a.folds, shuffle=True, random_state=1).split(ds.X):
         est = ResamplingEstimator(ds.subset(train))
-        E = est.ensemble(ds.X[held]) * est.z_std + est.z_mean
-        ens = np.moveaxis(outputs13(*from_z(E, ds.X[held, 5], est.n_max)), 1, 2)     # (m, 13, k)
+        ens = ensemble_outputs(est, ds.X[held])                               # (m, 13, k)
         mirrored = ens.copy()
         mirrored[:, LATERAL] *= -1.0
         for name, e in (("k", ens), ("2k", np.concatenate([ens, mirrored], axis=-1))):

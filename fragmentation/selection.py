@@ -54,12 +54,16 @@ def check_candidates(candidates: list[dict]) -> list[dict]:
     return candidates
 
 
+def ensemble_outputs(est: ResamplingEstimator, Xq: np.ndarray) -> np.ndarray:
+    """(m, 13, k) the judged outputs (heldout.OUTPUT_NAMES) of the k moved neighbours of each query."""
+    E = est.ensemble(Xq) * est.z_std + est.z_mean                     # (m, k, 41) moved neighbours
+    return np.moveaxis(outputs13(*from_z(E, Xq[:, 5], est.n_max)), 1, 2)
+
+
 def _fold_forecast(ds: Dataset, train: np.ndarray, held: np.ndarray, options: dict) -> dict[str, np.ndarray]:
     est = ResamplingEstimator(ds.subset(train), use_ks_kn=ds.varies_ks_kn, **options)
     Xq = ds.inputs_for(8 if est.use_ks_kn else 7)[held]
-    E = est.ensemble(Xq) * est.z_std + est.z_mean                     # (m, k, 41) moved neighbours
-    count, fractions, v = from_z(E, Xq[:, 5], est.n_max)
-    ens = np.moveaxis(outputs13(count, fractions, v), 1, 2)            # (m, 13, k)
+    ens = ensemble_outputs(est, Xq)
     y = outputs13(ds.n_fragments[held], ds.fractions[held], ds.v_local[held])
     lo, hi = np.quantile(ens, [0.1, 0.9], axis=-1)
     return {"held": held, "median": np.median(ens, axis=-1), "crps": crps_ensemble(ens, y),
