@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from rockfrag.validation import check_choice, check_integer
-from rockfrag.version import code_version
+from rockfrag.version import code_version, repo_relative
 
 from .cache import EvaluationCache
 from .deformability import fit_deformability, refine_deformability
@@ -22,15 +22,15 @@ from .strength import (PARAMS, EnvelopeEvaluator, StrengthResult, calibrate_stre
                        refine_least_squares, strength_scale, write_json_atomic)
 
 log = logging.getLogger("calibration")
-ROOT = Path(__file__).resolve().parents[1]
 STRONG = 1e11      # Pa: bond strengths of the non-failing deformability sweep (Micro allows <= 1e11)
 
 
 
-def _repo_relative(path: str) -> str:
-    """The input file's path relative to the repository root (no machine's absolute paths in results)."""
-    p = Path(path).resolve()
-    return str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else Path(path).name
+def _input_name(path: str) -> str:
+    """The material file as a committed result names it: repository-relative, else its name only (no machine's
+    absolute paths)."""
+    rel = repo_relative(path)
+    return Path(rel).name if Path(rel).is_absolute() else rel
 
 
 def base_spec(mat: dict) -> dict:
@@ -146,7 +146,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     tol = float(scfg.get("tol", 0.05))
 
     previous = [warm.load_previous(p) for p in ([warm_start] if isinstance(warm_start, str) else warm_start or [])]
-    warm_info: dict = {"from": [_repo_relative(p) for p in ([warm_start] if isinstance(warm_start, str)
+    warm_info: dict = {"from": [_input_name(p) for p in ([warm_start] if isinstance(warm_start, str)
                                                               else warm_start or [])]}
     reused, prev, prior_obs = None, None, []
     for cand in previous:                    # the first previous result made on this packing and scene
@@ -318,7 +318,7 @@ def run_material(path: str, out: str, optimiser: str | None = None, workers: int
     simulated = {"young": ucs_run.get("young"), "poisson": ucs_run.get("poisson"),
                  "ucs": ucs_run["peak_stress"], "failure_strain": ucs_run.get("failure_strain")}
     result = {
-        "material": mat["name"], "input_file": _repo_relative(mat["path"]), "optimiser": name, "seed": seed,
+        "material": mat["name"], "input_file": _input_name(mat["path"]), "optimiser": name, "seed": seed,
         "micro_parameters": {"young_c": deform["young_c"], "ks_kn": deform["ks_kn"], **res.params(),
                              "density": base["density"], "interaction_range": base["interaction_range"]},
         "targets": {"young": tg.young, "poisson": tg.poisson, "sigma3": tg.sigma3, "sigma1": tg.sigma1,

@@ -93,17 +93,11 @@ def fmt(mr: dict, digits: int = 0, scale: float = 1.0) -> str:
     return f"{f.format(mr['median'] * scale)} ({f.format(mr['min'] * scale)}–{f.format(mr['max'] * scale)})"
 
 
-def _repo_relative(path: str) -> str:
-    p = Path(path).resolve()
-    return str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else path
-
-
 def write_outputs(out_dir: Path, case: dict, summary: dict, table: list[str],
                   inputs: tuple[str | Path, ...] = ()) -> None:
     """summary.json (with the sha256 of the case file and of `inputs`: models, calibration results) and
     results.md."""
-    summary["provenance"] = prov = record([case["_path"], *inputs])
-    prov["inputs"] = {_repo_relative(k): v for k, v in prov["inputs"].items()}     # no machine paths
+    summary["provenance"] = record([case["_path"], *inputs])
     write_json_atomic(out_dir / "summary.json", summary)
     (out_dir / "results.md").write_text("\n".join(table) + "\n")
     print("\n".join(table))

@@ -8,7 +8,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Iterable
 
-from rockfrag.version import __version__, code_version, file_sha256, source_version
+from rockfrag.version import __version__, code_version, file_sha256, repo_relative, source_version
 
 SUFFIX = ".provenance.json"
 
@@ -26,8 +26,8 @@ def _this_command() -> str:
 
 
 def record(inputs: Iterable[str | Path], command: str = "", **extra) -> dict:
-    """Hashes of the input files (paths as given, relative to the repository) and the versions."""
-    files = {str(p): file_sha256(p) for p in inputs if Path(p).is_file()}
+    """Hashes of the input files (keyed by `repo_relative`) and the versions."""
+    files = {repo_relative(p): file_sha256(p) for p in inputs if Path(p).is_file()}
     return {"inputs": files, "command": command or _this_command(), "rockfrag": __version__,
             "code_version": code_version(), "simulator_version": source_version(),
             "made_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), **extra}

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from rockfrag.cli import IncompleteError
 from rockfrag.validation import InputError, read_toml
-from rockfrag.version import file_sha256
+from rockfrag.version import file_sha256, repo_relative
 
 from rockfrag.tomlout import dumps
 
@@ -189,4 +189,4 @@ def is_current(target: Path, inputs: list[Path]) -> bool:
             return False
     except (KeyError, ValueError, TypeError):
         return False
-    return all(p.is_file() and recorded.get(str(p)) == file_sha256(p) for p in inputs)
+    return all(p.is_file() and recorded.get(repo_relative(p)) == file_sha256(p) for p in inputs)

@@ -54,6 +54,13 @@ def source_version(paths: tuple[str, ...] = SIMULATOR_PATHS, root: Path = ROOT) 
     return digest + ("-dirty" if status else "")
 
 
+def repo_relative(path: str | Path) -> str:
+    """How a result names a file it was made from: relative to the repository root when inside it (no machine's
+    absolute paths in committed results), else absolute: one key for a file from any working directory."""
+    p = Path(path).resolve()
+    return p.relative_to(ROOT).as_posix() if p.is_relative_to(ROOT) else str(p)
+
+
 def file_sha256(path: str | Path) -> str:
     """sha256 of a file's bytes, read in 1 MiB chunks: what a result records of the files it was made from."""
     h = hashlib.sha256()

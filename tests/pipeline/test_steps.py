@@ -29,9 +29,21 @@ def test_material_is_set_to_the_database_resolution_and_records_its_source(tmp_p
     derived["specimen"].pop("particles"), original["specimen"].pop("particles")
     assert derived == original                                  # nothing else changed
     prov = json.loads(sidecar(out).read_text())
-    assert prov["inputs"][str(src)] == file_sha256(src) and prov["particles"] == 250
+    key = f"calibration/materials/{name}.toml"             # repository-relative: no machine's paths
+    assert prov["inputs"] == {key: file_sha256(src), str(spec): file_sha256(spec)} and prov["particles"] == 250
     mtime = out.stat().st_mtime_ns
     assert not steps.material_at_resolution(src, spec, out) and out.stat().st_mtime_ns == mtime
+
+
+def test_provenance_names_a_repository_file_alike_from_any_working_directory(tmp_path: Path,
+                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    target, src = tmp_path / "made.txt", ROOT / "Makefile"
+    target.write_text("x")
+    monkeypatch.chdir(ROOT)
+    prov = steps.stamp(target, [Path("Makefile"), tmp_path / "made.txt"], command="make x")
+    assert prov["inputs"] == {"Makefile": file_sha256(src), str(tmp_path / "made.txt"): file_sha256(target)}
+    monkeypatch.chdir(tmp_path)
+    assert steps.is_current(target, [src, Path("made.txt")])
 
 
 def test_spec_without_one_resolution_is_refused(tmp_path: Path) -> None:
@@ -74,7 +86,7 @@ def test_calibration_result_records_its_inputs_and_refuses_another_resolution(tm
     steps.material_at_resolution(src, spec, tmp_path / "m.toml")
     out = tmp_path / "results/sandstone/result.json"
     res = steps.calibration_result(_calibrated(tmp_path), tmp_path / "m.toml", src, out)
-    assert json.loads(out.read_text())["pipeline"]["inputs"][str(src)] == file_sha256(src)
+    assert json.loads(out.read_text())["pipeline"]["inputs"]["calibration/materials/sandstone.toml"] == file_sha256(src)
     assert res["pipeline"]["code_version"]
     from rockfrag.cli import IncompleteError
     other = tmp_path / "other"
