@@ -3,9 +3,10 @@
 
     .venv/bin/python benchmarks/count_median.py --database TRAIN.h5 [--folds 5]
 
-1. K-fold CV of three medians of the count, m1, m2 and the largest fragment's velocity: the model's (the chosen
-   neighbourhood's median), its trend MLP's own prediction (the mean of z, transformed back) and a
-   gradient-boosted median of each z (HistGradientBoostingRegressor, quantile loss).
+1. K-fold CV of four medians of the count, m1, m2 and the largest fragment's velocity: the model's (the chosen
+   neighbourhood's median), its trend MLP's own prediction (the mean of z, transformed back), a
+   gradient-boosted median of each z (HistGradientBoostingRegressor, quantile loss) and a Gaussian process's mean
+   of each z (Matern 5/2 with a length per feature, plus white noise; `--gp` only: ~3 CPU min per output and fold).
 2. On one model of the whole store: the leave-one-out median error and CRPS of the count, m1 and v1z for every
    metric, k and shift on/off (ResamplingEstimator's own candidates), with the model's neighbourhood (that of
    the nearest other impact, a table made at training) or one centred on the impact itself (a k-nearest query
@@ -20,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 from sklearn.ensemble import HistGradientBoostingRegressor
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 from sklearn.model_selection import KFold
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -36,12 +39,18 @@ def _outputs(z: np.ndarray, speed: np.ndarray, n_max: float | None) -> np.ndarra
     return outputs13(*from_z(z, speed, n_max))
 
 
-def cv_medians(ds, folds: int) -> dict[str, dict[str, float]]:
+def _gp(n_features: int) -> GaussianProcessRegressor:
+    kernel = (ConstantKernel(1.0) * Matern(np.ones(n_features), length_scale_bounds=(1e-2, 1e3), nu=2.5)
+              + WhiteKernel(0.1, (1e-4, 10.0)))
+    return GaussianProcessRegressor(kernel, normalize_y=True, random_state=0)
+
+
+def cv_medians(ds, folds: int, gp: bool = False) -> dict[str, dict[str, float]]:
     n = len(ds.X)
     y = outputs13(ds.n_fragments, ds.fractions, ds.v_local)
     Z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5], ds.block_particles)
     F = model_features(ds.X)
-    model, trend, boosted = np.empty((n, 13)), np.empty((n, 13)), np.empty((n, 13))
+    model, trend, boosted, kriged = (np.empty((n, 13)) for _ in range(4))
     for train, held in KFold(folds, shuffle=True, random_state=1).split(ds.X):
         est = ResamplingEstimator(ds.subset(train))
         Xq, speed = ds.X[held], ds.X[held, 5]
@@ -53,8 +62,14 @@ def cv_medians(ds, folds: int) -> dict[str, dict[str, float]]:
             zq[:, col] = HistGradientBoostingRegressor(loss="quantile", quantile=0.5, max_iter=400, learning_rate=0.05,
                                                        random_state=0).fit(F[train], Z[train, col]).predict(F[held])
         boosted[held] = _outputs(zq, speed, est.n_max)
+        if gp:
+            zq = np.tile(est.z_mean, (len(held), 1))
+            for col in JUDGED.values():
+                zq[:, col] = _gp(U.shape[1]).fit(est.U, Z[train, col]).predict(U)
+            kriged[held] = _outputs(zq, speed, est.n_max)
+    rows = (("model", model), ("trend", trend), ("boosted median", boosted)) + ((("GP mean", kriged),) if gp else ())
     return {name: {label: float(np.abs(pred[:, OUTPUT_NAMES.index(name)] - y[:, OUTPUT_NAMES.index(name)]).mean())
-                   for label, pred in (("model", model), ("trend", trend), ("boosted median", boosted))}
+                   for label, pred in rows}
             for name in JUDGED}
 
 
@@ -98,10 +113,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--database", type=Path, nargs="+", required=True)
     ap.add_argument("--folds", type=int, default=5)
+    ap.add_argument("--gp", action="store_true", help="also a Gaussian process's mean (slow)")
     a = ap.parse_args()
     ds = read_datasets(a.database, "--database")
     print(f"{len(ds.X)} training impacts; {a.folds}-fold CV, mean absolute error of the median:")
-    for name, r in cv_medians(ds, a.folds).items():
+    for name, r in cv_medians(ds, a.folds, a.gp).items():
         print(f"  {name:12s} " + "  ".join(f"{label} {v:.4g}" for label, v in r.items()))
     print("leave-one-out on one model of the whole store:")
     print("\n".join("  " + r for r in loo_table(ds)))
