@@ -143,6 +143,16 @@ def test_changed_store_retrains(box: Path) -> None:
     assert steps == ["fragmentation train", "pipeline map-config", "rockfall run", "rockfall compare"]
 
 
+def test_partial_learning_curve_is_resumed_not_taken_as_made(box: Path) -> None:
+    curve = box / "out/pipeline/models/learning_curve/learning_curve_real.json"
+    curve.parent.mkdir(parents=True)
+    curve.write_text("{}")                            # what a killed run leaves: newer than the stores, no sidecar
+    _newer(curve)
+    assert _steps(_make(box, "-n", "learning-curve")) == ["fragmentation learning-curve"]
+    _make(box, "-t", "learning-curve")                # the complete curve's sidecar
+    assert _runs(_make(box, "-n", "learning-curve")) == []
+
+
 def test_changed_adaptive_store_redesigns_only_the_later_batches(box: Path) -> None:
     _newer(box / f"{DB}/v2_adaptive_1.h5.provenance.json")
     runs = _runs(_make(box, "-n", "maps"))
