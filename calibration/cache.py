@@ -7,9 +7,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Callable
+
+from rockfrag.files import write_json_atomic
 
 
 def _canonical(obj: Any) -> Any:
@@ -55,11 +56,8 @@ class EvaluationCache:
 
     def put(self, spec: dict, result: dict) -> None:
         p = self.path(spec)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=p.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            json.dump({"spec": _canonical(spec), "made_by": self.made_by, "result": result}, fh)
-        os.replace(tmp, p)                   # atomic: a kill never leaves a half-written entry
+        # atomic: a kill never leaves a half-written entry
+        write_json_atomic(p, {"spec": _canonical(spec), "made_by": self.made_by, "result": result}, indent=None)
 
     def get_or_run(self, spec: dict, run: Callable[[dict], dict]) -> dict:
         hit = self.get(spec)

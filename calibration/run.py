@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from rockfrag.validation import check_choice, check_integer
+from rockfrag.files import write_json_atomic
 from rockfrag.version import code_version, repo_relative
 
 from .cache import EvaluationCache
@@ -19,7 +20,7 @@ from .search import make_search
 from .standin import standin_simulator
 from . import warm
 from .strength import (PARAMS, EnvelopeEvaluator, StrengthResult, calibrate_strength, evaluate_record,
-                       refine_least_squares, strength_scale, write_json_atomic)
+                       refine_least_squares, strength_scale)
 
 log = logging.getLogger("calibration")
 STRONG = 1e11      # Pa: bond strengths of the non-failing deformability sweep (Micro allows <= 1e11)

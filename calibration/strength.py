@@ -4,10 +4,8 @@ A candidate's envelope points (one confinement each) are simulated in parallel, 
 """
 from __future__ import annotations
 
-import json
 import logging
 import os
-import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -15,6 +13,8 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+from rockfrag.files import write_json_atomic
 
 from .cache import EvaluationCache
 from .objective import envelope_misfit
@@ -83,14 +83,6 @@ class StrengthResult:
 
     def params(self) -> dict:
         return dict(zip(PARAMS, map(float, self.x)))
-
-
-def write_json_atomic(path: Path, obj) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(obj, fh, indent=1)
-    os.replace(tmp, path)
 
 
 def strength_scale(sigma1_exp: list[float], sigma1_sim: list[float]) -> float:

@@ -10,7 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from pipeline.provenance import record, write_json_atomic
+from pipeline.provenance import record
+from rockfrag.files import write_json_atomic
 from rockfrag.validation import InputError, check_integer, check_number, read_toml
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import sys
 import time
 from collections.abc import Sequence
@@ -44,6 +43,7 @@ import numpy as np
 import pandas as pd
 
 from rockfrag import code_version
+from rockfrag.files import write_json_atomic
 from rockfrag.validation import InputError
 
 from .dataset import Dataset, from_frame
@@ -122,12 +122,6 @@ def plan(n_pool: int, sizes: list[int], batch: int) -> tuple[list[int], list[int
     return sf, list(range(start, largest, batch)) + [largest]
 
 
-def _write(path: Path, state: dict) -> None:
-    tmp = path.with_name(f".{path.name}.writing")
-    tmp.write_text(json.dumps(state, indent=1) + "\n")
-    os.replace(tmp, path)
-
-
 def _valid_batch(added: object, used: list[int], need: int, n_pool: int) -> bool:
     """A stored batch: `need` distinct pool points, none used before."""
     if not isinstance(added, list) or len(added) != need or len(set(added)) != need:
@@ -195,7 +189,7 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
                                     "coverage_10_90": m["coverage_10_90"]},
                      "k": model.estimator.k, "cpu_s": time.process_time() - t0, "code_version": version,
                      **extra}
-        _write(path, state)
+        write_json_atomic(path, state)
         row = rows[key]
         _log(f"[{sum(k in rows for k in planned)}/{len(planned)}] {key}: CRPS/floor {row['crps_over_floor']:.3f}, "
              f"median error/seed MAD {row['median_mae_over_seed_mad']:.2f}, coverage {row['coverage_mean']:.3f} "
@@ -239,7 +233,7 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
     state["row_code_versions"] = sorted({r.get("code_version", "?") for r in state["rows"].values()})
     state["reach"] = reach(state)
     state["reach_median_error"] = reach(state, "median_mae_over_seed_mad")
-    _write(path, state)
+    write_json_atomic(path, state)
     plot(state, out / PLOT, f"{TITLE}; pool {pool.name}, held out {state['test_database']}")
     return state
 

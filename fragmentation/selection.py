@@ -25,6 +25,7 @@ import numpy as np
 from sklearn.model_selection import KFold
 from tqdm import tqdm
 
+from rockfrag.files import write_json_atomic
 from rockfrag.validation import InputError
 from rockfrag.version import code_version, is_dirty, source_version
 
@@ -175,10 +176,10 @@ def run_select(ds: Dataset, out: Path, candidates: list[dict] = list(CANDIDATES)
            "data_content_sha256": ds.content_sha256, "n_impacts": len(ds.X), "results": results,
            "fragmentation_source": code, "code_version": code_version(),
            **({"provenance": provenance} if provenance else {})}
-    (out / "options.json").write_text(json.dumps(doc, indent=1) + "\n")
     (out / "selection.md").write_text(f"# Resample options chosen by {folds}-fold cross-validation on {len(ds.X)} "
                                       f"training impacts\n\n{doc['criterion']} (tolerance {tolerance}).\n\n"
                                       + markdown(doc))
+    write_json_atomic(out / "options.json", doc)     # last and whole: the make target that says selection is done
     return doc
 
 

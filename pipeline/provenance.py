@@ -1,13 +1,12 @@
 """What a pipeline result was made from: input hashes, command and code version, in `<target>.provenance.json`."""
 from __future__ import annotations
 
-import json
-import os
 import sys
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Iterable
 
+from rockfrag.files import write_text_atomic
 from rockfrag.version import __version__, code_version, file_sha256, repo_relative, source_version
 
 SUFFIX = ".provenance.json"
@@ -33,21 +32,10 @@ def record(inputs: Iterable[str | Path], command: str = "", **extra) -> dict:
             "made_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), **extra}
 
 
-def write_json_atomic(path: str | Path, data: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=False) + "\n")
-    os.replace(tmp, path)
-
-
 def write_if_changed(path: str | Path, text: str) -> bool:
     """Write text unless the file already holds it, so that make sees no change downstream."""
     path = Path(path)
     if path.is_file() and path.read_text() == text:
         return False
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    write_text_atomic(path, text)
     return True

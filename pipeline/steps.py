@@ -15,7 +15,9 @@ from rockfrag.version import file_sha256, repo_relative
 
 from rockfrag.tomlout import dumps
 
-from .provenance import record, sidecar, write_if_changed, write_json_atomic
+from rockfrag.files import write_json_atomic
+
+from .provenance import record, sidecar, write_if_changed
 
 
 def database_resolution(spec_path: str | Path) -> int:

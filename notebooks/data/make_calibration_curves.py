@@ -20,7 +20,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
-from pipeline.provenance import record, write_json_atomic  # noqa: E402
+from pipeline.provenance import record  # noqa: E402
+from rockfrag.files import write_json_atomic  # noqa: E402
 
 OPTIONS = {"young_c": "--young-c", "ks_kn": "--ks-kn", "cohesion": "--cohesion", "friction_deg": "--friction",
            "tensile": "--tensile", "density": "--density", "interaction_range": "--interaction-range"}

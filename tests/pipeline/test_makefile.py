@@ -185,7 +185,8 @@ def test_committed_result_of_the_present_inputs_is_kept_on_a_fresh_checkout(tmp_
     """A real run of the calibration rule: the result's recorded hashes match its inputs, so make only touches
     it, whatever the file times; once the material is edited the check says it is not current."""
     from pipeline.steps import material_at_resolution
-    from pipeline.provenance import record, write_json_atomic
+    from pipeline.provenance import record
+    from rockfrag.files import write_json_atomic
     box = tmp_path
     for name in ("Makefile", "requirements.txt", "constraints.txt", "pyproject.toml"):
         shutil.copy2(ROOT / name, box / name)
