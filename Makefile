@@ -230,14 +230,16 @@ demo-model: models
 	cp $(addprefix $(MODELS)/,$(DEMO_MODEL_FILES)) $(dir $(MODEL))
 	cp $(MODELS)/select/options.json $(MODELS)/select/selection.md $(dir $(MODEL))select/
 # error against training impacts on the v2 stores: space-filling prefixes against pool-based adaptive batches
-# (fragmentation/learning_pool.py; the Makefile's adaptive batches are the real design stage). The target is the
-# sidecar written when the curve is complete: the JSON is rewritten after each trained size, so a killed run
-# leaves it partial (and resumes from it), and make must neither take it as made nor delete it
+# (fragmentation/learning_pool.py), and the real design stage's rows: the Sobol store, then each DEM batch more.
+# The target is the sidecar written when the curve is complete: the JSON is rewritten after each trained size, so
+# a killed run leaves it partial (and resumes from it), and make must neither take it as made nor delete it
 LEARNING_CURVE := $(MODELS)/learning_curve/learning_curve_real.json
 learning-curve: $(LEARNING_CURVE).provenance.json
-$(LEARNING_CURVE).provenance.json: $(STORE).provenance.json $(TEST_STORE).provenance.json | $(STAMP)
-	$(PY) -m fragmentation learning-curve --pool $(STORE) --test-database $(TEST_STORE) --out $(@D)
-	$(PIPELINE) stamp $(LEARNING_CURVE) --inputs $(STORE) $(TEST_STORE) --command "fragmentation learning-curve"
+$(LEARNING_CURVE).provenance.json: $(addsuffix .provenance.json,$(STORE) $(TEST_STORE) $(ADAPT_STORES)) | $(STAMP)
+	$(PY) -m fragmentation learning-curve --pool $(STORE) --test-database $(TEST_STORE) --batches $(ADAPT_STORES) \
+		--out $(@D)
+	$(PIPELINE) stamp $(LEARNING_CURVE) --inputs $(STORE) $(TEST_STORE) $(ADAPT_STORES) \
+		--command "fragmentation learning-curve --batches"
 maps: $(MAPS)/comparison/comparison.json
 
 # What a `make maps` would run now, without running it.

@@ -157,6 +157,9 @@ def _parser() -> argparse.ArgumentParser:
                          "first n points are the design of n impacts; adaptive batches come from its unused points")
     lc.add_argument("--test-database", "--heldout", dest="test_database", type=Path,
                     help="stores: the held-out store (points × repeat seeds; >= 40 impacts) the models are judged on")
+    lc.add_argument("--batches", nargs="+", type=Path,
+                    help="stores: the real adaptive stage's batch stores in design order (designed from the whole "
+                         "--pool): rows of the pool plus each batch more%(default).0s")
     lc.add_argument("--sizes", type=_ints,
                     help="stores: space-filling training sizes, clipped to the pool; adaptive starts from the first "
                          f"(default {','.join(map(str, POOL_SIZES))})%(default).0s")
@@ -284,7 +287,7 @@ def _learning_curve(args: argparse.Namespace) -> None:
     """The synthetic mode (no --pool/--test-database) or the stores mode (both), each refusing the other's
     options."""
     synthetic = [opt for opt, _, _ in SYNTHETIC_CURVE]
-    stores = ["sizes", "samples", "seed"]
+    stores = ["sizes", "samples", "seed", "batches"]
     given = [opt for opt in synthetic + stores if getattr(args, opt.replace("-", "_")) is not None]
     if args.pool is None and args.test_database is None:
         if set(given) & set(stores):
@@ -315,7 +318,8 @@ def _learning_curve(args: argparse.Namespace) -> None:
     repeats = check_integer("--repeats", POOL_REPEATS if args.repeats is None else args.repeats, 1)
     samples = check_integer("--samples", 200 if args.samples is None else args.samples, 10)
     seed = check_integer("--seed", 0 if args.seed is None else args.seed, 0)
-    state = run_pool_curve(args.pool, args.test_database, args.out, sizes, batch, repeats, samples, seed)
+    state = run_pool_curve(args.pool, args.test_database, args.out, sizes, batch, repeats, samples, seed,
+                           args.batches or ())
     print(pool_markdown(state))
 
 

@@ -19,7 +19,9 @@ run `repeats` times with the seeds seed, seed + 1, ... and reported as the media
 This is the pool-based proxy of the adaptive stage. The real one (Makefile target `adaptive`: `design
 next-batch`, new DEM impacts) may place impacts anywhere in the box, not only at the Sobol points, so it can
 do better where the pool is thin; and as the pool runs out the adaptive set becomes the space-filling one
-(at the pool's size they are the same impacts).
+(at the pool's size they are the same impacts). Its stores, given as `batch_paths` (--batches, in design
+order), add the rows of DEM_DESIGN: the whole pool, then one batch more each, trained and judged alike —
+beyond the pool's size, where the space-filling curve cannot follow, so they say what the batches added.
 
 Impacts are counted as run: a failed pool impact counts but trains nothing (a design's failures cost a DEM
 run too), and adaptive may pick failed points (its score does not know the outcome), as a real batch runs them.
@@ -57,6 +59,7 @@ from .train import check_test_set, read_datasets, read_store, shared_inputs
 MIN_SIZE = 4                 # resample's minimum training set
 RESULT, PLOT = "learning_curve_real.json", "learning_curve_real.png"
 TITLE = "database stores (pool-based adaptive: batches from the pool's unused points), resample model"
+DEM_DESIGN = "adaptive, DEM batches"   # the rows of the real adaptive stage (--batches)
 
 
 def _log(msg: str) -> None:
@@ -130,11 +133,32 @@ def _valid_batch(added: object, used: list[int], need: int, n_pool: int) -> bool
     return all(isinstance(a, int) and 0 <= a < n_pool and a not in taken for a in added)
 
 
+def read_dem_batches(paths: Sequence[Path], pool: Pool) -> list[tuple[int, Dataset]]:
+    """The real adaptive batches, in design order: (points run, usable impacts) of each store; refused when a
+    batch repeats pool points (a batch adds new impacts to the pool)."""
+    batches = []
+    for path in paths:
+        frame = read_store(path, "--batches")
+        try:
+            ds = from_frame(frame)
+        except (ValueError, KeyError) as exc:
+            raise InputError(f"--batches {path}: not a usable impact database ({exc})") from None
+        shared = shared_inputs(pool.X8[:, :len(INPUTS)], ds.X)
+        if shared:
+            raise InputError(f"--batches {path}: {shared} of its impacts repeat --pool points; the DEM batches "
+                             "must add new points to the pool they were designed from")
+        batches.append((len(frame), ds))
+    return batches
+
+
 def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[int], batch: int,
-                   repeats: int = 3, n_samples: int = 200, seed: int = 0) -> dict:
+                   repeats: int = 3, n_samples: int = 200, seed: int = 0,
+                   batch_paths: Sequence[Path] = ()) -> dict:
     """Both curves (module doc), each `repeats` times with the models' and samples' seeds seed, seed + 1, ...
-    (the curves are their medians); the state as written to OUT/learning_curve_real.json."""
+    (the curves are their medians), and with `batch_paths` the real adaptive design (DEM_DESIGN rows: the
+    whole pool, then each DEM batch more); the state as written to OUT/learning_curve_real.json."""
     pool, notes = read_pool(pool_path)
+    dem_batches = read_dem_batches(batch_paths, pool)
     test = read_datasets([test_path], "--test-database")
     check_test_set(test)
     _, groups = group_points(test.X)
@@ -145,7 +169,16 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
     if shared:
         raise InputError(f"--pool {pool_path} and --test-database {test_path} share {shared} impacts' inputs: "
                          "the held-out set must be points no model trains on")
+    for path, (_, ds) in zip(batch_paths, dem_batches):
+        if shared_inputs(ds.X, test.X):
+            raise InputError(f"--batches {path} and --test-database {test_path} share impacts' inputs: the "
+                             "held-out set must be points no model trains on")
     sf_sizes, ad_sizes = plan(len(pool), sizes, batch)
+    if dem_batches and sf_sizes[-1] < len(pool):
+        raise InputError(f"--batches: the DEM batches were designed from the whole pool ({len(pool)} points); "
+                         f"--sizes must reach it (largest given: {sf_sizes[-1]})")
+    # the real adaptive design's sizes: the pool, then one DEM batch more each (points run, failed ones too)
+    dem_sizes = [len(pool) + int(n) for n in np.cumsum([n for n, _ in dem_batches])]
     if sf_sizes != sorted(set(sizes)):
         notes.append(f"sizes clipped to the pool's {len(pool)} points: {sf_sizes}")
     for n in notes:
@@ -168,7 +201,8 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
                  test_database=Path(test_path).name, test_points=len(groups), test_impacts=int(len(test.X)),
                  notes=notes)
     planned = [f"{d}/{r}/{n}" for r in range(repeats)
-               for d, ns in (("space-filling", sf_sizes), ("adaptive", ad_sizes[1:])) for n in ns]
+               for d, ns in (("space-filling", sf_sizes), ("adaptive", ad_sizes[1:]), (DEM_DESIGN, dem_sizes))
+               for n in ns]
 
     def train(ds: Dataset, n: int, r: int) -> FragmentationModel:
         try:
@@ -224,6 +258,12 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
             used = used + added
             model = record(key, "adaptive", r, pool.training(used), n,
                            {"added": added, "batch_scores": [float(scores.max()), float(scores.min())]})
+
+        ds = pool.training(np.arange(len(pool)))
+        for n, (_, part) in zip(dem_sizes, dem_batches):
+            key, ds = f"{DEM_DESIGN}/{r}/{n}", ds.concat(part)
+            if rows.get(key, {}).get("content_sha256") != ds.content_sha256:
+                record(key, DEM_DESIGN, r, ds, n, {})
 
     keep = set(planned) | {f"adaptive/{r}/{start}" for r in range(repeats)}
     dropped = sorted(set(rows) - keep)

@@ -156,6 +156,31 @@ def test_the_60_percent_figure():
     assert "no size measured" in reach_text(rc)
 
 
+def test_dem_batches_add_rows_of_the_whole_pool_plus_each_batch(stores, tmp_path):
+    d, pool, test = stores
+    batches = [write_frame_store(tmp_path / f"b{k}.h5", synthetic_frame(space_filling_inputs(n, seed=10 + k),
+                                                                      seed=k, scatter=1.0, failed=f), f"b{k}")
+               for k, (n, f) in enumerate([(16, 1), (8, 0)], 1)]
+    out = tmp_path / "dem"
+    assert main(["learning-curve", "--pool", str(pool), "--heldout", str(test), "--out", str(out), "--sizes",
+                 "32,64", "--batch", "32", "--samples", "20", "--repeats", "1",
+                 "--batches", *map(str, batches)]) == 0
+    state = json.loads((out / "learning_curve_real.json").read_text())
+    dem = _rows(state, learning_pool.DEM_DESIGN)
+    assert [r["n_train"] for r in dem] == [80, 88]           # points run, the failed one too
+    expected = from_frame(read_database(pool))
+    for r, b in zip(dem, batches):
+        expected = expected.concat(from_frame(read_database(b)))
+        assert r["content_sha256"] == expected.content_sha256 and r["n_usable"] == len(expected.X)
+    assert dem[-1]["n_usable"] == 61 + 15 + 8
+    assert learning_pool.DEM_DESIGN in markdown(state)
+    # a batch that repeats pool points, or sizes short of the pool the batches were designed from, are refused
+    with pytest.raises(InputError, match="--batches .*pool.h5: 61 of its impacts repeat --pool points"):
+        learning_pool.run_pool_curve(pool, test, tmp_path / "x", [32, 64], 32, batch_paths=[pool])
+    with pytest.raises(InputError, match="--sizes must reach it \\(largest given: 32\\)"):
+        learning_pool.run_pool_curve(pool, test, tmp_path / "x", [16, 32], 16, batch_paths=batches)
+
+
 def test_refusals_name_the_option(stores, tmp_path, capsys):
     d, pool, test = stores
     out = str(tmp_path / "o")
