@@ -175,12 +175,13 @@ $(PIPE)/db/v2_adaptive_%.h5.provenance.json: $(PIPE)/db/adaptive_%/spec.toml | $
 	$(PIPELINE) store $< --out $(call adapt_store,$*) -j $(DB_JOBS)
 
 # 4. fragmentation models on the space-filling and the adaptive stores (train reuses a model of the same data);
-# the resample options (trend ensemble, energy features) are chosen first by cross-validation on the training
+# the resample options (trend ensemble, trend layers) are chosen first by cross-validation on the training
 # stores alone (fragmentation/selection.py; resumes by fold) — the held-out store only reports
 TRAIN_STORES := $(STORE) $(ADAPT_STORES)
 RESAMPLE_OPTIONS := $(MODELS)/select/options.json
+SELECT_JOBS  := $(DB_JOBS)
 $(RESAMPLE_OPTIONS): $(TRAIN_STORES:%=%.provenance.json) | $(STAMP)
-	$(PY) -m fragmentation select --database $(TRAIN_STORES) --out $(@D)
+	$(PY) -m fragmentation select --database $(TRAIN_STORES) --out $(@D) --jobs $(SELECT_JOBS)
 	$(PIPELINE) stamp $@ --inputs $(TRAIN_STORES) --command "fragmentation select"
 $(MODELS)/resample.joblib.provenance.json: $(TRAIN_STORES:%=%.provenance.json) $(TEST_STORE).provenance.json \
 		$(RESAMPLE_OPTIONS) | $(STAMP)

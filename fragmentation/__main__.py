@@ -85,11 +85,12 @@ def _parser() -> argparse.ArgumentParser:
                    help="training database(s); never the held-out set")
     c.add_argument("--out", type=Path, required=True, help="output directory (options.json, selection.md, cv/)")
     c.add_argument("--candidates", help="JSON list of option sets, cheapest first (default: one network and a "
-                                        "10-network trend, each with the inputs and the energy features)")
+                                        "10-network trend, each with one hidden layer of 32 and with two)")
     c.add_argument("--folds", type=int, default=5)
     c.add_argument("--seed", type=int, default=1, help="fold split seed")
     c.add_argument("--tolerance", type=float, default=0.01,
                    help="an earlier candidate within this relative score of the best is chosen")
+    c.add_argument("--jobs", type=int, default=1, help="processes the candidates' folds are run in")
 
     p = sub.add_parser("predict", formatter_class=_FMT, help="samples of the outcome of each impact of a CSV",
                        description=__import__("fragmentation.predict", fromlist=["x"]).__doc__)
@@ -230,8 +231,9 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             raise InputError(f"--candidates is not JSON ({exc})") from None
         check_integer("--folds", args.folds, 2)
         check_integer("--seed", args.seed, 0)
+        check_integer("--jobs", args.jobs, 1)
         doc = run_select(read_datasets(args.database, "--database"), args.out, candidates, args.folds, args.seed,
-                         args.tolerance)
+                         args.tolerance, jobs=args.jobs)
         print(markdown(doc) + f"chosen: {json.dumps(doc['chosen'])} → {args.out / 'options.json'}")
     elif args.command == "predict":
         from .predict import run_predict

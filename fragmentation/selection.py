@@ -8,7 +8,8 @@ error of their median and the 10-90 % coverage of single outcomes (one seed per 
 
 The choice: the lowest mean over the 13 outputs of the CRPS relative to the first candidate's (the outputs
 have different units); a candidate listed earlier within `tolerance` of that lowest wins, so list candidates
-cheapest first (one network before an ensemble). A killed run resumes: each fold's out-of-fold arrays are kept
+cheapest first (one network before an ensemble). The folds of all candidates can run in parallel
+(`jobs` processes, one BLAS thread each). A killed run resumes: each fold's out-of-fold arrays are kept
 in OUT/cv/<key>/fold_<j>.npz, the key a hash of the options, the data, the folds, the split seed and the committed
 fragmentation sources (an uncommitted tree keeps nothing).
 """
@@ -19,10 +20,13 @@ import inspect
 import json
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 from sklearn.model_selection import KFold
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from rockfrag.files import write_json_atomic
@@ -33,8 +37,10 @@ from .dataset import Dataset
 from .distribution import FEATURE_SETS, ResamplingEstimator, covered, crps_ensemble, from_z
 from .heldout import OUTPUT_NAMES, outputs13
 
-# cheapest first: one network, then the energy features, then the 10-network trend (20× the training cost)
-CANDIDATES = ({}, {"feature_set": "energy"}, {"trend_members": 10}, {"trend_members": 10, "feature_set": "energy"})
+# cheapest first: one network, a two-layer one (~1.8× the training cost), then the 10-network trends (~20×);
+# the energy features (feature_set "energy") gained nothing beyond the tolerance on 1,091 impacts and left the
+# default list for the two-layer trend (docs/benchmarks/fragmentation.md §5.13); --candidates can still ask for them
+CANDIDATES = ({}, {"hidden": [32, 32]}, {"trend_members": 10}, {"hidden": [32, 32], "trend_members": 10})
 TOLERANCE = 0.01
 COUNT_BANDS = ((0, 2.5), (2.5, 100), (100, 500), (500, np.inf))     # intact, transition, pulverised
 # ResamplingEstimator's options (the data, its threshold and K_s/K_n come from the training stores)
@@ -71,33 +77,48 @@ def _fold_forecast(ds: Dataset, train: np.ndarray, held: np.ndarray, options: di
             "covered": covered(y, lo, hi), "k": np.array(est.k)}
 
 
+def _fold(ds: Dataset, options: dict, folds: int, seed: int, j: int) -> dict[str, np.ndarray]:
+    """Out-of-fold forecasts of fold j of the split (its CPU seconds in cpu_s)."""
+    train, held = list(KFold(folds, shuffle=True, random_state=seed).split(ds.X))[j]
+    t0 = time.process_time()
+    r = _fold_forecast(ds, train, held, options)
+    r["cpu_s"] = np.array(time.process_time() - t0)
+    return r
+
+
+def _save_fold(path: Path | None, r: dict[str, np.ndarray]) -> None:
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp.npz")
+        np.savez(tmp, **r)
+        tmp.replace(path)
+
+
 def cross_validate(ds: Dataset, options: dict, folds: int = 5, seed: int = 1, cache: Path | None = None,
-                   progress: tqdm | None = None) -> dict:
+                   progress: tqdm | None = None, done: dict[int, dict] | None = None) -> dict:
     """Out-of-fold scores of one option set: per-output means of median error, CRPS and coverage (13 outputs),
-    and the count's and m1's median error by band of the true count (where the error sits)."""
+    and the count's and m1's median error by band of the true count (where the error sits). `done`: fold
+    results computed already (run_select's parallel pass), by fold number; the others are read from the cache
+    or computed here."""
     n = len(ds.X)
     if folds < 2 or folds > n:
         raise InputError(f"folds must lie in [2, {n}] (the training impacts), got {folds}")
     median, crps, cover = np.empty((n, 13)), np.empty((n, 13)), np.empty((n, 13), bool)
     cpu, ks = 0.0, []
-    for j, (train, held) in enumerate(KFold(folds, shuffle=True, random_state=seed).split(ds.X)):
+    for j in range(folds):
         path = None if cache is None else cache / f"fold_{j}.npz"
-        if path is not None and path.is_file():
+        if done is not None and j in done:
+            r = done[j]
+        elif path is not None and path.is_file():
             with np.load(path) as f:
                 r = {key: f[key] for key in f.files}
         else:
-            t0 = time.process_time()
-            r = _fold_forecast(ds, train, held, options)
-            r["cpu_s"] = np.array(time.process_time() - t0)
-            if path is not None:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_name(f".{path.name}.tmp.npz")
-                np.savez(tmp, **r)
-                tmp.replace(path)
+            r = _fold(ds, options, folds, seed, j)
+            _save_fold(path, r)
         median[r["held"]], crps[r["held"]], cover[r["held"]] = r["median"], r["crps"], r["covered"]
         cpu += float(r["cpu_s"])
         ks.append(int(r["k"]))
-        if progress is not None:
+        if progress is not None and (done is None or j not in done):
             progress.update(1)
     y = outputs13(ds.n_fragments, ds.fractions, ds.v_local)
     err = np.abs(median - y)
@@ -150,23 +171,53 @@ def markdown(doc: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
+def _one_thread() -> None:
+    threadpool_limits(1)            # `jobs` processes share the cores: no BLAS threads on top
+
+
+def _parallel_folds(ds: Dataset, candidates: list[dict], caches: list[Path | None], folds: int, seed: int,
+                    jobs: int, bar: tqdm) -> dict[int, dict[int, dict]]:
+    """The folds not cached yet, of every candidate, in `jobs` processes (each saved as it completes, so a killed
+    run keeps them): {candidate: {fold: result}}."""
+    todo = [(i, j) for i, cache in enumerate(caches) for j in range(folds)
+            if cache is None or not (cache / f"fold_{j}.npz").is_file()]
+    done: dict[int, dict[int, dict]] = {}
+    with ProcessPoolExecutor(min(jobs, max(len(todo), 1)), mp_context=get_context("spawn"),
+                             initializer=_one_thread) as pool:
+        running = {pool.submit(_fold, ds, candidates[i], folds, seed, j): (i, j) for i, j in todo}
+        for future in as_completed(running):
+            i, j = running[future]
+            try:
+                r = future.result()
+            except ValueError as exc:               # an option's value refused by ResamplingEstimator
+                raise InputError(f"--candidates {json.dumps(candidates[i])}: {exc}") from None
+            _save_fold(None if caches[i] is None else caches[i] / f"fold_{j}.npz", r)
+            done.setdefault(i, {})[j] = r
+            bar.update(1)
+    return done
+
+
 def run_select(ds: Dataset, out: Path, candidates: list[dict] = list(CANDIDATES), folds: int = 5, seed: int = 1,
-               tolerance: float = TOLERANCE, provenance: dict | None = None) -> dict:
-    """Cross-validate every candidate (resumable), choose, and write OUT/options.json and OUT/selection.md."""
+               tolerance: float = TOLERANCE, provenance: dict | None = None, jobs: int = 1) -> dict:
+    """Cross-validate every candidate (resumable; the folds in `jobs` processes), choose, and write
+    OUT/options.json and OUT/selection.md."""
     candidates = check_candidates(candidates)
     if not 0.0 <= tolerance < 1.0:
         raise InputError(f"--tolerance must lie in [0, 1), got {tolerance}")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise InputError(f"--jobs must be an integer >= 1, got {jobs!r}")
     out.mkdir(parents=True, exist_ok=True)
     # a fold's results are reused only by the same committed fragmentation sources (an option's default, the
     # count's transform say, may change between versions); an uncommitted tree recomputes every fold
     code = source_version(("fragmentation",))
+    caches = [None if is_dirty(code) else out / "cv" / _key(ds, options, folds, seed, code) for options in candidates]
     results = []
     with tqdm(total=folds * len(candidates), desc="select: candidate folds", unit="fold", file=sys.stderr,
               mininterval=10) as bar:
-        for options in candidates:
-            cache = None if is_dirty(code) else out / "cv" / _key(ds, options, folds, seed, code)
+        done = _parallel_folds(ds, candidates, caches, folds, seed, jobs, bar) if jobs > 1 else {}
+        for i, (options, cache) in enumerate(zip(candidates, caches)):
             try:
-                results.append(cross_validate(ds, options, folds, seed, cache, bar))
+                results.append(cross_validate(ds, options, folds, seed, cache, bar, done.get(i)))
             except ValueError as exc:               # an option's value refused by ResamplingEstimator
                 raise InputError(f"--candidates {json.dumps(options)}: {exc}") from None
     chosen, scores = choose(results, tolerance)

@@ -85,3 +85,17 @@ def test_choice_rule_and_refused_candidates(tmp_path):
         selection.read_options(tmp_path / "bad.json")
     assert main(["select", "--database", str(tmp_path / "none.h5"), "--out", str(tmp_path / "s"),
                  "--candidates", "[{\"k\": 5}"]) == 2
+
+
+def test_parallel_folds_give_the_serial_scores_and_keep_each_fold(frame, tmp_path, monkeypatch):
+    ds = from_frame(frame)
+    monkeypatch.setattr(selection, "source_version", lambda paths: "0123abcd")
+    serial = selection.run_select(ds, tmp_path / "serial", CANDS, folds=3, seed=1)
+    parallel = selection.run_select(ds, tmp_path / "parallel", CANDS, folds=3, seed=1, jobs=2)
+    for a, b in zip(serial["results"], parallel["results"]):
+        np.testing.assert_allclose(a["crps"], b["crps"], rtol=1e-12)
+        np.testing.assert_allclose(a["median_mae"], b["median_mae"], rtol=1e-12)
+    assert parallel["chosen_index"] == serial["chosen_index"]
+    assert len(list((tmp_path / "parallel" / "cv").glob("*/fold_*.npz"))) == 6
+    with pytest.raises(InputError, match="--jobs must be an integer >= 1, got 0"):
+        selection.run_select(ds, tmp_path / "p0", CANDS, folds=3, jobs=0)

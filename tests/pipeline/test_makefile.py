@@ -75,7 +75,7 @@ ADAPTIVE = [  # the adaptive stage of the default ADAPT_BATCHES = 1 2, in the or
     f"--database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 --batch 2 --n 512 --seed 2 --out {DB}/adaptive_2",
     f"pipeline store {DB}/adaptive_2/spec.toml --out {DB}/v2_adaptive_2.h5"]
 SELECT = (f"fragmentation select --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 {DB}/v2_adaptive_2.h5 "
-          "--out out/pipeline/models/select")
+          "--out out/pipeline/models/select --jobs 2")
 FINAL_TRAIN = (f"fragmentation train --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 {DB}/v2_adaptive_2.h5 "
                f"--test-database {DB}/v2_test.h5")
 
