@@ -87,6 +87,13 @@ def run_predict(model_path: Path, input_path: Path, output_path: Path, samples: 
     return len(df)
 
 
+def _stores(db: dict) -> str:
+    """The training store(s) with the first digits of their file sha256 (— where none was recorded)."""
+    names = db.get("files") or [db.get("file")]
+    digests = db.get("files_sha256") or ([db.get("file_sha256")] if len(names) == 1 else [None] * len(names))
+    return ", ".join(f"{n} (sha256 {(d or '—')[:12]}…)" for n, d in zip(names, digests))
+
+
 def info_text(model_path: Path) -> str:
     """What `info` prints: method, inputs and ranges, training store, code version, metrics."""
     model = load_model(model_path)
@@ -95,8 +102,7 @@ def info_text(model_path: Path) -> str:
     lines = [f"model       {model_path}", f"method      {md['method']}: {md['description']}",
              f"created     {md.get('created_utc')}", f"code        {md.get('code_version')}",
              f"packages    {', '.join(f'{k} {v}' for k, v in md['packages'].items())}",
-             f"trained on  {db.get('files') or db.get('file')} ({db['n_impacts']} impacts, sha256 "
-             f"{(db.get('file_sha256') or '—')[:16]}…, content {db['content_sha256'][:16]}…), "
+             f"trained on  {_stores(db)} ({db['n_impacts']} impacts, content {db['content_sha256'][:16]}…), "
              f"block radius {db['block_radius']} m",
              "inputs (the model's input box; refused outside unless clamped)"
              + (": the stores' design box" if md.get("design_box") else ": the training data's ranges")
@@ -110,6 +116,8 @@ def info_text(model_path: Path) -> str:
         lines.append(f"  {k:14s} fixed at {v:g} in the training data (not an input)")
     lines.append(f"heavily fragmented: largest fragment < {md['fragmented_threshold']} of the block")
     sel = md.get("selection") or {}
+    if md.get("options"):
+        lines.append("options     " + ", ".join(f"{k} {v}" for k, v in md["options"].items()))
     if md["method"] == "resample":
         lines.append(f"selection   k = {sel.get('k')}, leave-one-out CRPS "
                      + ", ".join(f"k={r['k']}: {r['loo_crps']:.4f}" for r in sel.get("cv", [])))

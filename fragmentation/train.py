@@ -16,6 +16,7 @@ import pandas as pd
 
 from rockfrag.cli import IncompleteError
 from rockfrag.validation import InputError
+from rockfrag.version import file_sha256
 
 from .dataset import Dataset, from_frame, read_database
 from .evaluate import write_report
@@ -143,7 +144,8 @@ def run_train(database: list[Path] | Path, test_database: Path | None, out: Path
             _log(f"{method} NOT trained: {exc}")
             continue
         if len(databases) > 1:
-            model.metadata["database"]["files"] = [Path(d).name for d in databases]
+            model.metadata["database"] |= {"files": [Path(d).name for d in databases],
+                                           "files_sha256": [file_sha256(d) for d in databases]}
         model.save(path)
         _log(f"{method}: {model.metadata['description']} → {path}")
         models[method] = model

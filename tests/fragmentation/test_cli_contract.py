@@ -156,3 +156,20 @@ def test_a_model_of_stores_states_their_design_box_as_its_input_box(tmp_path, ca
     md = load_model(tmp_path / "c/resample.joblib").metadata
     assert md["design_box"] is None and md["input_ranges"]["velocity"] == pytest.approx(
         [frame["velocity"].min(), frame["velocity"].max()], rel=1e-12)
+
+
+def test_info_names_each_training_store_with_its_checksum_and_the_options(tmp_path, capsys):
+    from fragmentation.synthetic import space_filling_inputs, synthetic_frame
+    from rockfrag.version import file_sha256
+    frame = synthetic_frame(space_filling_inputs(64, seed=2), seed=2)
+    stores = [tmp_path / "a.csv", tmp_path / "b.csv"]
+    frame.iloc[:32].to_csv(stores[0], index=False)
+    frame.iloc[32:].to_csv(stores[1], index=False)
+    assert main(["train", "--methods", "resample", "--no-evaluation", "--database", *map(str, stores),
+                 "--out", str(tmp_path / "m")]) == 0
+    capsys.readouterr()
+    assert main(["info", str(tmp_path / "m" / "resample.joblib")]) == 0
+    text = capsys.readouterr().out
+    a, b = (file_sha256(s)[:12] for s in stores)
+    assert f"trained on  a.csv (sha256 {a}…), b.csv (sha256 {b}…) (64 impacts" in text
+    assert "options     " in text and "trend_members 1" in text
