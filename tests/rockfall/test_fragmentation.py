@@ -219,7 +219,8 @@ def test_the_demo_asks_its_distributional_v2_model_about_the_calibrated_sandston
                              **calibrated_material(material))
     model, _ = load_fragmentation(fc)                      # refuses a material outside the model's box
     assert model.distributional and "ks_kn" in model.inputs
-    assert model.metadata["database"]["file"] == "v2_train.h5" and model.metadata["database"]["n_impacts"] >= 1000
+    db = model.metadata["database"]                        # the Sobol store and the two adaptive batches
+    assert db["files"] == ["v2_train.h5", "v2_adaptive_1.h5", "v2_adaptive_2.h5"] and db["n_impacts"] >= 3000
     assert model.estimator.n_max == 600                    # the count's ceiling: the 600-sphere block
 
 
