@@ -223,13 +223,16 @@ calibrate-granite: $(CAL_RESULTS)/granite/result.json
 database: $(STORE).provenance.json $(TEST_STORE).provenance.json adaptive
 adaptive: $(ADAPT_MODELS) $(ADAPT_SPECS) $(ADAPT_STORES:%=%.provenance.json)
 models: $(MODELS)/resample.joblib.provenance.json
-# the demo's model (committed, $(dir $(MODEL))) from the pipeline's: the resample model, its held-out report and
-# the cross-validated choice of its options; then `make readme-figures`
+# the demo's model (committed, $(dir $(MODEL))) from the pipeline's: the resample model, its held-out report,
+# the cross-validated choice of its options and, when `make learning-curve` has completed it, the learning curve;
+# then `make readme-figures`
 DEMO_MODEL_FILES := resample.joblib resample.json evaluation.md evaluation.json distribution.png parity.png
 demo-model: models
 	mkdir -p $(dir $(MODEL))select
 	cp $(addprefix $(MODELS)/,$(DEMO_MODEL_FILES)) $(dir $(MODEL))
 	cp $(MODELS)/select/options.json $(MODELS)/select/selection.md $(dir $(MODEL))select/
+	$(if $(wildcard $(LEARNING_CURVE).provenance.json),mkdir -p $(dir $(MODEL))learning_curve && \
+		cp $(LEARNING_CURVE) $(LEARNING_CURVE:.json=.png) $(dir $(MODEL))learning_curve/)
 # error against training impacts on the v2 stores: space-filling prefixes against pool-based adaptive batches
 # (fragmentation/learning_pool.py), and the real design stage's rows: the Sobol store, then each DEM batch more.
 # The target is the sidecar written when the curve is complete: the JSON is rewritten after each trained size, so

@@ -10,7 +10,9 @@
 2. On one model of the whole store: the leave-one-out median error and CRPS of the count, m1 and v1z for every
    metric, k and shift on/off (ResamplingEstimator's own candidates), with the model's neighbourhood (that of
    the nearest other impact, a table made at training) or one centred on the impact itself (a k-nearest query
-   per prediction), to see which of them limits the median.
+   per prediction), to see which of them limits the median; and, in the chosen metric, the median after a local
+   linear correction (a ridge fit of all 41 z on the features inside each neighbourhood, the median of its
+   residuals added to its value at the impact), to see whether the bias left inside a neighbourhood limits it.
 3. K-fold CV RMSE of the leading z (the count's logit, the three largest masses' cube roots, standardised) by the
    trend network fitted to all 41 outputs (as in the model) and by one fitted to those 4 alone.
 One network per trend (the default options), one BLAS thread advised (OPENBLAS_NUM_THREADS=1).
@@ -77,6 +79,7 @@ def loo_table(ds) -> list[str]:
     y = outputs13(ds.n_fragments, ds.fractions, ds.v_local)
     est = ResamplingEstimator(ds)
     rows = [f"model chosen: {est.metric} metric, k = {est.k}, count shifted: {bool(est.shift[0])}"]
+    chosen = est.metric
     own = np.arange(len(ds.X))
     for est.metric in METRICS:
         est._set_space()
@@ -92,7 +95,28 @@ def loo_table(ds) -> list[str]:
                     rows.append(f"{est.metric:8s} k={k:<3d} {where} shift={int(s)}  median error count {err[0]:.1f} "
                                 f"m1 {err[1]:.4f} v1z {err[6]:.3f} | CRPS count {crps[0]:.1f} m1 {crps[1]:.4f} "
                                 f"v1z {crps[6]:.3f}")
+    est.metric = chosen
+    est._set_space()
+    for ridge in LOCAL_RIDGE:
+        err = np.abs(_local_linear_median(est, est._loo_neighbourhoods(est.k), ridge, ds.X[:, 5]) - y).mean(axis=0)
+        rows.append(f"{chosen:8s} k={est.k:<3d} local linear (ridge {ridge:g})  median error count {err[0]:.1f} "
+                    f"m1 {err[1]:.4f} v1z {err[6]:.3f}")
     return rows
+
+
+LOCAL_RIDGE = (1.0, 10.0, 100.0)      # the local fit's L2 penalty on its slopes (standardised features)
+
+
+def _local_linear_median(est: ResamplingEstimator, nb: np.ndarray, ridge: float, speed: np.ndarray) -> np.ndarray:
+    """(n, 13) each impact's median from its neighbours nb (n, k) after a local linear fit of z on U about it."""
+    k, d = nb.shape[1], est.U.shape[1]
+    penalty = np.diag([0.0] + [ridge] * d)
+    z = np.empty_like(est.Z)
+    for i, rows in enumerate(nb):
+        A = np.column_stack([np.ones(k), est.U[rows] - est.U[i]])
+        coef = np.linalg.solve(A.T @ A + penalty, A.T @ est.Z[rows])
+        z[i] = coef[0] + np.median(est.Z[rows] - A @ coef, axis=0)
+    return _outputs(z * est.z_std + est.z_mean, speed, est.n_max)
 
 
 def lead_rmse(ds, folds: int) -> dict[str, np.ndarray]:

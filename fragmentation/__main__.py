@@ -231,7 +231,6 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             raise InputError(f"--candidates is not JSON ({exc})") from None
         check_integer("--folds", args.folds, 2)
         check_integer("--seed", args.seed, 0)
-        check_integer("--jobs", args.jobs, 1)
         doc = run_select(read_datasets(args.database, "--database"), args.out, candidates, args.folds, args.seed,
                          args.tolerance, jobs=args.jobs)
         print(markdown(doc) + f"chosen: {json.dumps(doc['chosen'])} → {args.out / 'options.json'}")

@@ -29,8 +29,8 @@ from sklearn.model_selection import KFold
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from rockfrag.files import write_json_atomic
-from rockfrag.validation import InputError
+from rockfrag.files import replaced_atomically, write_json_atomic
+from rockfrag.validation import InputError, check_integer
 from rockfrag.version import code_version, is_dirty, source_version
 
 from .dataset import Dataset
@@ -81,17 +81,18 @@ def _fold(ds: Dataset, options: dict, folds: int, seed: int, j: int) -> dict[str
     """Out-of-fold forecasts of fold j of the split (its CPU seconds in cpu_s)."""
     train, held = list(KFold(folds, shuffle=True, random_state=seed).split(ds.X))[j]
     t0 = time.process_time()
-    r = _fold_forecast(ds, train, held, options)
+    try:
+        r = _fold_forecast(ds, train, held, options)
+    except ValueError as exc:                   # an option's value refused by ResamplingEstimator
+        raise InputError(f"--candidates {json.dumps(options)}: {exc}") from None
     r["cpu_s"] = np.array(time.process_time() - t0)
     return r
 
 
 def _save_fold(path: Path | None, r: dict[str, np.ndarray]) -> None:
     if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp.npz")
-        np.savez(tmp, **r)
-        tmp.replace(path)
+        with replaced_atomically(path, suffix=".npz") as tmp:
+            np.savez(tmp, **r)
 
 
 def cross_validate(ds: Dataset, options: dict, folds: int = 5, seed: int = 1, cache: Path | None = None,
@@ -187,10 +188,7 @@ def _parallel_folds(ds: Dataset, candidates: list[dict], caches: list[Path | Non
         running = {pool.submit(_fold, ds, candidates[i], folds, seed, j): (i, j) for i, j in todo}
         for future in as_completed(running):
             i, j = running[future]
-            try:
-                r = future.result()
-            except ValueError as exc:               # an option's value refused by ResamplingEstimator
-                raise InputError(f"--candidates {json.dumps(candidates[i])}: {exc}") from None
+            r = future.result()
             _save_fold(None if caches[i] is None else caches[i] / f"fold_{j}.npz", r)
             done.setdefault(i, {})[j] = r
             bar.update(1)
@@ -204,8 +202,7 @@ def run_select(ds: Dataset, out: Path, candidates: list[dict] = list(CANDIDATES)
     candidates = check_candidates(candidates)
     if not 0.0 <= tolerance < 1.0:
         raise InputError(f"--tolerance must lie in [0, 1), got {tolerance}")
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise InputError(f"--jobs must be an integer >= 1, got {jobs!r}")
+    jobs = check_integer("--jobs", jobs, 1)
     out.mkdir(parents=True, exist_ok=True)
     # a fold's results are reused only by the same committed fragmentation sources (an option's default, the
     # count's transform say, may change between versions); an uncommitted tree recomputes every fold
@@ -216,10 +213,7 @@ def run_select(ds: Dataset, out: Path, candidates: list[dict] = list(CANDIDATES)
               mininterval=10) as bar:
         done = _parallel_folds(ds, candidates, caches, folds, seed, jobs, bar) if jobs > 1 else {}
         for i, (options, cache) in enumerate(zip(candidates, caches)):
-            try:
-                results.append(cross_validate(ds, options, folds, seed, cache, bar, done.get(i)))
-            except ValueError as exc:               # an option's value refused by ResamplingEstimator
-                raise InputError(f"--candidates {json.dumps(options)}: {exc}") from None
+            results.append(cross_validate(ds, options, folds, seed, cache, bar, done.get(i)))
     chosen, scores = choose(results, tolerance)
     doc = {"chosen": candidates[chosen], "chosen_index": chosen, "scores": scores, "tolerance": tolerance,
            "criterion": "mean over the 13 outputs of out-of-fold CRPS over the first candidate's; the first "

@@ -11,6 +11,7 @@ import numpy as np
 from tqdm import tqdm
 
 from rockfrag import code_version
+from rockfrag.version import file_sha256
 
 from .barrier import crossing_summary, crossings, design_values
 from .config import RunConfig
@@ -120,11 +121,14 @@ def run(cfg: RunConfig, out_dir: Path, progress: bool = True) -> dict:
     ro = runout(blocks)
     h2 = scene.grid.h ** 2
     frag_cfg = cfg.fragmentation
+    uses_model = frag_cfg.enabled and frag_cfg.backend == "module"
     summary = {
         "name": cfg.name, "seed": cfg.seed, "code_version": version,
         "fragmentation": {"enabled": frag_cfg.enabled,
                           "backend": frag_cfg.backend if frag_cfg.enabled else None,
-                          "model": frag_cfg.model if frag_cfg.enabled and frag_cfg.backend == "module" else None,
+                          "model": frag_cfg.model if uses_model else None,
+                          # the file's identity wherever it lies (the path is this machine's)
+                          "model_sha256": file_sha256(frag_cfg.model) if uses_model else None,
                           "note": "TEST DOUBLE (rockfall.fragmentation_double), not a trained model"
                           if frag_cfg.enabled and frag_cfg.backend == "test-double" else ""},
         "totals": {"source_blocks": n_released, "trajectories": int(len(gen)),

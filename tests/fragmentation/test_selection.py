@@ -97,5 +97,5 @@ def test_parallel_folds_give_the_serial_scores_and_keep_each_fold(frame, tmp_pat
         np.testing.assert_allclose(a["median_mae"], b["median_mae"], rtol=1e-12)
     assert parallel["chosen_index"] == serial["chosen_index"]
     assert len(list((tmp_path / "parallel" / "cv").glob("*/fold_*.npz"))) == 6
-    with pytest.raises(InputError, match="--jobs must be an integer >= 1, got 0"):
+    with pytest.raises(InputError, match="--jobs = 0: must be an integer"):
         selection.run_select(ds, tmp_path / "p0", CANDS, folds=3, jobs=0)

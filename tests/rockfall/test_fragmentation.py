@@ -127,6 +127,24 @@ def test_comparison_with_and_without_fragmentation(tmp_path):
     assert (tmp_path / "cmp" / "comparison.png").is_file()
 
 
+def test_a_run_names_its_model_file_by_its_sha256(tmp_path):
+    """summary.json: the model's path is this machine's; its sha256 identifies the file anywhere."""
+    from pathlib import Path
+    from rockfall.config import load_config
+    from rockfall.run import run
+    from rockfrag.version import file_sha256
+    from tests.rockfall.helpers import write_scene_files
+    nn = Path(__file__).resolve().parents[2] / "fragmentation/models/v1/nn.joblib"
+    cfg = load_config(write_scene_files(tmp_path / "scene")["config"])
+    cfg.output.plots = False
+    cfg.fragmentation.enabled, cfg.fragmentation.backend = True, "module"
+    cfg.fragmentation.model, cfg.fragmentation.clamp = str(nn), True
+    s = run(cfg, tmp_path / "on", progress=False)["fragmentation"]
+    assert s["model"] == str(nn) and s["model_sha256"] == file_sha256(nn) and len(s["model_sha256"]) == 64
+    cfg.fragmentation.enabled = False
+    assert run(cfg, tmp_path / "off", progress=False)["fragmentation"]["model_sha256"] is None
+
+
 def test_model_refusing_an_impact_gives_a_clear_error():
     from rockfall.errors import RockfallInputError
     sc = plane_scene(a=10.0)
