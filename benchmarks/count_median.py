@@ -37,6 +37,11 @@ from fragmentation.train import read_datasets  # noqa: E402
 JUDGED = {"n_fragments": 0, "m1": 1, "m2": 2, "v1x": 11, "v1y": 12, "v1z": 13}   # output name: its column of z
 
 
+def _inputs(ds) -> np.ndarray:
+    """The model's inputs: the 7, plus K_s/K_n where the store varies it (as `train` and `select` give them)."""
+    return ds.inputs_for(8 if ds.varies_ks_kn else 7)
+
+
 def _outputs(z: np.ndarray, speed: np.ndarray, n_max: float | None) -> np.ndarray:
     return outputs13(*from_z(z, speed, n_max))
 
@@ -51,11 +56,12 @@ def cv_medians(ds, folds: int, gp: bool = False) -> dict[str, dict[str, float]]:
     n = len(ds.X)
     y = outputs13(ds.n_fragments, ds.fractions, ds.v_local)
     Z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5], ds.block_particles)
-    F = model_features(ds.X)
+    X = _inputs(ds)
+    F = model_features(X)
     model, trend, boosted, kriged = (np.empty((n, 13)) for _ in range(4))
     for train, held in KFold(folds, shuffle=True, random_state=1).split(ds.X):
-        est = ResamplingEstimator(ds.subset(train))
-        Xq, speed = ds.X[held], ds.X[held, 5]
+        est = ResamplingEstimator(ds.subset(train), use_ks_kn=ds.varies_ks_kn)
+        Xq, speed = X[held], ds.X[held, 5]
         model[held] = np.median(ensemble_outputs(est, Xq), axis=-1)
         U = (model_features(Xq) - est.f_mean) / est.f_std
         trend[held] = _outputs(est._trend(U) * est.z_std + est.z_mean, speed, est.n_max)
@@ -77,7 +83,7 @@ def cv_medians(ds, folds: int, gp: bool = False) -> dict[str, dict[str, float]]:
 
 def loo_table(ds) -> list[str]:
     y = outputs13(ds.n_fragments, ds.fractions, ds.v_local)
-    est = ResamplingEstimator(ds)
+    est = ResamplingEstimator(ds, use_ks_kn=ds.varies_ks_kn)
     rows = [f"model chosen: {est.metric} metric, k = {est.k}, count shifted: {bool(est.shift[0])}"]
     chosen = est.metric
     own = np.arange(len(ds.X))
@@ -120,7 +126,7 @@ def _local_linear_median(est: ResamplingEstimator, nb: np.ndarray, ridge: float,
 
 
 def lead_rmse(ds, folds: int) -> dict[str, np.ndarray]:
-    F = model_features(ds.X)
+    F = model_features(_inputs(ds))
     U = (F - F.mean(axis=0)) / _std(F)
     Z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5], ds.block_particles)
     Z = (Z - Z.mean(axis=0)) / _std(Z)

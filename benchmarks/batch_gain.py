@@ -1,0 +1,57 @@
+"""What each adaptive batch bought where the design sends its impacts (docs/benchmarks/fragmentation.md §5.15):
+models trained on the Sobol store, then each batch more, scored on a later batch none of them saw.
+
+    .venv/bin/python benchmarks/batch_gain.py --database SOBOL.h5 BATCH_1.h5 ... --test-database BATCH_K.h5
+
+The held-out store is space-filling, so it measures the error over the whole input box; a later batch lies where
+the design model of all the stores before it was most uncertain (the break/no-break transition), one seed per
+impact. Each model (the plain options, as the learning curve's) is trained on the first 1, 2, ... stores and
+scores the test batch: CRPS and median error of the 13 outputs (the leading three shown, and the mean over the
+13 of the CRPS relative to the first model's) and the 10-90 % coverage.
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from fragmentation.distribution import ResamplingEstimator, covered, crps_ensemble  # noqa: E402
+from fragmentation.heldout import OUTPUT_NAMES, outputs13  # noqa: E402
+from fragmentation.selection import ensemble_outputs  # noqa: E402
+from fragmentation.train import read_datasets, shared_inputs  # noqa: E402
+
+LEAD = ("n_fragments", "m1", "v1z")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--database", type=Path, nargs="+", required=True, help="the Sobol store, then the batches")
+    ap.add_argument("--test-database", type=Path, required=True, help="a later batch none of them holds")
+    a = ap.parse_args()
+    test = read_datasets([a.test_database], "--test-database")
+    y = outputs13(test.n_fragments, test.fractions, test.v_local)
+    lead = [OUTPUT_NAMES.index(o) for o in LEAD]
+    print(f"test: {a.test_database.name}, {len(y)} impacts")
+    print("| trained on | impacts | CRPS / first's (13) | CRPS " + ", ".join(LEAD) + " | median error "
+          + ", ".join(LEAD) + " | coverage (13: min … max) |")
+    print("|---|---|---|---|---|---|")
+    first = None
+    for i in range(1, len(a.database) + 1):
+        train = read_datasets(a.database[:i], "--database")
+        if shared_inputs(train.X, test.X):
+            sys.exit(f"--test-database: {shared_inputs(train.X, test.X)} of its impacts are training impacts")
+        est = ResamplingEstimator(train, use_ks_kn=train.varies_ks_kn)
+        ens = ensemble_outputs(est, test.inputs_for(8 if est.use_ks_kn else 7))
+        crps = crps_ensemble(ens, y).mean(axis=0)
+        err = np.abs(np.median(ens, axis=-1) - y).mean(axis=0)
+        lo, hi = np.quantile(ens, [0.1, 0.9], axis=-1)
+        cover = covered(y, lo, hi).mean(axis=0)
+        first = crps if first is None else first
+        print(f"| {' + '.join(p.name for p in a.database[:i])} | {len(train.X)} | {np.mean(crps / first):.3f} | "
+              + ", ".join(f"{crps[j]:.4g}" for j in lead) + " | " + ", ".join(f"{err[j]:.4g}" for j in lead)
+              + f" | {cover.min():.3f} … {cover.max():.3f} |")
+
+
+if __name__ == "__main__":
+    main()
