@@ -112,20 +112,65 @@ def _against(ens: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return crps_ensemble(members, y), covered(y, lo, hi), randomised_coverage(members, y)
 
 
+def _point_terms(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) -> dict[str, np.ndarray]:
+    """Per point p (Y[p]: its (seeds, 13) outcomes), the sums over its seeds of each metric's terms (p, 13) and
+    its number of seeds `n` (p,): every metric is a sum over chosen points over their seeds."""
+    terms = {k: np.zeros((len(Y), 13)) for k in ("crps", "err", "cover", "pit", "mad")}
+    for p, y in enumerate(Y):
+        terms["err"][p] = np.abs(median[p] - y).sum(axis=0)
+        terms["mad"][p] = np.abs(y - np.median(y, axis=0)).sum(axis=0)
+        if samples is None:
+            terms["crps"][p], terms["cover"][p], terms["pit"][p] = terms["err"][p], np.nan, np.nan
+            continue
+        for key, value in zip(("crps", "cover", "pit"), _against(samples[:, p, :].T, y)):
+            terms[key][p] = value.sum(axis=0)
+    terms["n"] = np.array([len(y) for y in Y], dtype=float)
+    return terms
+
+
+def _metrics(t: dict[str, np.ndarray], points: np.ndarray | slice = slice(None)) -> dict[str, np.ndarray]:
+    """The metrics over the given points (an index array (..., p) of draws, or all); sums taken over the
+    points' axis, so each point weighs by its seeds."""
+    crps, err, cover, pit, mad = (t[key][points].sum(axis=-2) for key in ("crps", "err", "cover", "pit", "mad"))
+    n = t["n"][points].sum(axis=-1)[..., None]
+    return {"crps": crps / n, "median_mae": err / n, "coverage_10_90": cover / n,
+            "coverage_10_90_randomised": pit / n, "median_mae_over_seed_mad": err / np.where(mad > 0, mad, np.nan)}
+
+
 def _score(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) -> dict:
     """Per-output metrics of one method; Y[p] is (seeds, 13) of point p."""
-    crps, cover, pit, err = [], [], [], []
-    for p, y in enumerate(Y):
-        err.append(np.abs(median[p] - y))
-        if samples is None:
-            crps.append(np.abs(median[p] - y))
-            continue
-        for acc, value in zip((crps, cover, pit), _against(samples[:, p, :].T, y)):
-            acc.append(value)
-    out = {"crps": np.concatenate(crps).mean(axis=0), "median_mae": np.concatenate(err).mean(axis=0)}
-    out["coverage_10_90"] = np.concatenate(cover).mean(axis=0) if cover else np.full(13, np.nan)
-    out["coverage_10_90_randomised"] = np.concatenate(pit).mean(axis=0) if pit else np.full(13, np.nan)
-    return out
+    m = _metrics(_point_terms(median, samples, Y))
+    return {k: m[k] for k in ("crps", "median_mae", "coverage_10_90", "coverage_10_90_randomised")}
+
+
+BOOTSTRAP_DRAWS = 4000
+
+
+def bootstrap(median: np.ndarray, samples: np.ndarray, Y: list[np.ndarray], draws: int = BOOTSTRAP_DRAWS,
+              seed: int = 0) -> dict:
+    """How sure the held-out figures are: the points (independent draws of the input box; a point's seeds share
+    its inputs) resampled with replacement `draws` times, each metric recomputed. Per output its 5 % and 95 %
+    quantiles and the share of draws meeting the issue's target; the share meeting it on all 13 outputs; and,
+    for comparison, the share of such held-out sets on which a calibrated forecast would meet the coverage band
+    on all 13 (each outcome inside its 10-90 % interval with probability 0.8, independently; outputs taken as
+    independent)."""
+    t = _point_terms(median, samples, Y)
+    rng = np.random.default_rng(seed)
+    m = _metrics(t, rng.integers(len(Y), size=(draws, len(Y))))
+    meets = {"median_mae_over_seed_mad": m["median_mae_over_seed_mad"] <= 1.5,
+             "coverage_10_90": _in_band(m["coverage_10_90"]),
+             "coverage_10_90_randomised": _in_band(m["coverage_10_90_randomised"])}
+    outcomes = int(t["n"].sum())
+    calibrated = _in_band(rng.binomial(outcomes, 0.8, size=(draws, 13)) / outcomes)
+    return {"draws": draws, "quantiles": [0.05, 0.95],
+            **{k: {"low": np.nanquantile(m[k], 0.05, axis=0).tolist(), "high": np.nanquantile(m[k], 0.95, axis=0).tolist(),
+                   "share_meeting_target": v.mean(axis=0).tolist(), "share_meeting_target_on_all": float(v.all(axis=1).mean())}
+               for k, v in meets.items()},
+            "calibrated_share_coverage_on_all": float(calibrated.all(axis=1).mean())}
+
+
+def _in_band(coverage: np.ndarray) -> np.ndarray:
+    return (coverage >= 0.75 - 1e-9) & (coverage <= 0.85 + 1e-9)   # the issue's 75-85 % (170 of 200 is inside)
 
 
 def _floor(Y: list[np.ndarray], truth: np.ndarray | None) -> dict:
@@ -174,6 +219,8 @@ def evaluate_heldout(models: dict[str, FragmentationModel], train: Dataset, test
         row = {k: v.tolist() for k, v in _score(median, samples, Y).items()}
         row["stage1_accuracy"] = float((extras["fragmented"] == frag_dem).mean())
         row["kind"] = "distribution" if samples is not None else "point"
+        if samples is not None and max(len(r) for r in rows) > 1:
+            row["bootstrap"] = bootstrap(median, samples, Y, seed=seed)
         row["description"] = model.metadata["description"]
         for k in ("violations", "cpu_s_per_sample"):
             if k in extras:
@@ -257,6 +304,10 @@ def markdown(res: dict, title: str) -> str:
             out.append(f"| {o} | " + " | ".join(_f(v) for v in vals) + f" | {_f(fl)} |" +
                        (f" {_f(res['floor']['seed_mad'][j])} |" if mad_column else ""))
         out.append("")
+    for n in names:
+        b = res["methods"][n].get("bootstrap")
+        if b:
+            out += _bootstrap_table(n, b, res)
     out += ["## stage 1 (heavily fragmented by the majority of the seeds)", "",
             "| method | accuracy |", "|---|---|"]
     out += [f"| {n} | {_f(res['methods'][n]['stage1_accuracy'])} |" for n in names]
@@ -269,6 +320,24 @@ def markdown(res: dict, title: str) -> str:
             out.append(f"{n}: {res['methods'][n]['cpu_s_per_sample'] * 1e6:.2f} CPU µs per impact and sample "
                        f"(batch of {res['n_points'] * res['n_samples']})")
     return "\n".join(out) + "\n"
+
+
+def _bootstrap_table(name: str, b: dict, res: dict) -> list[str]:
+    keys = ("median_mae_over_seed_mad", "coverage_10_90", "coverage_10_90_randomised")
+    m = res["methods"][name]
+    lines = [f"## {name}: how sure these figures are (the {res['n_points']} points resampled {b['draws']} times; "
+             "value [5-95 %], share of the draws meeting the target)", "",
+             "| output | median error / seed MAD (≤ 1.5) | coverage (0.75-0.85) | randomised coverage (0.75-0.85) |",
+             "|---|---|---|---|"]
+    for j, o in enumerate(res["outputs"]):
+        lines.append(f"| {o} | " + " | ".join(
+            f"{_f(m[k][j])} [{_f(b[k]['low'][j])}–{_f(b[k]['high'][j])}] {b[k]['share_meeting_target'][j]:.0%}"
+            for k in keys) + " |")
+    lines += ["", "Share of the draws meeting the target on all 13 outputs: " + ", ".join(
+        f"{k} {b[k]['share_meeting_target_on_all']:.0%}" for k in keys)
+        + f"; a calibrated forecast would meet the coverage band on all 13 in {b['calibrated_share_coverage_on_all']:.0%} "
+          "of such held-out sets.", ""]
+    return lines
 
 
 def plot(res: dict, test: Dataset, models: dict[str, FragmentationModel], path: Path, seed: int = 0) -> None:

@@ -6,7 +6,8 @@ from fragmentation import ImpactBatch, train_model
 from fragmentation.bench import random_batch
 from fragmentation.dataset import from_frame
 from fragmentation.distribution import covered, crps_ensemble, randomised_coverage
-from fragmentation.heldout import _floor, consistency_violations, evaluate_heldout, group_points, point_inputs, targets
+from fragmentation.heldout import (_floor, bootstrap, consistency_violations, evaluate_heldout, group_points,
+                                   point_inputs, targets)
 from fragmentation.learning import truth_sampler
 from fragmentation.schema import N_LARGEST
 from fragmentation.synthetic import heldout_frame, space_filling_inputs, synthetic_frame
@@ -110,6 +111,23 @@ def test_heldout_targets_on_the_synthetic_database(report):
     assert t["randomised_coverage_75_85"] == bool(((pit >= 0.75) & (pit <= 0.85)).all())
     assert 0.74 <= np.mean(floor["coverage_10_90_randomised"]) <= 0.86  # the truth's own: 0.8
     assert pit.min() >= 0.55
+
+
+def test_bootstrap_of_the_heldout_points(report):
+    """Points alike: every draw is the whole set, so the interval collapses onto the value; on the synthetic
+    report the value lies inside its interval, and a calibrated forecast on 200 outcomes meets the coverage band
+    on all 13 outputs only about half the time (each within ±0.05 of 0.8 with probability ~0.94)."""
+    y = np.repeat(np.array([1.0, 2.0, 3.0, 4.0, 10.0])[:, None], 13, axis=1)
+    samples = np.repeat(np.linspace(0.0, 11.0, 100)[:, None, None], 2, axis=1) * np.ones(13)
+    b = bootstrap(np.full((2, 13), 3.0), samples, [y, y], draws=200)
+    np.testing.assert_allclose(b["median_mae_over_seed_mad"]["low"], 1.0)       # the median is the seeds' own
+    np.testing.assert_allclose(b["median_mae_over_seed_mad"]["high"], 1.0)
+    assert b["median_mae_over_seed_mad"]["share_meeting_target_on_all"] == 1.0
+    m, rb = report["methods"]["resample"], report["methods"]["resample"]["bootstrap"]
+    for key in ("median_mae_over_seed_mad", "coverage_10_90", "coverage_10_90_randomised"):
+        lo, hi, v = (np.asarray(a) for a in (rb[key]["low"], rb[key]["high"], m[key]))
+        assert (lo <= v + 1e-12).all() and (v <= hi + 1e-12).all() and (hi - lo > 0).any(), key
+    assert 0.3 <= rb["calibrated_share_coverage_on_all"] <= 0.6
 
 
 def test_median_error_floor_is_the_median_of_the_other_seeds():
