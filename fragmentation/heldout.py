@@ -34,6 +34,9 @@ import matplotlib
 import numpy as np
 from scipy.spatial import cKDTree
 
+from rockfrag.files import write_text_atomic
+from rockfrag.version import code_version
+
 from .dataset import Dataset
 from .distribution import covered, crps_ensemble, model_features, randomised_coverage
 from .model import FragmentationModel
@@ -380,11 +383,12 @@ def plot(res: dict, test: Dataset, models: dict[str, FragmentationModel], path: 
 
 
 def write_evaluation(res: dict, out: Path, title: str, notes: list[str], extra_md: str = "") -> None:
-    """evaluation.md and evaluation.json in `out` (the plot is written by `plot`)."""
-    res = {**res, "targets": targets(res), "notes": notes}
-    (out / "evaluation.json").write_text(json.dumps(res, indent=1, default=str, ensure_ascii=False) + "\n")
-    text = markdown(res, title)
+    """evaluation.md and evaluation.json in `out` (the plot is written by `plot`), naming the code version that
+    evaluated (a model reused from an earlier version keeps its own in its metadata)."""
+    res = {**res, "targets": targets(res), "notes": notes, "evaluated_by_code_version": code_version()}
+    write_text_atomic(out / "evaluation.json", json.dumps(res, indent=1, default=str, ensure_ascii=False) + "\n")
+    text = markdown(res, title) + f"\nEvaluated by code version {res['evaluated_by_code_version']}.\n"
     text += "\n## targets of issue 13 (resample)\n\n" + "\n".join(
         f"- {k}: {'n/a' if v is None else ('holds' if v else 'FAILS')}" for k, v in res["targets"].items())
     text += "\n\n" + "\n".join(f"- NOTE: {n}" for n in notes) + "\n" + extra_md
-    (out / "evaluation.md").write_text(text)
+    write_text_atomic(out / "evaluation.md", text)

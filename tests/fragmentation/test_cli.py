@@ -22,6 +22,8 @@ def test_synth_train_and_resume(tmp_path, capsys):
     assert report["point_metrics"]["nn"]["n_test"] == 40 and report["n_points"] == 40
     assert report["models"]["nn"]["selection"]["stage2"]["hidden"] in (5, 10)
     assert "| stage-1 accuracy |" in (out / "evaluation.md").read_text()
+    from rockfrag.version import code_version
+    assert report["evaluated_by_code_version"] == code_version()          # who evaluated, beside who trained
     capsys.readouterr()
     assert main(args) == 0                          # a second run reuses the finished models
     assert capsys.readouterr().err.count("reusing") == 3
