@@ -165,11 +165,13 @@ def bootstrap(median: np.ndarray, samples: np.ndarray, Y: list[np.ndarray], draw
              "coverage_10_90_randomised": _in_band(m["coverage_10_90_randomised"])}
     outcomes = int(t["n"].sum())
     calibrated = _in_band(rng.binomial(outcomes, 0.8, size=(draws, 13)) / outcomes)
-    return {"draws": draws, "quantiles": [0.05, 0.95],
-            **{k: {"low": np.nanquantile(m[k], 0.05, axis=0).tolist(), "high": np.nanquantile(m[k], 0.95, axis=0).tolist(),
-                   "share_meeting_target": v.mean(axis=0).tolist(), "share_meeting_target_on_all": float(v.all(axis=1).mean())}
-               for k, v in meets.items()},
-            "calibrated_share_coverage_on_all": float(calibrated.all(axis=1).mean())}
+    out = {"draws": draws, "quantiles": [0.05, 0.95]}
+    for k, v in meets.items():
+        low, high = np.nanquantile(m[k], [0.05, 0.95], axis=0)
+        out[k] = {"low": low.tolist(), "high": high.tolist(), "share_meeting_target": v.mean(axis=0).tolist(),
+                  "share_meeting_target_on_all": float(v.all(axis=1).mean())}
+    out["calibrated_share_coverage_on_all"] = float(calibrated.all(axis=1).mean())
+    return out
 
 
 def _in_band(coverage: np.ndarray) -> np.ndarray:
@@ -336,10 +338,10 @@ def _bootstrap_table(name: str, b: dict, res: dict) -> list[str]:
         lines.append(f"| {o} | " + " | ".join(
             f"{_f(m[k][j])} [{_f(b[k]['low'][j])}–{_f(b[k]['high'][j])}] {b[k]['share_meeting_target'][j]:.0%}"
             for k in keys) + " |")
-    lines += ["", "Share of the draws meeting the target on all 13 outputs: " + ", ".join(
-        f"{k} {b[k]['share_meeting_target_on_all']:.0%}" for k in keys)
-        + f"; a calibrated forecast would meet the coverage band on all 13 in {b['calibrated_share_coverage_on_all']:.0%} "
-          "of such held-out sets.", ""]
+    on_all = ", ".join(f"{k} {b[k]['share_meeting_target_on_all']:.0%}" for k in keys)
+    lines += ["", f"Share of the draws meeting the target on all 13 outputs: {on_all}; a calibrated forecast would "
+              f"meet the coverage band on all 13 in {b['calibrated_share_coverage_on_all']:.0%} of such held-out sets.",
+              ""]
     return lines
 
 
