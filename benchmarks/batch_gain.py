@@ -16,9 +16,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from fragmentation.distribution import ResamplingEstimator, covered, crps_ensemble  # noqa: E402
 from fragmentation.heldout import OUTPUT_NAMES, outputs13  # noqa: E402
-from fragmentation.selection import ensemble_outputs  # noqa: E402
+from fragmentation.selection import fold_forecast  # noqa: E402
 from fragmentation.train import read_datasets, shared_inputs  # noqa: E402
 
 LEAD = ("n_fragments", "m1", "v1z")
@@ -29,29 +28,26 @@ def main() -> None:
     ap.add_argument("--database", type=Path, nargs="+", required=True, help="the Sobol store, then the batches")
     ap.add_argument("--test-database", type=Path, required=True, help="a later batch none of them holds")
     a = ap.parse_args()
-    test = read_datasets([a.test_database], "--test-database")
-    y = outputs13(test.n_fragments, test.fractions, test.v_local)
+    ds = read_datasets(a.database + [a.test_database], "--database, --test-database")
+    ends = np.cumsum([len(read_datasets([p], "--database").X) for p in a.database])
+    held = np.arange(ends[-1], len(ds.X))
+    if shared_inputs(ds.X[:ends[-1]], ds.X[held]):
+        sys.exit(f"--test-database: {shared_inputs(ds.X[:ends[-1]], ds.X[held])} of its impacts are training impacts")
+    y = outputs13(ds.n_fragments[held], ds.fractions[held], ds.v_local[held])
     lead = [OUTPUT_NAMES.index(o) for o in LEAD]
-    print(f"test: {a.test_database.name}, {len(y)} impacts")
+    print(f"test: {a.test_database.name}, {len(held)} impacts")
     print("| trained on | impacts | CRPS / first's (13) | CRPS " + ", ".join(LEAD) + " | median error "
           + ", ".join(LEAD) + " | coverage (13: min … max) |")
     print("|---|---|---|---|---|---|")
     first = None
-    for i in range(1, len(a.database) + 1):
-        train = read_datasets(a.database[:i], "--database")
-        if shared_inputs(train.X, test.X):
-            sys.exit(f"--test-database: {shared_inputs(train.X, test.X)} of its impacts are training impacts")
-        est = ResamplingEstimator(train, use_ks_kn=train.varies_ks_kn)
-        ens = ensemble_outputs(est, test.inputs_for(8 if est.use_ks_kn else 7))
-        crps = crps_ensemble(ens, y).mean(axis=0)
-        err = np.abs(np.median(ens, axis=-1) - y).mean(axis=0)
-        lo, hi = np.quantile(ens, [0.1, 0.9], axis=-1)
-        cover = covered(y, lo, hi).mean(axis=0)
+    for i, end in enumerate(ends, 1):
+        r = fold_forecast(ds, np.arange(end), held, {})
+        crps, err = r["crps"].mean(axis=0), np.abs(r["median"] - y).mean(axis=0)
+        cover = r["covered"].mean(axis=0)
         first = crps if first is None else first
-        print(f"| {' + '.join(p.name for p in a.database[:i])} | {len(train.X)} | {np.mean(crps / first):.3f} | "
+        print(f"| {' + '.join(p.name for p in a.database[:i])} | {end} | {np.mean(crps / first):.3f} | "
               + ", ".join(f"{crps[j]:.4g}" for j in lead) + " | " + ", ".join(f"{err[j]:.4g}" for j in lead)
               + f" | {cover.min():.3f} … {cover.max():.3f} |")
-
 
 if __name__ == "__main__":
     main()

@@ -115,13 +115,18 @@ def _against(ens: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return crps_ensemble(members, y), covered(y, lo, hi), randomised_coverage(members, y)
 
 
+def _seed_deviations(y: np.ndarray) -> np.ndarray:
+    """|y - median(y)| of one point's (seeds, 13) outcomes: the terms of the DEM's seed MAD."""
+    return np.abs(y - np.median(y, axis=0))
+
+
 def _point_terms(median: np.ndarray, samples: np.ndarray | None, Y: list[np.ndarray]) -> dict[str, np.ndarray]:
     """Per point p (Y[p]: its (seeds, 13) outcomes), the sums over its seeds of each metric's terms (p, 13) and
     its number of seeds `n` (p,): every metric is a sum over chosen points over their seeds."""
     terms = {k: np.zeros((len(Y), 13)) for k in ("crps", "err", "cover", "pit", "mad")}
     for p, y in enumerate(Y):
         terms["err"][p] = np.abs(median[p] - y).sum(axis=0)
-        terms["mad"][p] = np.abs(y - np.median(y, axis=0)).sum(axis=0)
+        terms["mad"][p] = _seed_deviations(y).sum(axis=0)
         if samples is None:
             terms["crps"][p], terms["cover"][p], terms["pit"][p] = terms["err"][p], np.nan, np.nan
             continue
@@ -186,7 +191,7 @@ def _floor(Y: list[np.ndarray], truth: np.ndarray | None) -> dict:
     prediction made without them can: with 5 seeds the DEM's own median of the other four scores 1.31-1.43
     times it on database v2's held-out set (docs/benchmarks/fragmentation.md §5.12), so that ratio, not 1, is
     the floor of the target's median error / seed MAD."""
-    mad = np.concatenate([np.abs(y - np.median(y, axis=0)) for y in Y]).mean(axis=0)
+    mad = np.concatenate([_seed_deviations(y) for y in Y]).mean(axis=0)
     if max(len(y) for y in Y) < 2:
         mad = np.full(Y[0].shape[1], np.nan)             # one seed per point: the scatter is unknown
     crps, cover, pit, err = [], [], [], []

@@ -67,7 +67,9 @@ def ensemble_outputs(est: ResamplingEstimator, Xq: np.ndarray) -> np.ndarray:
     return np.moveaxis(outputs13(*from_z(E, Xq[:, 5], est.n_max)), 1, 2)
 
 
-def _fold_forecast(ds: Dataset, train: np.ndarray, held: np.ndarray, options: dict) -> dict[str, np.ndarray]:
+def fold_forecast(ds: Dataset, train: np.ndarray, held: np.ndarray, options: dict) -> dict[str, np.ndarray]:
+    """A model with `options` trained on the rows `train` of `ds`, asked about the rows `held`: per held row and
+    output (13), the predicted median, the CRPS and whether the 10-90 % interval covers the stored outcome."""
     est = ResamplingEstimator(ds.subset(train), use_ks_kn=ds.varies_ks_kn, **options)
     Xq = ds.inputs_for(8 if est.use_ks_kn else 7)[held]
     ens = ensemble_outputs(est, Xq)
@@ -82,7 +84,7 @@ def _fold(ds: Dataset, options: dict, folds: int, seed: int, j: int) -> dict[str
     train, held = list(KFold(folds, shuffle=True, random_state=seed).split(ds.X))[j]
     t0 = time.process_time()
     try:
-        r = _fold_forecast(ds, train, held, options)
+        r = fold_forecast(ds, train, held, options)
     except ValueError as exc:                   # an option's value refused by ResamplingEstimator
         raise InputError(f"--candidates {json.dumps(options)}: {exc}") from None
     r["cpu_s"] = np.array(time.process_time() - t0)

@@ -33,7 +33,7 @@ def test_out_of_fold_scores_are_those_of_a_model_trained_without_the_fold(frame)
     assert est.n_max == ds.block_particles > 1                              # the count's logit by default
     ens = np.moveaxis(outputs13(*from_z(E, ds.X[held, 5], est.n_max)), 1, 2)
     y = outputs13(ds.n_fragments[held], ds.fractions[held], ds.v_local[held])
-    fold = selection._fold_forecast(ds, train, held, FAST)
+    fold = selection.fold_forecast(ds, train, held, FAST)
     np.testing.assert_allclose(fold["crps"], crps_ensemble(ens, y))
     np.testing.assert_allclose(fold["median"], np.median(ens, axis=-1))
 
@@ -52,7 +52,7 @@ def test_select_chooses_resumes_and_train_takes_the_choice(frame, tmp_path, monk
     assert "**chosen**" in (tmp_path / "sel" / "selection.md").read_text()
     assert len(list((tmp_path / "sel" / "cv").glob("*/fold_*.npz"))) == 6
     # a second run (a killed one resumed) reads the folds and fits nothing
-    monkeypatch.setattr(selection, "_fold_forecast", lambda *a: pytest.fail("refitted a finished fold"))
+    monkeypatch.setattr(selection, "fold_forecast", lambda *a: pytest.fail("refitted a finished fold"))
     again = selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1)
     assert again["scores"] == doc["scores"]
     monkeypatch.setattr(selection, "source_version", lambda paths: "4567ef01")   # other sources: refitted
