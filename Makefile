@@ -145,7 +145,7 @@ db-snapshot: | $(STAMP)
 # (--reuse; a retrained model need not rank candidates bit for bit alike elsewhere) and resumes that store.
 # The design models are trained without a held-out set: no design step reads $(TEST_STORE).
 N_ADAPT       := 512
-ADAPT_BATCHES := 1 2
+ADAPT_BATCHES := 1 2 3
 ifneq ($(strip $(ADAPT_BATCHES)),$(wordlist 1,$(words $(ADAPT_BATCHES)),1 2 3 4 5 6 7 8 9 10 11 12))
 $(error ADAPT_BATCHES = "$(ADAPT_BATCHES)": must count 1, 2, ... (at most 12 batches))
 endif

@@ -55,7 +55,7 @@ def box(tmp_path: Path) -> Path:
         (tmp_path / f"database/specs/{name}.toml").write_text(SPEC.format(n=250))
     (tmp_path / ".venv").mkdir()
     (tmp_path / ".venv/.setup-done").touch()
-    for d in ("out/pipeline/materials/250", "out/pipeline/db/adaptive_1/model", "out/pipeline/db/adaptive_2/model",
+    for d in ("out/pipeline/materials/250", *(f"{DB}/adaptive_{k}/model" for k in range(1, N_BATCHES + 1)),
               "out/pipeline/models/select", "out/pipeline/scene/quarry",
               "out/pipeline/maps/quarry_with", "out/pipeline/maps/quarry_without", "out/pipeline/maps/comparison",
               "calibration/results/granite", "calibration/results/sandstone"):
@@ -65,20 +65,22 @@ def box(tmp_path: Path) -> Path:
 
 
 DB = "out/pipeline/db"
-ADAPTIVE = [  # the adaptive stage of the default ADAPT_BATCHES = 1 2, in the order it must run
-    f"fragmentation train --methods resample --no-evaluation --database {DB}/v2_train.h5 --out {DB}/adaptive_1/model",
-    f"design next-batch --template database/specs/v2_train.toml --model {DB}/adaptive_1/model/resample.joblib",
-    f"--database {DB}/v2_train.h5 --batch 1 --n 512 --seed 1 --out {DB}/adaptive_1",
-    "--reuse database/data/v2/adaptive_1",
-    f"pipeline store {DB}/adaptive_1/spec.toml --out {DB}/v2_adaptive_1.h5",
-    f"--no-evaluation --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 --out {DB}/adaptive_2/model",
-    f"--database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 --batch 2 --n 512 --seed 2 --out {DB}/adaptive_2",
-    f"pipeline store {DB}/adaptive_2/spec.toml --out {DB}/v2_adaptive_2.h5"]
-SELECT = (f"fragmentation select --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 {DB}/v2_adaptive_2.h5 "
-          "--out out/pipeline/models/select --jobs 2")
-FINAL_TRAIN = (f"fragmentation train --database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 {DB}/v2_adaptive_2.h5 "
-               f"--test-database {DB}/v2_test.h5")
+N_BATCHES = 3                              # the Makefile's default ADAPT_BATCHES = 1 2 3
 
+
+def _stores(k: int) -> str:
+    """The stores batch k learns from: the Sobol store and the batches before it."""
+    return " ".join([f"{DB}/v2_train.h5"] + [f"{DB}/v2_adaptive_{b}.h5" for b in range(1, k)])
+
+
+ADAPTIVE = [step for k in range(1, N_BATCHES + 1) for step in (  # the adaptive stage, in the order it must run
+    f"fragmentation train --methods resample --no-evaluation --database {_stores(k)} --out {DB}/adaptive_{k}/model",
+    f"design next-batch --template database/specs/v2_train.toml --model {DB}/adaptive_{k}/model/resample.joblib",
+    f"--database {_stores(k)} --batch {k} --n 512 --seed {k} --out {DB}/adaptive_{k}",
+    f"--reuse database/data/v2/adaptive_{k}",
+    f"pipeline store {DB}/adaptive_{k}/spec.toml --out {DB}/v2_adaptive_{k}.h5")]
+SELECT = f"fragmentation select --database {_stores(N_BATCHES + 1)} --out out/pipeline/models/select --jobs 2"
+FINAL_TRAIN = f"fragmentation train --database {_stores(N_BATCHES + 1)} --test-database {DB}/v2_test.h5"
 
 def _steps(lines: list[str]) -> list[str]:
     return [" ".join(r.split(" -m ")[1].split()[0:2]) for r in _runs(lines)]
@@ -124,9 +126,11 @@ def test_changed_sweep_spec_resumes_it_and_retrains_without_recalibrating(box: P
     _newer(box / "database/specs/v2_train.toml")
     runs = _runs(_make(box, "-n", "maps", "calibrations"))
     batch = ["fragmentation train", "fragmentation design", "pipeline store"]    # model, design, store
-    assert _steps(runs) == ["pipeline store", *batch, *batch, "fragmentation select", "fragmentation train",
+    assert _steps(runs) == ["pipeline store", *batch * N_BATCHES, "fragmentation select", "fragmentation train",
                             "pipeline map-config", "rockfall run", "rockfall compare"], runs
-    assert "v2_train.toml" in runs[0] and "adaptive_2/spec.toml" in runs[6] and "--test-database" in runs[8]
+    last = 3 * N_BATCHES
+    assert "v2_train.toml" in runs[0] and f"adaptive_{N_BATCHES}/spec.toml" in runs[last] \
+        and "--test-database" in runs[last + 2]
 
 
 def test_new_resolution_recalibrates_every_material(box: Path) -> None:
@@ -156,20 +160,21 @@ def test_partial_learning_curve_is_resumed_not_taken_as_made(box: Path) -> None:
 def test_changed_adaptive_store_redesigns_only_the_later_batches(box: Path) -> None:
     _newer(box / f"{DB}/v2_adaptive_1.h5.provenance.json")
     runs = _runs(_make(box, "-n", "maps"))
-    assert _steps(runs) == ["fragmentation train", "fragmentation design", "pipeline store", "fragmentation select",
-                            "fragmentation train", "pipeline map-config", "rockfall run", "rockfall compare"], runs
+    batch = ["fragmentation train", "fragmentation design", "pipeline store"]    # model, design, store
+    assert _steps(runs) == [*batch * (N_BATCHES - 1), "fragmentation select", "fragmentation train",
+                            "pipeline map-config", "rockfall run", "rockfall compare"], runs
     assert runs[0].endswith(f"--out {DB}/adaptive_2/model") and f"--model {DB}/adaptive_2/model/" in runs[1]
 
 
 def test_more_batches_learn_from_every_store_before_them(box: Path) -> None:
-    lines = _make(box, "-n", "maps", "ADAPT_BATCHES=1 2 3", "N_ADAPT=64")
+    more = N_BATCHES + 1
+    lines = _make(box, "-n", "maps", "ADAPT_BATCHES=" + " ".join(str(k) for k in range(1, more + 1)), "N_ADAPT=64")
     runs = _runs(lines)
     assert _steps(runs)[:3] == ["fragmentation train", "fragmentation design", "pipeline store"], runs
-    assert runs[0].endswith(f"--database {DB}/v2_train.h5 {DB}/v2_adaptive_1.h5 {DB}/v2_adaptive_2.h5 "
-                            f"--out {DB}/adaptive_3/model")
-    assert "--batch 3 --n 64" in " ".join(lines) and FINAL_TRAIN.replace(
-        "v2_adaptive_2.h5", f"v2_adaptive_2.h5 {DB}/v2_adaptive_3.h5") in runs[4]
-    assert SELECT.replace("v2_adaptive_2.h5", f"v2_adaptive_2.h5 {DB}/v2_adaptive_3.h5") in runs[3]
+    assert runs[0].endswith(f"--database {_stores(more)} --out {DB}/adaptive_{more}/model")
+    assert f"--batch {more} --n 64" in " ".join(lines)
+    assert SELECT.replace(_stores(N_BATCHES + 1), _stores(more + 1)) in runs[3]
+    assert FINAL_TRAIN.replace(_stores(N_BATCHES + 1), _stores(more + 1)) in runs[4]
     out = subprocess.run(["make", "-C", str(box), "-n", "maps", "ADAPT_BATCHES=1 3"], capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 2 and 'ADAPT_BATCHES = "1 3": must count 1, 2, ...' in out.stderr
