@@ -142,7 +142,8 @@ db-snapshot: | $(STAMP)
 # as a points spec adaptive_k/spec.toml (+ points.csv, design.json), run into its own store v2_adaptive_k.h5
 # (resumes). A batch is designed once: db-snapshot commits it ($(DB_COMMITTED)/adaptive_k/) beside its partial
 # store, and a later sitting, on any machine, takes it as it is when its design.json names the same training data
-# (--reuse; a retrained model need not rank candidates bit for bit alike elsewhere) and resumes that store.
+# (--reuse; a retrained model need not rank candidates bit for bit alike elsewhere) and resumes that store. Its
+# design model (adaptive_k/model/) is trained only when there is no such batch (next-batch without --model exits 1).
 # The design models are trained without a held-out set: no design step reads $(TEST_STORE).
 N_ADAPT       := 512
 ADAPT_BATCHES := 1 2 3
@@ -154,20 +155,19 @@ adapt_store   = $(PIPE)/db/v2_adaptive_$(1).h5
 adapt_from    = $(strip $(STORE) $(foreach b,$(wordlist 2,$(1),0 $(ADAPT_BATCHES)),$(call adapt_store,$(b))))
 ADAPT_STORES := $(foreach b,$(ADAPT_BATCHES),$(call adapt_store,$(b)))
 ADAPT_SPECS  := $(ADAPT_BATCHES:%=$(PIPE)/db/adaptive_%/spec.toml)
-ADAPT_MODELS := $(ADAPT_BATCHES:%=$(PIPE)/db/adaptive_%/model/resample.joblib.provenance.json)
+next_batch    = $(PY) -m fragmentation design next-batch --template $(DB_SPEC) --database $(call adapt_from,$(1)) \
+	--batch $(1) --n $(N_ADAPT) --seed $(1) --out $(PIPE)/db/adaptive_$(1)
 
 .SECONDEXPANSION:
-$(PIPE)/db/adaptive_%/model/resample.joblib.provenance.json: \
-		$$(addsuffix .provenance.json,$$(call adapt_from,$$*)) | $(STAMP)
-	$(PY) -m fragmentation train --methods resample --no-evaluation --database $(call adapt_from,$*) --out $(@D)
-	$(PIPELINE) stamp $(@D)/resample.joblib --inputs $(call adapt_from,$*) \
-		--command "fragmentation train --methods resample --no-evaluation"
-
-$(PIPE)/db/adaptive_%/spec.toml: $(PIPE)/db/adaptive_%/model/resample.joblib.provenance.json $(DB_SPEC) | $(STAMP)
-	$(PY) -m fragmentation design next-batch --template $(DB_SPEC) --model $(@D)/model/resample.joblib \
-		--database $(call adapt_from,$*) --batch $* --n $(N_ADAPT) --seed $* --out $(@D) \
-		--reuse $(DB_COMMITTED)/adaptive_$*
-	$(PIPELINE) stamp $@ --inputs $(DB_SPEC) $(@D)/model/resample.joblib $(@D)/points.csv \
+$(PIPE)/db/adaptive_%/spec.toml: $$(addsuffix .provenance.json,$$(call adapt_from,$$*)) $(DB_SPEC) | $(STAMP)
+	$(call next_batch,$*) --reuse $(DB_COMMITTED)/adaptive_$*; rc=$$?; [ $$rc -le 1 ] || exit $$rc; \
+	if [ $$rc -eq 1 ]; then \
+		$(PY) -m fragmentation train --methods resample --no-evaluation --database $(call adapt_from,$*) \
+			--out $(@D)/model && \
+		$(PIPELINE) stamp $(@D)/model/resample.joblib --inputs $(call adapt_from,$*) \
+			--command "fragmentation train --methods resample --no-evaluation" && \
+		$(call next_batch,$*) --model $(@D)/model/resample.joblib; fi
+	$(PIPELINE) stamp $@ --inputs $(DB_SPEC) $(call adapt_from,$*) $(@D)/points.csv \
 		--command "fragmentation design next-batch --batch $* --n $(N_ADAPT)"
 
 $(PIPE)/db/v2_adaptive_%.h5.provenance.json: $(PIPE)/db/adaptive_%/spec.toml | $(STAMP)
@@ -221,7 +221,7 @@ calibrations: $(MATERIALS:%=$(CAL_RESULTS)/%/result.json)
 # the granite of Table 3-2 alone (database resolution, warm start, resumable)
 calibrate-granite: $(CAL_RESULTS)/granite/result.json
 database: $(STORE).provenance.json $(TEST_STORE).provenance.json adaptive
-adaptive: $(ADAPT_MODELS) $(ADAPT_SPECS) $(ADAPT_STORES:%=%.provenance.json)
+adaptive: $(ADAPT_SPECS) $(ADAPT_STORES:%=%.provenance.json)
 models: $(MODELS)/resample.joblib.provenance.json
 # the demo's model (committed, $(dir $(MODEL))) from the pipeline's: the resample model, its held-out report,
 # the cross-validated choice of its options and, when `make learning-curve` has completed it, the learning curve;

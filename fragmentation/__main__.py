@@ -130,7 +130,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="impacts (space-filling Sobol: a power of 2; next-batch: at most 10000)")
     d.add_argument("--design", choices=("sobol", "lhs"), default="sobol", help="space-filling design")
     d.add_argument("--seed", type=int, default=1, help="design seed (next-batch: of the candidate pool)")
-    d.add_argument("--model", type=Path, help="next-batch: the resample model of the stores so far")
+    d.add_argument("--model", type=Path, help="next-batch: the resample model of the stores so far (without it, "
+                                             "only a batch that --reuse holds is placed; else exit 1)")
     d.add_argument("--database", type=Path, nargs="+", help="next-batch: the stores that model was trained on")
     d.add_argument("--batch", type=int, help="next-batch: the batch number k (1, 2, ...); its packing seeds are "
                                              "200000 + 10000 k + i")

@@ -12,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
+from rockfrag.cli import IncompleteError
 from rockfrag.tomlout import dumps
 from rockfrag.validation import InputError, check_integer
 
 from .design import LOG_INPUTS, batch_first_seed, propose_batch
-from .schema import INPUTS
+from .schema import INPUTS, KS_KN
 
 BATCH_SPEC, BATCH_POINTS, BATCH_RECORD = "spec.toml", "points.csv", "design.json"
 BATCH_FILES = (BATCH_POINTS, BATCH_RECORD, BATCH_SPEC)      # the spec last: the file make waits for
@@ -135,36 +136,45 @@ def committed_batch(reuse: Path, record: dict) -> dict[str, str] | None:
 
 
 def next_batch(args: argparse.Namespace, template: dict) -> str:
-    """Propose batch args.batch with the resample model args.model of the stores args.database."""
+    """Batch args.batch of the stores args.database: the one in args.reuse when it was designed from the same
+    stores, spec, size and seed (committed_batch), else proposed by args.model, the resample model of those
+    stores. Without --model a batch that is not there to reuse is not designed (IncompleteError, exit 1), so a
+    caller trains the design model only when it is needed (the Makefile's adaptive stage)."""
     from .dataset import read_database
     from .model import load_model
     from .train import read_datasets
-    if args.model is None or not args.database or args.batch is None:
-        raise InputError("design next-batch needs --model (a resample model), --database (the stores it was "
-                         "trained on) and --batch (the batch number, 1, 2, ...)")
+    if not args.database or args.batch is None or (args.model is None and args.reuse is None):
+        raise InputError("design next-batch needs --database (the stores so far), --batch (the batch number, 1, "
+                         "2, ...) and --model (their resample model), --reuse (a batch designed before) or both")
     first = batch_first_seed(args.batch, args.n)
-    model = load_model(args.model)
     train = read_datasets(args.database, "--database")
-    if model.metadata["database"]["content_sha256"] != train.content_sha256:
-        raise InputError(f"--model {args.model} was trained on other data than --database "
-                         f"{' '.join(map(str, args.database))}: give the stores it was trained on")
     seeds = np.concatenate([read_database(p)["seed"].to_numpy() for p in args.database])
     taken = seeds[(seeds >= first) & (seeds < first + args.n)]
     if taken.size:
         raise InputError(f"--batch {args.batch}: its packing seeds {first} … {first + args.n - 1} include "
                          f"{int(taken.min())}, already in --database (is this batch in there already?)")
-    X = np.column_stack([train.X, train.ks_kn]) if len(model.inputs) > len(INPUTS) else train.X
-    spec = batch_spec(template, model.inputs, args.batch, args.n, first)
+    inputs = INPUTS + ((KS_KN,) if train.varies_ks_kn else ())       # a resample model's (model.train_model)
+    spec = batch_spec(template, inputs, args.batch, args.n, first)
     record = {"batch": args.batch, "n": args.n, "seed": args.seed,
               "training_content_sha256": train.content_sha256, "spec": spec}
+    note = ""
     if args.reuse is not None:
         texts = committed_batch(args.reuse, record)
         if texts is not None:
             path = _place(args.out, texts)
             return f"wrote {path}: batch {args.batch} as designed before ({args.reuse}, same training data and spec)"
         note = f" ({args.reuse} holds no batch designed from these stores and this spec: designed anew)"
-    else:
-        note = ""
+        if args.model is None:
+            raise IncompleteError(f"batch {args.batch} not designed: {args.reuse} holds no batch designed from "
+                                  f"these stores and this spec; give --model to design it")
+    model = load_model(args.model)
+    if model.metadata["database"]["content_sha256"] != train.content_sha256:
+        raise InputError(f"--model {args.model} was trained on other data than --database "
+                         f"{' '.join(map(str, args.database))}: give the stores it was trained on")
+    if tuple(model.inputs) != inputs:
+        raise InputError(f"--model {args.model} takes the inputs {', '.join(model.inputs)}; a batch of these "
+                         f"stores places {', '.join(inputs)} (train the model with the default options)")
+    X = np.column_stack([train.X, train.ks_kn]) if len(inputs) > len(INPUTS) else train.X
     pts, scores = propose_batch(model, args.n, X, seed=args.seed)        # columns: model.inputs, as spec's
     path = write_batch(args.out, spec, pts, (
         f"Written by `python -m fragmentation design next-batch --batch {args.batch}` from {args.template.name}, "

@@ -111,6 +111,15 @@ def test_next_batch_reuses_a_batch_designed_before_only_for_the_same_data(design
     assert "designed anew" in capsys.readouterr().out
     assert json.loads((out / "design.json").read_text())["seed"] == 5
     assert load_spec(out / "spec.toml").varied_matrix()[0, -1] != 45.0
+    # without --model: the committed batch is placed (no model needed), another one is not designed (exit 1)
+    bare = ["design", "next-batch", "--template", TEMPLATE, "--database", str(store), "--batch", "1", "--n", "16",
+            "--reuse", str(committed)]
+    capsys.readouterr()
+    assert main([*bare, "--seed", "4", "--out", str(tmp_path / "bare")]) == 0
+    assert (tmp_path / "bare/points.csv").read_text() == (committed / "points.csv").read_text()
+    assert main([*bare, "--seed", "5", "--out", str(tmp_path / "none")]) == 1
+    assert "holds no batch designed from these stores and this spec; give --model" in capsys.readouterr().err
+    assert not (tmp_path / "none").exists()
 
 
 def test_next_batch_refusals_name_the_option(design_model, tmp_path, capsys):
@@ -122,6 +131,9 @@ def test_next_batch_refusals_name_the_option(design_model, tmp_path, capsys):
     assert f"--n = {BATCH_SEED_STRIDE + 1}: must be an integer in [1, {BATCH_SEED_STRIDE}]" in capsys.readouterr().err
     assert _next_batch(model, store, out, "--n", "8") == 2
     assert "--batch (the batch number" in capsys.readouterr().err
+    assert main(["design", "next-batch", "--template", TEMPLATE, "--database", str(store), "--batch", "1",
+                 "--out", str(out)]) == 2
+    assert "--model (their resample model), --reuse (a batch designed before) or both" in capsys.readouterr().err
     other = tmp_path / "other.csv"
     synthetic_frame(space_filling_inputs(128, seed=1), seed=1, scatter=1.0).to_csv(other, index=False)
     assert _next_batch(model, other, out, "--batch", "1", "--n", "8") == 2

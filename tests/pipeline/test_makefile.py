@@ -55,7 +55,7 @@ def box(tmp_path: Path) -> Path:
         (tmp_path / f"database/specs/{name}.toml").write_text(SPEC.format(n=250))
     (tmp_path / ".venv").mkdir()
     (tmp_path / ".venv/.setup-done").touch()
-    for d in ("out/pipeline/materials/250", *(f"{DB}/adaptive_{k}/model" for k in range(1, N_BATCHES + 1)),
+    for d in ("out/pipeline/materials/250", *(f"{DB}/adaptive_{k}" for k in range(1, N_BATCHES + 1)),
               "out/pipeline/models/select", "out/pipeline/scene/quarry",
               "out/pipeline/maps/quarry_with", "out/pipeline/maps/quarry_without", "out/pipeline/maps/comparison",
               "calibration/results/granite", "calibration/results/sandstone"):
@@ -74,11 +74,13 @@ def _stores(k: int) -> str:
 
 
 ADAPTIVE = [step for k in range(1, N_BATCHES + 1) for step in (  # the adaptive stage, in the order it must run
+    f"design next-batch --template database/specs/v2_train.toml --database {_stores(k)} --batch {k} --n 512 "
+    f"--seed {k} --out {DB}/adaptive_{k} --reuse database/data/v2/adaptive_{k}",
+    # the design model only when the committed batch is not the one these stores make (next-batch's exit 1)
     f"fragmentation train --methods resample --no-evaluation --database {_stores(k)} --out {DB}/adaptive_{k}/model",
-    f"design next-batch --template database/specs/v2_train.toml --model {DB}/adaptive_{k}/model/resample.joblib",
-    f"--database {_stores(k)} --batch {k} --n 512 --seed {k} --out {DB}/adaptive_{k}",
-    f"--reuse database/data/v2/adaptive_{k}",
+    f"--out {DB}/adaptive_{k} --model {DB}/adaptive_{k}/model/resample.joblib",
     f"pipeline store {DB}/adaptive_{k}/spec.toml --out {DB}/v2_adaptive_{k}.h5")]
+BATCH = ["fragmentation design", "fragmentation train", "fragmentation design", "pipeline store"]  # one batch's
 SELECT = f"fragmentation select --database {_stores(N_BATCHES + 1)} --out out/pipeline/models/select --jobs 2"
 FINAL_TRAIN = f"fragmentation train --database {_stores(N_BATCHES + 1)} --test-database {DB}/v2_test.h5"
 
@@ -125,10 +127,9 @@ def test_touched_material_reruns_only_its_dependants(box: Path) -> None:
 def test_changed_sweep_spec_resumes_it_and_retrains_without_recalibrating(box: Path) -> None:
     _newer(box / "database/specs/v2_train.toml")
     runs = _runs(_make(box, "-n", "maps", "calibrations"))
-    batch = ["fragmentation train", "fragmentation design", "pipeline store"]    # model, design, store
-    assert _steps(runs) == ["pipeline store", *batch * N_BATCHES, "fragmentation select", "fragmentation train",
+    assert _steps(runs) == ["pipeline store", *BATCH * N_BATCHES, "fragmentation select", "fragmentation train",
                             "pipeline map-config", "rockfall run", "rockfall compare"], runs
-    last = 3 * N_BATCHES
+    last = len(BATCH) * N_BATCHES
     assert "v2_train.toml" in runs[0] and f"adaptive_{N_BATCHES}/spec.toml" in runs[last] \
         and "--test-database" in runs[last + 2]
 
@@ -160,21 +161,21 @@ def test_partial_learning_curve_is_resumed_not_taken_as_made(box: Path) -> None:
 def test_changed_adaptive_store_redesigns_only_the_later_batches(box: Path) -> None:
     _newer(box / f"{DB}/v2_adaptive_1.h5.provenance.json")
     runs = _runs(_make(box, "-n", "maps"))
-    batch = ["fragmentation train", "fragmentation design", "pipeline store"]    # model, design, store
-    assert _steps(runs) == [*batch * (N_BATCHES - 1), "fragmentation select", "fragmentation train",
+    assert _steps(runs) == [*BATCH * (N_BATCHES - 1), "fragmentation select", "fragmentation train",
                             "pipeline map-config", "rockfall run", "rockfall compare"], runs
-    assert runs[0].endswith(f"--out {DB}/adaptive_2/model") and f"--model {DB}/adaptive_2/model/" in runs[1]
+    assert f"--batch 2 --n 512 --seed 2 --out {DB}/adaptive_2 --reuse" in runs[0]
+    assert f"--model {DB}/adaptive_2/model/" in runs[2]
 
 
 def test_more_batches_learn_from_every_store_before_them(box: Path) -> None:
     more = N_BATCHES + 1
     lines = _make(box, "-n", "maps", "ADAPT_BATCHES=" + " ".join(str(k) for k in range(1, more + 1)), "N_ADAPT=64")
     runs = _runs(lines)
-    assert _steps(runs)[:3] == ["fragmentation train", "fragmentation design", "pipeline store"], runs
-    assert runs[0].endswith(f"--database {_stores(more)} --out {DB}/adaptive_{more}/model")
-    assert f"--batch {more} --n 64" in " ".join(lines)
-    assert SELECT.replace(_stores(N_BATCHES + 1), _stores(more + 1)) in runs[3]
-    assert FINAL_TRAIN.replace(_stores(N_BATCHES + 1), _stores(more + 1)) in runs[4]
+    assert _steps(runs)[:len(BATCH)] == BATCH, runs
+    assert f"--database {_stores(more)} --batch {more} --n 64" in runs[0]
+    assert runs[1].rstrip(" \\").endswith(f"--database {_stores(more)}")
+    assert SELECT.replace(_stores(N_BATCHES + 1), _stores(more + 1)) in runs[len(BATCH)]
+    assert FINAL_TRAIN.replace(_stores(N_BATCHES + 1), _stores(more + 1)) in runs[len(BATCH) + 1]
     out = subprocess.run(["make", "-C", str(box), "-n", "maps", "ADAPT_BATCHES=1 3"], capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 2 and 'ADAPT_BATCHES = "1 3": must count 1, 2, ...' in out.stderr

@@ -237,8 +237,9 @@ def test_the_demo_asks_its_distributional_v2_model_about_the_calibrated_sandston
                              **calibrated_material(material))
     model, _ = load_fragmentation(fc)                      # refuses a material outside the model's box
     assert model.distributional and "ks_kn" in model.inputs
-    db = model.metadata["database"]                        # the Sobol store and the two adaptive batches
-    assert db["files"] == ["v2_train.h5", "v2_adaptive_1.h5", "v2_adaptive_2.h5"] and db["n_impacts"] >= 3000
+    db = model.metadata["database"]        # the Sobol store and the Makefile's default adaptive batches
+    batches = re.search(r"^ADAPT_BATCHES +:= *(.+)$", make, re.M).group(1).split()
+    assert db["files"] == ["v2_train.h5", *(f"v2_adaptive_{k}.h5" for k in batches)] and db["n_impacts"] >= 3000
     assert model.estimator.n_max == 600                    # the count's ceiling: the 600-sphere block
 
 
