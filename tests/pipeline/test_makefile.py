@@ -80,9 +80,10 @@ ADAPTIVE = [step for k in range(1, N_BATCHES + 1) for step in (  # the adaptive 
     f"fragmentation train --methods resample --no-evaluation --database {_stores(k)} --out {DB}/adaptive_{k}/model",
     f"--out {DB}/adaptive_{k} --model {DB}/adaptive_{k}/model/resample.joblib",
     f"pipeline store {DB}/adaptive_{k}/spec.toml --out {DB}/v2_adaptive_{k}.h5")]
-BATCH = ["fragmentation design", "fragmentation train", "fragmentation design", "pipeline store"]  # one batch's
+BATCH = ["fragmentation design", "fragmentation train", "fragmentation design", "pipeline store"]  # a batch's steps
 SELECT = f"fragmentation select --database {_stores(N_BATCHES + 1)} --out out/pipeline/models/select --jobs 2"
 FINAL_TRAIN = f"fragmentation train --database {_stores(N_BATCHES + 1)} --test-database {DB}/v2_test.h5"
+
 
 def _steps(lines: list[str]) -> list[str]:
     return [" ".join(r.split(" -m ")[1].split()[0:2]) for r in _runs(lines)]
