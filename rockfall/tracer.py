@@ -191,7 +191,7 @@ def entering_root(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
 
 def first_crossing(A: np.ndarray, V: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Smallest t > 0 with A t^2 / 2 + V t = c (c >= 0: distance to an edge ahead); inf if none."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):      # no root: inf, as intended
         a2 = 0.5 * A
         disc = V * V + 4.0 * a2 * c
         sq = np.sqrt(np.maximum(disc, 0.0))
@@ -465,9 +465,9 @@ class Tracer:
         vn = _dot(v1, n1)
         # time to cross the patch ahead (on an edge) or this step's time (inside a patch): the block leaves
         # the surface when gravity cannot turn its velocity onto the surface ahead within that time
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", over="ignore"):      # no speed across the edge: never crosses (inf)
             t_cross = np.where(on_x, h / np.abs(v1[:, 0]), np.where(on_y, h / np.abs(v1[:, 1]), dt))
-        takeoff = vn > g * n1[:, 2] * t_cross
+            takeoff = vn > g * n1[:, 2] * t_cross
         wall = vn < -mo.rolling_transition_velocity
         glide = ~(takeoff | wall)
         v1[glide] -= vn[glide, None] * n1[glide]
