@@ -17,7 +17,7 @@ from rockfrag.tomlout import dumps
 from rockfrag.validation import InputError, check_integer
 
 from .design import LOG_INPUTS, batch_first_seed, propose_batch
-from .schema import INPUTS, KS_KN
+from .schema import INPUTS
 
 BATCH_SPEC, BATCH_POINTS, BATCH_RECORD = "spec.toml", "points.csv", "design.json"
 BATCH_FILES = (BATCH_POINTS, BATCH_RECORD, BATCH_SPEC)      # the spec last: the file make waits for
@@ -141,7 +141,7 @@ def next_batch(args: argparse.Namespace, template: dict) -> str:
     stores. Without --model a batch that is not there to reuse is not designed (IncompleteError, exit 1), so a
     caller trains the design model only when it is needed (the Makefile's adaptive stage)."""
     from .dataset import read_database
-    from .model import load_model
+    from .model import load_model, resample_inputs
     from .train import read_datasets
     if not args.database or args.batch is None or (args.model is None and args.reuse is None):
         raise InputError("design next-batch needs --database (the stores so far), --batch (the batch number, 1, "
@@ -153,7 +153,7 @@ def next_batch(args: argparse.Namespace, template: dict) -> str:
     if taken.size:
         raise InputError(f"--batch {args.batch}: its packing seeds {first} … {first + args.n - 1} include "
                          f"{int(taken.min())}, already in --database (is this batch in there already?)")
-    inputs = INPUTS + ((KS_KN,) if train.varies_ks_kn else ())       # a resample model's (model.train_model)
+    inputs = resample_inputs(train.varies_ks_kn)          # those of the design model train_model makes
     spec = batch_spec(template, inputs, args.batch, args.n, first)
     record = {"batch": args.batch, "n": args.n, "seed": args.seed,
               "training_content_sha256": train.content_sha256, "spec": spec}
@@ -174,7 +174,7 @@ def next_batch(args: argparse.Namespace, template: dict) -> str:
     if tuple(model.inputs) != inputs:
         raise InputError(f"--model {args.model} takes the inputs {', '.join(model.inputs)}; a batch of these "
                          f"stores places {', '.join(inputs)} (train the model with the default options)")
-    X = np.column_stack([train.X, train.ks_kn]) if len(inputs) > len(INPUTS) else train.X
+    X = train.inputs_for(len(inputs))
     pts, scores = propose_batch(model, args.n, X, seed=args.seed)        # columns: model.inputs, as spec's
     path = write_batch(args.out, spec, pts, (
         f"Written by `python -m fragmentation design next-batch --batch {args.batch}` from {args.template.name}, "

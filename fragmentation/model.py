@@ -242,6 +242,12 @@ def stored_options(options: dict) -> dict:
     return json.loads(json.dumps(options))
 
 
+def resample_inputs(use_ks_kn: bool) -> tuple[str, ...]:
+    """The inputs of a resample model: the 7 of Table 5-2, plus ks_kn when it takes K_s/K_n (train_model's
+    default: when its training data vary it)."""
+    return INPUTS + ((KS_KN,) if use_ks_kn else ())
+
+
 def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = None,
                 threshold: float = FRAGMENTED_THRESHOLD, note: str | None = None,
                 design_box: dict[str, list[float]] | None = None, **options) -> FragmentationModel:
@@ -259,9 +265,9 @@ def train_model(ds: Dataset, method: str, *, database_file: str | Path | None = 
     inputs = INPUTS
     if method == "resample":
         options = {"use_ks_kn": ds.varies_ks_kn, **options}
-        inputs = INPUTS + ((KS_KN,) if options["use_ks_kn"] else ())
+        inputs = resample_inputs(options["use_ks_kn"])
     estimator = _ESTIMATORS[method](ds, threshold=threshold, **options)
-    X = np.column_stack([ds.X, ds.ks_kn]) if len(inputs) > len(INPUTS) else ds.X
+    X = ds.inputs_for(len(inputs))
     metadata = {
         "method": method, "description": estimator.description,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
