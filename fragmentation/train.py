@@ -8,6 +8,7 @@ the model of an active-learning design step, which must never see the held-out s
 """
 from __future__ import annotations
 
+import functools
 import sys
 from pathlib import Path
 
@@ -48,18 +49,23 @@ def read_store(path: Path, option: str) -> pd.DataFrame:
         raise InputError(f"{option} {path}: not a usable impact database ({exc})") from None
 
 
-def read_datasets(paths: list[Path], option: str) -> Dataset:
-    """The usable impacts of one or more database files (several stores of one design, e.g. the batches of
-    an active-learning design), concatenated. Missing or unreadable files are refused naming `option`."""
-    ds = None
+def read_stores(paths: list[Path], option: str) -> list[Dataset]:
+    """The usable impacts of each database file, one Dataset per file. Missing or unreadable files are refused
+    naming `option`."""
+    parts = []
     for path in paths:
         frame = read_store(path, option)
         try:
-            part = from_frame(frame)
+            parts.append(from_frame(frame))
         except (ValueError, KeyError) as exc:
             raise InputError(f"{option} {path}: not a usable impact database ({exc})") from None
-        ds = part if ds is None else ds.concat(part)
-    return ds
+    return parts
+
+
+def read_datasets(paths: list[Path], option: str) -> Dataset:
+    """The usable impacts of one or more database files (several stores of one design, e.g. the batches of
+    an active-learning design), concatenated. Missing or unreadable files are refused naming `option`."""
+    return functools.reduce(Dataset.concat, read_stores(paths, option))
 
 
 def design_box(paths: list[Path]) -> dict[str, list[float]] | None:
