@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -65,7 +66,7 @@ def box(tmp_path: Path) -> Path:
 
 
 DB = "out/pipeline/db"
-N_BATCHES = 3                              # the Makefile's default ADAPT_BATCHES = 1 2 3
+N_BATCHES = len(re.search(r"^ADAPT_BATCHES +:= *(.+)$", (ROOT / "Makefile").read_text(), re.M).group(1).split())
 
 
 def _stores(k: int) -> str:
