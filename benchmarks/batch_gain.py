@@ -10,7 +10,6 @@ scores the test batch: CRPS and median error of the 13 outputs (the leading thre
 13 of the CRPS relative to the first model's) and the 10-90 % coverage.
 """
 import argparse
-import functools
 import sys
 from pathlib import Path
 
@@ -19,7 +18,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from fragmentation.heldout import OUTPUT_NAMES, outputs13  # noqa: E402
 from fragmentation.selection import fold_forecast  # noqa: E402
-from fragmentation.dataset import Dataset  # noqa: E402
+from fragmentation.dataset import concatenate  # noqa: E402
 from fragmentation.train import read_stores, shared_inputs  # noqa: E402
 
 LEAD = ("n_fragments", "m1", "v1z")
@@ -31,7 +30,7 @@ def main() -> None:
     ap.add_argument("--test-database", type=Path, required=True, help="a later batch none of them holds")
     a = ap.parse_args()
     parts = read_stores(a.database, "--database") + read_stores([a.test_database], "--test-database")
-    ds = functools.reduce(Dataset.concat, parts)
+    ds = concatenate(parts)
     ends = np.cumsum([len(p.X) for p in parts[:-1]])
     held = np.arange(ends[-1], len(ds.X))
     if shared_inputs(ds.X[:ends[-1]], ds.X[held]):

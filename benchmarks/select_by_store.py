@@ -10,7 +10,6 @@ from its options, the data and the fragmentation sources options.json records). 
 10-90 % coverage of the 13 outputs (min … max, and the leading ones) and the median error of the leading outputs.
 """
 import argparse
-import functools
 import json
 import sys
 from pathlib import Path
@@ -20,7 +19,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from fragmentation.heldout import OUTPUT_NAMES, outputs13  # noqa: E402
 from fragmentation.selection import _key  # noqa: E402
-from fragmentation.dataset import Dataset  # noqa: E402
+from fragmentation.dataset import concatenate  # noqa: E402
 from fragmentation.train import read_stores  # noqa: E402
 
 LEAD = ("n_fragments", "m1", "v1z")
@@ -42,7 +41,7 @@ def main() -> None:
     a = ap.parse_args()
     doc = json.loads((a.select / "options.json").read_text())
     stores = read_stores(a.database, "--database")
-    ds = functools.reduce(Dataset.concat, stores)
+    ds = concatenate(stores)
     if ds.content_sha256 != doc["data_content_sha256"]:
         sys.exit(f"--database: not the data {a.select / 'options.json'} was chosen on")
     sizes = [len(s.X) for s in stores]

@@ -1,6 +1,7 @@
 """From a §2 database frame to arrays: the 7 inputs, the learning features and the local-frame targets."""
 from __future__ import annotations
 
+import functools
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,6 +60,11 @@ class Dataset:
                            (self.fractions, other.fractions), (self.v_local, other.v_local))),
                         self.block_radius, np.concatenate([self.ks_kn, other.ks_kn]),
                         np.concatenate([self.n_particles, other.n_particles]))
+
+
+def concatenate(parts: list[Dataset]) -> Dataset:
+    """The impacts of several Datasets of one block (e.g. the stores of one design), in order."""
+    return functools.reduce(Dataset.concat, parts)
 
 
 def _dataset(X: np.ndarray, n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray,

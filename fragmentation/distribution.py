@@ -265,7 +265,7 @@ class ResamplingEstimator:
                              f"got {spread_coverage!r}")
         self.threshold = threshold
         self.use_ks_kn = use_ks_kn
-        X = np.column_stack([ds.X, ds.ks_kn]) if use_ks_kn else ds.X
+        X = ds.inputs_for(8 if use_ks_kn else 7)
         if len(X) < 4:
             raise ValueError(f"resample needs at least 4 training impacts, got {len(X)}")
         F = model_features(X, feature_set)

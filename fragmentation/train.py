@@ -8,7 +8,6 @@ the model of an active-learning design step, which must never see the held-out s
 """
 from __future__ import annotations
 
-import functools
 import sys
 from pathlib import Path
 
@@ -19,7 +18,7 @@ from rockfrag.cli import IncompleteError
 from rockfrag.validation import InputError
 from rockfrag.version import file_sha256
 
-from .dataset import Dataset, from_frame, read_database
+from .dataset import Dataset, concatenate, from_frame, read_database
 from .evaluate import write_report
 from .heldout import evaluate_heldout, plot, write_evaluation
 from .model import FragmentationModel, load_model, stored_options, train_model
@@ -65,7 +64,7 @@ def read_stores(paths: list[Path], option: str) -> list[Dataset]:
 def read_datasets(paths: list[Path], option: str) -> Dataset:
     """The usable impacts of one or more database files (several stores of one design, e.g. the batches of
     an active-learning design), concatenated. Missing or unreadable files are refused naming `option`."""
-    return functools.reduce(Dataset.concat, read_stores(paths, option))
+    return concatenate(read_stores(paths, option))
 
 
 def design_box(paths: list[Path]) -> dict[str, list[float]] | None:
