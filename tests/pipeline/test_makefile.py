@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -13,6 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+from tests.makefile_vars import adapt_batches
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEC = """name = "v2-train-standin"
@@ -66,7 +67,7 @@ def box(tmp_path: Path) -> Path:
 
 
 DB = "out/pipeline/db"
-N_BATCHES = len(re.search(r"^ADAPT_BATCHES +:= *(.+)$", (ROOT / "Makefile").read_text(), re.M).group(1).split())
+N_BATCHES = len(adapt_batches())
 
 
 def _stores(k: int) -> str:

@@ -8,6 +8,7 @@ import pytest
 from rockfall.barrier import crossing_summary, crossings
 from rockfall.fragmentation_double import DoubleModel
 from rockfall.tracer import E_IMPACT, E_START, R_FRAGMENTED
+from tests.makefile_vars import adapt_batches, makefile_var
 from tests.rockfall.helpers import exact_config, plane_scene, trace
 
 
@@ -223,22 +224,20 @@ def test_a_run_refuses_a_block_material_outside_the_model_before_tracing(tmp_pat
 def test_the_demo_asks_its_distributional_v2_model_about_the_calibrated_sandstone():
     """`make demo`'s model (Makefile MODEL) is database v2's distributional model, trained on 600-sphere blocks
     (the calibration's resolution), and takes the calibrated sandstone (DEMO_MATERIAL) as it is."""
-    import re
     from pathlib import Path
     from rockfall.config import FragmentationConfig
     from rockfall.fragmentation_link import calibrated_material
     from rockfall.fragmentation_link import load_fragmentation
     root = Path(__file__).resolve().parents[2]
-    make = (root / "Makefile").read_text()
-    model_path = root / re.search(r"^MODEL +:= *(\S+)", make, re.M).group(1)
-    material = root / re.search(r"^DEMO_MATERIAL +:= *(\S+)", make, re.M).group(1)
+    model_path = root / makefile_var("MODEL")
+    material = root / makefile_var("DEMO_MATERIAL")
     assert model_path == root / "fragmentation/models/v2/resample.joblib"
     fc = FragmentationConfig(enabled=True, backend="module", model=str(model_path), clamp=True,
                              **calibrated_material(material))
     model, _ = load_fragmentation(fc)                      # refuses a material outside the model's box
     assert model.distributional and "ks_kn" in model.inputs
     db = model.metadata["database"]        # the Sobol store and the Makefile's default adaptive batches
-    batches = re.search(r"^ADAPT_BATCHES +:= *(.+)$", make, re.M).group(1).split()
+    batches = adapt_batches()
     assert db["files"] == ["v2_train.h5", *(f"v2_adaptive_{k}.h5" for k in batches)] and db["n_impacts"] >= 3000
     assert model.estimator.n_max == 600                    # the count's ceiling: the 600-sphere block
 
