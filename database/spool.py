@@ -10,6 +10,7 @@ import os
 import re
 from pathlib import Path
 
+from rockfrag.files import replace_durably
 from rockfrag.validation import InputError
 
 
@@ -17,25 +18,13 @@ class SpoolError(InputError, RuntimeError):
     """A spool that is not this sweep's (another spec) or cannot be read."""
 
 
-def fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 _LEFTOVER = re.compile(r"\.p\d{7}\.json\.\d+\.tmp")   # atomic_write's temporary name of a spool record
 
 
 def atomic_write(path: Path, data: bytes) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
+    tmp.write_bytes(data)
+    replace_durably(tmp, path)
 
 
 class Spool:

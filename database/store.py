@@ -37,12 +37,12 @@ import h5py
 import numpy as np
 import pandas as pd
 
+from rockfrag.files import replace_durably
 from rockfrag.validation import InputError
 
 from .parameters import PARAMETERS, REQUIRED
 from .runner import ENERGY_TERMS
 from .spec import SweepSpec
-from .spool import fsync_dir
 from .versions import Provenance
 
 FORMAT = "rockfall-impact-database"
@@ -341,13 +341,7 @@ def write_store(path: str | Path, spec: SweepSpec, records: dict[int, dict], pro
         put("timing/wall_time_s", col("wall_time_s", np.nan, np.float64), unit="s")
         for key in ("runner_wall_time_s", "cpu_time_s"):
             put(f"timing/{key}", np.array([r[key] for r in recs], dtype=np.float64), unit="s")
-    fd = os.open(tmp, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
+    replace_durably(tmp, path)
 
 
 def _strs(a: np.ndarray) -> list[str]:

@@ -15,7 +15,7 @@ from rockfrag.version import file_sha256, repo_relative
 
 from rockfrag.tomlout import dumps
 
-from rockfrag.files import write_json_atomic
+from rockfrag.files import write_json_atomic, write_text_atomic
 
 from .provenance import record, sidecar, write_if_changed
 
@@ -156,10 +156,7 @@ def map_config(scene_config: Path, calibration: Path, model: Path, spec: Path, o
               f" and {model.as_posix()}: do not edit\nclamp = true clamps the impact conditions only (speed, "
               f"angle, ground); the material was checked inside the model's ranges")
     # always rewritten: the runs must follow a new model or calibration even when the config text is the same
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(dumps(raw, header))
-    os.replace(tmp, out)
+    write_text_atomic(out, dumps(raw, header))
     write_json_atomic(sidecar(out), record([scene_config, calibration, model, meta_path, spec],
                                            material=res.get("material"), micro_parameters=material))
     return out

@@ -26,6 +26,27 @@ def replaced_atomically(path: str | Path, suffix: str = ".tmp") -> Iterator[Path
         raise
 
 
+def fsync_dir(path: str | Path) -> None:
+    """Flush a directory's entries (a rename in it) to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def replace_durably(tmp: str | Path, path: str | Path) -> None:
+    """Rename a fully written `tmp` over `path` so that a power cut leaves the old file or the new one, whole:
+    the data are flushed before the rename, the directory after it."""
+    fd = os.open(tmp, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)
+    fsync_dir(Path(path).parent)
+
+
 def write_text_atomic(path: str | Path, text: str) -> None:
     with replaced_atomically(path) as tmp:
         tmp.write_text(text)
