@@ -39,7 +39,7 @@ JUDGED = {"n_fragments": 0, "m1": 1, "m2": 2, "v1x": 11, "v1y": 12, "v1z": 13}  
 
 def _inputs(ds) -> np.ndarray:
     """The model's inputs: the 7, plus K_s/K_n where the store varies it (as `train` and `select` give them)."""
-    return ds.inputs_for(8 if ds.varies_ks_kn else 7)
+    return ds.inputs(ds.varies_ks_kn)
 
 
 def _outputs(z: np.ndarray, speed: np.ndarray, n_max: float | None) -> np.ndarray:

@@ -33,7 +33,7 @@ def main() -> None:
     scores = {name: {s: np.empty_like(y) for s in ("crps", "median error", "coverage")} for name in ("k", "2k")}
     for train, held in KFold(a.folds, shuffle=True, random_state=1).split(ds.X):
         est = ResamplingEstimator(ds.subset(train), use_ks_kn=ds.varies_ks_kn)     # the inputs `train` gives it
-        ens = ensemble_outputs(est, ds.inputs_for(8 if est.use_ks_kn else 7)[held])  # (m, 13, k)
+        ens = ensemble_outputs(est, ds.inputs(est.use_ks_kn)[held])  # (m, 13, k)
         mirrored = ens.copy()
         mirrored[:, LATERAL] *= -1.0
         for name, e in (("k", ens), ("2k", np.concatenate([ens, mirrored], axis=-1))):

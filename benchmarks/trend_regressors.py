@@ -60,7 +60,7 @@ def main() -> None:
     a = ap.parse_args()
     warnings.simplefilter("ignore", ConvergenceWarning)
     ds = read_datasets(a.database, "--database")
-    F = model_features(ds.inputs_for(8 if ds.varies_ks_kn else 7))
+    F = model_features(ds.inputs(ds.varies_ks_kn))
     U = (F - F.mean(0)) / F.std(0)
     Z = to_z(ds.n_fragments, ds.fractions, ds.v_local, ds.X[:, 5])
     Zs = (Z - Z.mean(0)) / Z.std(0)

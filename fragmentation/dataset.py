@@ -40,9 +40,13 @@ class Dataset:
     def varies_ks_kn(self) -> bool:
         return bool(np.ptp(self.ks_kn) > 1e-12 * max(abs(self.ks_kn).max(), 1e-300))
 
+    def inputs(self, with_ks_kn: bool) -> np.ndarray:
+        """The 7 inputs, plus K_s/K_n as an 8th column when the model takes it."""
+        return np.column_stack([self.X, self.ks_kn]) if with_ks_kn else self.X
+
     def inputs_for(self, n_inputs: int) -> np.ndarray:
         """The inputs of a model with n_inputs columns: the 7, plus K_s/K_n when it is the model's 8th."""
-        return np.column_stack([self.X, self.ks_kn]) if n_inputs > self.X.shape[1] else self.X
+        return self.inputs(n_inputs > self.X.shape[1])
 
     def fragmented(self, threshold: float = FRAGMENTED_THRESHOLD) -> np.ndarray:
         """Heavily fragmented: the largest fragment holds less than `threshold` of the block's mass."""

@@ -265,7 +265,7 @@ class ResamplingEstimator:
                              f"got {spread_coverage!r}")
         self.threshold = threshold
         self.use_ks_kn = use_ks_kn
-        X = ds.inputs_for(8 if use_ks_kn else 7)
+        X = ds.inputs(use_ks_kn)
         if len(X) < 4:
             raise ValueError(f"resample needs at least 4 training impacts, got {len(X)}")
         F = model_features(X, feature_set)

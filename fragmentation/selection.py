@@ -71,7 +71,7 @@ def fold_forecast(ds: Dataset, train: np.ndarray, held: np.ndarray, options: dic
     """A model with `options` trained on the rows `train` of `ds`, asked about the rows `held`: per held row and
     output (13), the predicted median, the CRPS and whether the 10-90 % interval covers the stored outcome."""
     est = ResamplingEstimator(ds.subset(train), use_ks_kn=ds.varies_ks_kn, **options)
-    Xq = ds.inputs_for(8 if est.use_ks_kn else 7)[held]
+    Xq = ds.inputs(est.use_ks_kn)[held]
     ens = ensemble_outputs(est, Xq)
     y = outputs13(ds.n_fragments[held], ds.fractions[held], ds.v_local[held])
     lo, hi = np.quantile(ens, [0.1, 0.9], axis=-1)
