@@ -13,7 +13,9 @@ Variants (all with the trend metric and the weight decay the v2 model chose, one
   their v1x, v1z (the block's rebound, a smooth function of the inputs that the 41-output trend fits poorly),
   each member by its own regime's trend; the spread factors stay those of the base model.
 Each writes the out-of-fold median error, CRPS and 10-90 % coverage of the 13 judged outputs, overall and by
-band of the true count; --compare prints them against the first file.
+band of the true count; --compare prints them against the first file. --intact-regressors asks how well the
+intact blocks' rebound can be predicted at all: 5-fold CV on the intact impacts alone of a 10-nearest-neighbour
+regression and of one 32-unit MLP (the trend's kind) on the standardised features, v1x and v1z over V.
 """
 import argparse
 import json
@@ -123,6 +125,29 @@ def run(database: list[Path], variant: str, folds: int) -> dict:
             "coverage_10_90": cover.mean(axis=0).tolist(), "by_count": bands}
 
 
+def intact_regressors(database: list[Path]) -> None:
+    from sklearn.model_selection import cross_val_predict
+    from sklearn.neighbors import KNeighborsRegressor
+    from sklearn.neural_network import MLPRegressor
+    ds = read_datasets(database, "--database")
+    s = ds.n_fragments == 1
+    X = ds.inputs(ds.varies_ks_kn)[s]
+    F = distribution.model_features(X)
+    F = (F - F.mean(axis=0)) / F.std(axis=0)
+    folds = KFold(5, shuffle=True, random_state=1)
+    print(f"{s.sum()} intact impacts of {len(s)}: mean absolute error of v (m/s), 5-fold CV")
+    for axis, name in ((0, "v1x"), (2, "v1z")):
+        v = ds.v_local[s, 0, axis]
+        print(f"  {name}: mean absolute deviation about the median {np.abs(v - np.median(v)).mean():.3f}")
+        for label, reg in (("10-NN", KNeighborsRegressor(10, weights="distance")),
+                           ("MLP (32)", MLPRegressor((32,), activation="tanh", solver="lbfgs", alpha=0.01,
+                                                     max_iter=3000, random_state=0))):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                pred = cross_val_predict(reg, F, v / X[:, 5], cv=folds) * X[:, 5]
+            print(f"    {label}: {np.abs(pred - v).mean():.3f}")
+
+
 def compare(paths: list[Path]) -> None:
     base, *others = [json.loads(p.read_text()) for p in paths]
     for o in others:
@@ -147,9 +172,12 @@ def main() -> None:
     ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--out", type=Path)
     ap.add_argument("--compare", type=Path, nargs="+", help="result files: the first is the reference")
+    ap.add_argument("--intact-regressors", action="store_true")
     a = ap.parse_args()
     if a.compare:
         return compare(a.compare)
+    if a.intact_regressors and a.database:
+        return intact_regressors(a.database)
     if not a.database or a.out is None:
         ap.error("--database and --out are needed to run a variant (or --compare FILES)")
     a.out.write_text(json.dumps(run(a.database, a.variant, a.folds), indent=1) + "\n")
