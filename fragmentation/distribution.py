@@ -19,6 +19,10 @@ which the trends are smooth and the scatter roughly homogeneous (the logit: to_z
   intervals cover 80 % of the training impacts left out one at a time (_calibrate_spread): the neighbourhood
   size is chosen for the CRPS of all 41 outputs together and is too wide for the leading ones. The factor keeps
   the median and every member's rank, so the joint structure stays.
+- Option intact_trend: a member whose block stayed whole (count 1) has its rebound (the largest fragment's v_x,
+  v_z) moved by a second trend fitted on the intact impacts alone, m_I(x) + (z_j − m_I₋(x_j)); the others keep
+  m(x). Each sample is still one stored outcome, so the joint structure stays; the median and quantiles of
+  those two columns are then taken over the moved members at each query (their spread is left unscaled).
 "Nearest" in one of three metrics: the standardised features; the features weighted by a ridge fit's
 sensitivity of the leading outputs (count, largest masses: in 8-D most inputs hardly move them, and an
 isotropic neighbourhood spends itself on those); or the trend's own prediction of those leading outputs
@@ -41,6 +45,7 @@ then made physically consistent by postprocess.make_outcome_consistent.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -61,6 +66,7 @@ ALPHA_CANDIDATES = (0.01, 0.1, 1.0)           # the trend MLP's L2 weight decay
 SPREAD_COVERAGE = 0.80                        # the 10-90 % interval's leave-one-out coverage spreads are scaled to
 SPREAD_GRID = np.linspace(0.2, 4.0, 381)      # candidate factors on a neighbourhood's spread
 DISTILL_POINTS = 4000                         # uniform draws in the input box a TrendEnsemble's student learns at
+REBOUND_COLUMNS = (11, 13)                    # z columns of the largest fragment's v_x, v_z: an intact block's rebound
 
 
 FEATURE_SETS = ("inputs", "energy")          # what the trend and the neighbourhoods see (model_features)
@@ -243,7 +249,7 @@ class ResamplingEstimator:
                  alpha: float | None = None,
                  seed: int = 0, max_iter: int = 3000, folds: int = 5, metric: str | None = None,
                  trend_members: int = 1, spread_coverage: float | None = SPREAD_COVERAGE,
-                 feature_set: str = "inputs", count_transform: str | None = None):
+                 feature_set: str = "inputs", count_transform: str | None = None, intact_trend: bool = False):
         if feature_set not in FEATURE_SETS:
             raise ValueError(f"feature_set must be one of {FEATURE_SETS}, got {feature_set!r}")
         if count_transform is None:            # the logit where the blocks' particle count is known
@@ -263,6 +269,8 @@ class ResamplingEstimator:
         if spread_coverage is not None and not 0.0 < spread_coverage < 1.0:
             raise ValueError(f"spread_coverage must lie in (0, 1) or be None (spreads as found), "
                              f"got {spread_coverage!r}")
+        if not isinstance(intact_trend, (bool, np.bool_)):
+            raise ValueError(f"intact_trend must be true or false, got {intact_trend!r}")
         self.threshold = threshold
         self.use_ks_kn = use_ks_kn
         X = ds.inputs(use_ks_kn)
@@ -325,6 +333,9 @@ class ResamplingEstimator:
         self.selection.update(seed=seed, folds=folds, n_train=len(X))
         _, nb = self._tree.query(self.S, k=self.k)
         self.neighbours = nb.reshape(len(U), self.k)
+        self.rebound = np.array([c for c in REBOUND_COLUMNS if intact_trend and self.shift[c]], dtype=int)
+        if self.rebound.size:
+            self._fit_intact_trend(ds.n_fragments == 1, folds_of, lambda: mlp(best["alpha"]))
         # quantiles of each neighbourhood's residuals about the trend (shifted outputs) or outcomes: (3, n, 41)
         self.R_quantiles = np.quantile(self._residuals()[self.neighbours], [0.1, 0.5, 0.9], axis=1)
         self.spread = np.ones(self.Z.shape[1])
@@ -332,9 +343,29 @@ class ResamplingEstimator:
             self.spread, loo_coverage = self._calibrate_spread(spread_coverage)
             self.selection.update(spread=self.spread.tolist(), loo_coverage_unscaled=loo_coverage.tolist(),
                                   spread_coverage=spread_coverage)
+            self.spread[self.rebound] = 1.0        # members moved by two trends: their median is the query's
             c = self.R_quantiles[1]
             self.R_quantiles = c + self.spread * (self.R_quantiles - c)
+        self.selection.update(intact_trend=bool(self.rebound.size))
         self._prepare_sampling()
+
+    def _fit_intact_trend(self, intact: np.ndarray, folds_of: list, new_trend: Callable[[], TrendEnsemble]) -> None:
+        """The rebound of a block that stays whole (v_x, v_z of the largest fragment, count 1) is a smooth
+        function of the inputs that the 41-output trend, fitted across the break threshold, resolves poorly
+        (docs/benchmarks/fragmentation.md §5.18): a second trend of those columns, fitted on the intact
+        impacts alone, moves the intact members; the others keep the common trend. Cross-fitted like it."""
+        if intact.sum() < 10:
+            raise ValueError(f"intact_trend needs at least 10 intact training impacts (count 1), got {intact.sum()}")
+        U, Z, cols = self.U, self.Z[:, self.rebound], self.rebound
+        self.intact = intact
+        M_intact = np.empty((len(U), cols.size))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            for fit_rows, held in folds_of:
+                rows = fit_rows[intact[fit_rows]]
+                M_intact[held] = new_trend().fit(U[rows], Z[rows]).predict(U[held])
+            self.trend_intact = new_trend().fit(U[intact], Z[intact])
+        self.M_intact = M_intact
 
     def _prepare_sampling(self) -> None:
         # a member j of nearest impact i's neighbourhood, scaled about its median c_i and moved by the trend:
@@ -343,8 +374,12 @@ class ResamplingEstimator:
         self._member = self.spread * self._residuals()
 
     def _residuals(self) -> np.ndarray:
-        """(n, 41) each training outcome about its cross-fitted trend (shifted outputs) or as it is."""
-        return self.Z - self.shift * self.M
+        """(n, 41) each training outcome about its cross-fitted trend (shifted outputs) or as it is; an intact
+        impact's rebound about the intact trend (intact_trend)."""
+        R = self.Z - self.shift * self.M
+        if self.rebound.size:
+            R[np.ix_(self.intact, self.rebound)] = (self.Z[:, self.rebound] - self.M_intact)[self.intact]
+        return R
 
     def _calibrate_spread(self, target: float) -> tuple[np.ndarray, np.ndarray]:
         """Per output, the factor on the members' deviations from their neighbourhood's median that gives the
@@ -397,6 +432,7 @@ class ResamplingEstimator:
         self.__dict__.setdefault("n_max", None)            # ... and before the count's logit
         self.__dict__.setdefault("S", self.U)
         self.__dict__.setdefault("spread", np.ones(self.Z.shape[1]))   # files before the spread was scaled
+        self.__dict__.setdefault("rebound", np.array([], dtype=int))    # ... and before intact_trend
         self._build()
         self._prepare_sampling()
 
@@ -434,33 +470,57 @@ class ResamplingEstimator:
                 "CRPS); samples are real outcomes made consistent"
                 + ("" if np.all(self.spread == 1.0) else ", their spread about the neighbourhood median scaled "
                    "per output to a leave-one-out 10-90 % coverage of "
-                   f"{self.selection.get('spread_coverage', SPREAD_COVERAGE):.2f}"))
+                   f"{self.selection.get('spread_coverage', SPREAD_COVERAGE):.2f}")
+                + ("; intact members' rebound moved by a trend of intact impacts" if self.rebound.size else ""))
 
     def _locate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nearest training impact, shift × trend m(x)) of each query."""
+        i, trend, _ = self._locate_with_rebound(X)
+        return i, trend
+
+    def _locate_with_rebound(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """_locate's pair and, with intact_trend, what an intact member's rebound columns add to the common
+        trend: the intact trend at x less the common one (n, rebound columns); else None."""
         U = (model_features(X, self.feature_set) - self.f_mean) / self.f_std
         m = self._trend(U) if self.shift.any() or self.metric == "trend" else None
         # On large stores an approximate look-up (within 1.5 × the nearest distance; 99.5 % exact on 2,048
         # impacts) halves the query time: what matters is the neighbourhood, which a near-nearest impact
         # shares. Small stores (sparse, and fast to search anyway) are searched exactly.
         _, i = self._tree.query(self._space(U, m), k=1, eps=_QUERY_EPS if len(self.U) >= _APPROXIMATE_FROM else 0.0)
-        return i, (self.shift * m if self.shift.any() else np.zeros((len(X), len(self.shift))))
+        trend = self.shift * m if self.shift.any() else np.zeros((len(X), len(self.shift)))
+        if not self.rebound.size:
+            return i, trend, None
+        return i, trend, self.trend_intact.predict(U).reshape(len(X), -1) - m[:, self.rebound]
+
+    def _members(self, i: np.ndarray, j: np.ndarray, trend: np.ndarray, rebound: np.ndarray | None) -> np.ndarray:
+        """Members j (n, ...) of the neighbourhoods of nearest impacts i (n,) moved to the queries, standardised z
+        (n, ..., 41), unclipped."""
+        extra = (slice(None),) + (None,) * (j.ndim - 1)
+        z = self._base[i][extra] + self._member[j] + trend[extra]
+        if rebound is not None:
+            z[..., self.rebound] += self.intact[j][..., None] * rebound[extra]
+        return z
 
     def _quantile_z(self, X: np.ndarray, q: int) -> np.ndarray:
-        i, trend = self._locate(X)
-        return np.clip(self.R_quantiles[q][i] + trend, *self.z_range) * self.z_std + self.z_mean
+        i, trend, rebound = self._locate_with_rebound(X)
+        z = self.R_quantiles[q][i] + trend
+        if rebound is not None:    # members moved by two trends: their quantile is the query's own
+            nb, c = self.neighbours[i], self.rebound      # only these columns: a (n, k, 41) gather costs µs
+            moved = (self._base[i][:, None, c] + self._member[:, c][nb] + trend[:, None, c]
+                     + self.intact[nb][..., None] * rebound[:, None, :])
+            z[:, self.rebound] = np.quantile(moved, (0.1, 0.5, 0.9)[q], axis=1)
+        return np.clip(z, *self.z_range) * self.z_std + self.z_mean
 
     def ensemble(self, X: np.ndarray) -> np.ndarray:
         """(n, k, 41) the k moved neighbour outcomes of each query, standardised z."""
-        i, trend = self._locate(X)
-        return np.clip(self._base[i][:, None, :] + self._member[self.neighbours[i]] + trend[:, None, :],
-                       *self.z_range)
+        i, trend, rebound = self._locate_with_rebound(X)
+        return np.clip(self._members(i, self.neighbours[i], trend, rebound), *self.z_range)
 
     def sample_z(self, X: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """(n, 41) one draw per query, in z units."""
-        i, trend = self._locate(X)
+        i, trend, rebound = self._locate_with_rebound(X)
         j = self.neighbours[i, rng.integers(self.k, size=len(X))]
-        return np.clip(self._base[i] + self._member[j] + trend, *self.z_range) * self.z_std + self.z_mean
+        return np.clip(self._members(i, j, trend, rebound), *self.z_range) * self.z_std + self.z_mean
 
     def median_z(self, X: np.ndarray) -> np.ndarray:
         return self._quantile_z(X, 1)

@@ -330,3 +330,36 @@ def test_the_count_is_modelled_as_its_logit_over_the_blocks_particles():
     with pytest.raises(ValueError, match=r"count_transform must be one of \('log', 'logit'\), got 'sqrt'"):
         ResamplingEstimator(ds, count_transform="sqrt")
     assert train_model(ds, "resample", k=5, alpha=0.1, metric="features", count_transform="log").estimator.n_max is None
+
+
+def test_intact_members_rebound_is_moved_by_the_trend_of_intact_impacts():
+    """intact_trend: an intact member's v1x, v1z go to the query by m_I(x) + (z_j − m_I₋(x_j)), the others by the
+    common trend; the median of those columns is the median of the moved members; nothing else changes."""
+    from fragmentation.distribution import REBOUND_COLUMNS, ResamplingEstimator, model_features
+    ds = from_frame(synthetic_frame(space_filling_inputs(256, seed=8), seed=8, scatter=1.0))
+    options = dict(k=10, alpha=0.1, metric="features", shift=True, use_ks_kn=False)
+    plain, est = ResamplingEstimator(ds, **options), ResamplingEstimator(ds, intact_trend=True, **options)
+    assert (ds.n_fragments == 1).sum() >= 10
+    assert est.rebound.tolist() == list(REBOUND_COLUMNS) and np.all(est.spread[est.rebound] == 1.0)
+    assert est.selection["intact_trend"] and "intact members' rebound" in est.description
+    X = ds.X[:40] * 1.001
+    i, trend = est._locate(X)
+    nb = est.neighbours[i]
+    U = (model_features(X) - est.f_mean) / est.f_std
+    E = est.ensemble(X)
+    lo, hi = est.z_range
+    expect = np.clip(est.trend_intact.predict(U)[:, None, :] + (est.Z[:, est.rebound] - est.M_intact)[nb],
+                     lo[est.rebound], hi[est.rebound])
+    intact = est.intact[nb]
+    np.testing.assert_allclose(E[..., est.rebound][intact], expect[intact], atol=1e-9)
+    others = np.setdiff1d(np.arange(41), est.rebound)
+    np.testing.assert_allclose(E[..., others], plain.ensemble(X)[..., others], atol=1e-9)
+    common = np.clip(trend[:, None, est.rebound] + (est.Z - est.M)[nb][..., est.rebound], lo[est.rebound],
+                     hi[est.rebound])                       # unscaled spread: each member as it is, moved
+    np.testing.assert_allclose(E[..., est.rebound][~intact], common[~intact], atol=1e-9)
+    median = (est.median_z(X) - est.z_mean) / est.z_std
+    np.testing.assert_allclose(median[:, est.rebound], np.median(E[..., est.rebound], axis=1), atol=1e-9)
+    s = est.sample_z(np.repeat(X, 20, axis=0), np.random.default_rng(0))
+    assert np.isfinite(s).all()
+    with pytest.raises(ValueError, match="intact_trend must be true or false, got 'yes'"):
+        ResamplingEstimator(ds, intact_trend="yes", **options)
