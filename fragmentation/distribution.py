@@ -372,6 +372,9 @@ class ResamplingEstimator:
         # c_i + s (R_j − c_i) + m(x) = base[i] + member[j] + m(x), two tables made once (a query: two look-ups)
         self._base = (1.0 - self.spread) * self.R_quantiles[1]
         self._member = self.spread * self._residuals()
+        if self.rebound.size:
+            self._member_rebound = np.ascontiguousarray(self._member[:, self.rebound])
+            self._holds_intact = self.intact[self.neighbours].any(axis=1)
 
     def _residuals(self) -> np.ndarray:
         """(n, 41) each training outcome about its cross-fitted trend (shifted outputs) or as it is; an intact
@@ -423,7 +426,8 @@ class ResamplingEstimator:
         self._tree = cKDTree(self.S, leafsize=32)
 
     def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k not in ("_tree", "_base", "_member")}
+        return {k: v for k, v in self.__dict__.items()
+                if k not in ("_tree", "_base", "_member", "_member_rebound", "_holds_intact")}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
@@ -504,11 +508,14 @@ class ResamplingEstimator:
     def _quantile_z(self, X: np.ndarray, q: int) -> np.ndarray:
         i, trend, rebound = self._locate_with_rebound(X)
         z = self.R_quantiles[q][i] + trend
-        if rebound is not None:    # members moved by two trends: their quantile is the query's own
-            nb, c = self.neighbours[i], self.rebound      # only these columns: a (n, k, 41) gather costs µs
-            moved = (self._base[i][:, None, c] + self._member[:, c][nb] + trend[:, None, c]
-                     + self.intact[nb][..., None] * rebound[:, None, :])
-            z[:, self.rebound] = np.quantile(moved, (0.1, 0.5, 0.9)[q], axis=1)
+        if rebound is not None:
+            # where a neighbourhood holds intact members, two trends move its members and their quantile is the
+            # query's own: taken over the moved members, in these columns only (a (n, k, 41) gather costs µs)
+            rows = np.flatnonzero(self._holds_intact[i])
+            nb, c = self.neighbours[i[rows]], self.rebound
+            moved = self._member_rebound[nb] + (trend[rows][:, c] + self._base[i[rows]][:, c])[:, None, :] \
+                + self.intact[nb][..., None] * rebound[rows][:, None, :]
+            z[np.ix_(rows, c)] = np.median(moved, axis=1) if q == 1 else np.quantile(moved, (0.1, 0.5, 0.9)[q], axis=1)
         return np.clip(z, *self.z_range) * self.z_std + self.z_mean
 
     def ensemble(self, X: np.ndarray) -> np.ndarray:
