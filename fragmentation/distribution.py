@@ -341,9 +341,9 @@ class ResamplingEstimator:
         self.spread = np.ones(self.Z.shape[1])
         if spread_coverage is not None:
             self.spread, loo_coverage = self._calibrate_spread(spread_coverage)
+            self.spread[self.rebound] = 1.0        # members moved by two trends: their median is the query's
             self.selection.update(spread=self.spread.tolist(), loo_coverage_unscaled=loo_coverage.tolist(),
                                   spread_coverage=spread_coverage)
-            self.spread[self.rebound] = 1.0        # members moved by two trends: their median is the query's
             c = self.R_quantiles[1]
             self.R_quantiles = c + self.spread * (self.R_quantiles - c)
         self.selection.update(intact_trend=bool(self.rebound.size))

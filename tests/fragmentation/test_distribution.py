@@ -341,6 +341,7 @@ def test_intact_members_rebound_is_moved_by_the_trend_of_intact_impacts():
     plain, est = ResamplingEstimator(ds, **options), ResamplingEstimator(ds, intact_trend=True, **options)
     assert (ds.n_fragments == 1).sum() >= 10
     assert est.rebound.tolist() == list(REBOUND_COLUMNS) and np.all(est.spread[est.rebound] == 1.0)
+    assert np.all(np.array(est.selection["spread"])[est.rebound] == 1.0)       # the record says what is used
     assert est.selection["intact_trend"] and "intact members' rebound" in est.description
     X = ds.X[:40] * 1.001
     i, trend = est._locate(X)
