@@ -26,8 +26,8 @@ def replaced_atomically(path: str | Path, suffix: str = ".tmp") -> Iterator[Path
         raise
 
 
-def fsync_dir(path: str | Path) -> None:
-    """Flush a directory's entries (a rename in it) to disk."""
+def _fsync(path: str | Path) -> None:
+    """Flush a file's data, or a directory's entries (a rename in it), to disk."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -38,13 +38,9 @@ def fsync_dir(path: str | Path) -> None:
 def replace_durably(tmp: str | Path, path: str | Path) -> None:
     """Rename a fully written `tmp` over `path` so that a power cut leaves the old file or the new one, whole:
     the data are flushed before the rename, the directory after it."""
-    fd = os.open(tmp, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    _fsync(tmp)
     os.replace(tmp, path)
-    fsync_dir(Path(path).parent)
+    _fsync(Path(path).parent)
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
