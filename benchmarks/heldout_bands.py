@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from fragmentation.heldout import OUTPUT_NAMES, group_points, outputs13, point_inputs  # noqa: E402
+from fragmentation.heldout import OUTPUT_NAMES, _point_terms, group_points, outputs13, point_inputs  # noqa: E402
 from fragmentation.model import load_model  # noqa: E402
 from fragmentation.selection import COUNT_BANDS  # noqa: E402
 from fragmentation.train import read_datasets  # noqa: E402
@@ -34,10 +34,10 @@ def main() -> None:
     med = model.predict_local(point_inputs(Xp, rows, test, model), clamp=True)
     P = outputs13(med.n_fragments, med.fractions, med.v_local)
     count = np.array([np.median(y[:, 0]) for y in Y])
+    terms = _point_terms(P, None, Y)            # per point: Σ|median − y| and Σ|y − seed median| over its seeds
     for name in a.outputs:
         j = OUTPUT_NAMES.index(name)
-        err = np.array([np.abs(P[p, j] - y[:, j]).sum() for p, y in enumerate(Y)])
-        mad = np.array([np.abs(y[:, j] - np.median(y[:, j])).sum() for y in Y])
+        err, mad = terms["err"][:, j], terms["mad"][:, j]
         excess = err - mad
         print(f"{name}: median error / seed MAD {err.sum() / mad.sum():.3f} on {len(Y)} points")
         for lo, hi in COUNT_BANDS:
