@@ -9,9 +9,9 @@ Variants (all with the trend metric and the weight decay the v2 model chose, one
 - `velocity:W[:P]`: the trend metric also holds the trend of the largest fragment's v_x and v_z, at weight W
   (the four leading outputs at 1), times the trend's m1^(P/3) when P is given (the velocities then count for
   intact blocks and fade for pulverised ones);
-- `intact`: members that stayed whole (count 1) are moved to the query by a trend of intact impacts alone in
-  their v1x, v1z (the block's rebound, a smooth function of the inputs that the 41-output trend fits poorly),
-  each member by its own regime's trend; the spread factors stay those of the base model.
+- `intact`: the model's option intact_trend — members that stayed whole (count 1) are moved to the query by a
+  trend of intact impacts alone in their v1x, v1z (the block's rebound, a smooth function of the inputs that the
+  41-output trend fits poorly), each member by its own regime's trend (fragmentation/distribution.py).
 Each writes the out-of-fold median error, CRPS and 10-90 % coverage of the 13 judged outputs, overall and by
 band of the true count; --compare prints them against the first file. --intact-regressors asks how well the
 intact blocks' rebound can be predicted at all: 5-fold CV on the intact impacts alone of a 10-nearest-neighbour
@@ -62,64 +62,34 @@ def velocity_metric(weight: float, power: float | None) -> type:
     return VelocityMetric
 
 
-class IntactTrend(distribution.ResamplingEstimator):
-    def __init__(self, ds, **options):
-        super().__init__(ds, **options)
-        self.intact = ds.n_fragments == 1
-        rows = np.flatnonzero(self.intact)
-        Z, alpha = self.Z[:, V1_XZ], self.selection["alpha"]
-        M_I = np.full((len(self.U), len(V1_XZ)), np.nan)       # cross-fitted, as the base model's residuals
-        for fit, held in KFold(5, shuffle=True, random_state=0).split(rows):
-            M_I[rows[held]] = distribution.TrendEnsemble(32, alpha).fit(self.U[rows[fit]], Z[rows[fit]]).predict(
-                self.U[rows[held]])
-        self.trend_intact = distribution.TrendEnsemble(32, alpha).fit(self.U[rows], Z[rows])
-        self.R_intact = Z - M_I
-
-    def ensemble(self, X: np.ndarray) -> np.ndarray:
-        E = super().ensemble(X)
-        i, _ = self._locate(X)
-        U = (distribution.model_features(X, self.feature_set) - self.f_mean) / self.f_std
-        nb = self.neighbours[i]
-        use = self.intact[nb][..., None]
-        R = self.R_intact[nb]
-        c = np.nanmedian(np.where(use, R, np.nan), axis=1, keepdims=True)
-        s = self.spread[V1_XZ]
-        moved = np.clip(c + s * (R - c) + self.trend_intact.predict(U)[:, None, :],
-                        self.z_range[0][V1_XZ], self.z_range[1][V1_XZ])
-        E[..., V1_XZ] = np.where(use, moved, E[..., V1_XZ])
-        return E
-
-
-def estimator(variant: str) -> type:
-    if variant == "base":
-        return distribution.ResamplingEstimator
-    if variant == "intact":
-        return IntactTrend
+def estimator(variant: str) -> tuple[type, dict]:
+    """The estimator class of a variant and the options it adds to OPTIONS."""
+    if variant in ("base", "intact"):
+        return distribution.ResamplingEstimator, {"intact_trend": True} if variant == "intact" else {}
     name, *args = variant.split(":")
     if name == "velocity" and 1 <= len(args) <= 2:
-        return velocity_metric(float(args[0]), float(args[1]) if len(args) == 2 else None)
+        return velocity_metric(float(args[0]), float(args[1]) if len(args) == 2 else None), {}
     raise SystemExit(f"--variant must be base, intact or velocity:W[:P], got {variant!r}")
 
 
 def run(database: list[Path], variant: str, folds: int) -> dict:
-    selection.ResamplingEstimator = estimator(variant)      # fold_forecast builds the model it is given
+    selection.ResamplingEstimator, added = estimator(variant)      # fold_forecast builds the model it is given
+    options = OPTIONS | added
     ds = read_datasets(database, "--database")
     n = len(ds.X)
     median, crps, cover = np.empty((n, 13)), np.empty((n, 13)), np.empty((n, 13), bool)
     t0 = time.process_time()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)      # nanmedian of a neighbourhood without intact members
-        for j, (train, held) in enumerate(KFold(folds, shuffle=True, random_state=1).split(ds.X)):
-            r = fold_forecast(ds, train, held, OPTIONS)
-            median[held], crps[held], cover[held] = r["median"], r["crps"], r["covered"]
-            print(f"{variant}: fold {j + 1}/{folds}, {time.process_time() - t0:.0f} CPU s", file=sys.stderr)
+    for j, (train, held) in enumerate(KFold(folds, shuffle=True, random_state=1).split(ds.X)):
+        r = fold_forecast(ds, train, held, options)
+        median[held], crps[held], cover[held] = r["median"], r["crps"], r["covered"]
+        print(f"{variant}: fold {j + 1}/{folds}, {time.process_time() - t0:.0f} CPU s", file=sys.stderr)
     err = np.abs(median - outputs13(ds.n_fragments, ds.fractions, ds.v_local))
     bands = []
     for lo, hi in COUNT_BANDS:
         s = (ds.n_fragments > lo) & (ds.n_fragments <= hi)
         bands.append({"count_band": [lo, hi if np.isfinite(hi) else None], "impacts": int(s.sum()),
                       "median_mae": err[s].mean(axis=0).tolist(), "crps": crps[s].mean(axis=0).tolist()})
-    return {"variant": variant, "options": OPTIONS, "n_impacts": n, "folds": folds, "split_seed": 1,
+    return {"variant": variant, "options": options, "n_impacts": n, "folds": folds, "split_seed": 1,
             "database": [p.name for p in database], "cpu_s": time.process_time() - t0, "outputs": list(OUTPUT_NAMES),
             "median_mae": err.mean(axis=0).tolist(), "crps": crps.mean(axis=0).tolist(),
             "coverage_10_90": cover.mean(axis=0).tolist(), "by_count": bands}
