@@ -533,7 +533,9 @@ class ResamplingEstimator:
         return self._quantile_z(X, 1)
 
     def uncertainty(self, X: np.ndarray) -> np.ndarray:
-        """Width of the 10-90 % interval of the moved neighbours, standardised, mean over the 41 outputs."""
+        """Width of the 10-90 % interval of the moved neighbours, standardised, mean over the 41 outputs (with
+        intact_trend, the two rebound columns' width is that of the residuals about each member's own trend, read
+        from the table: the design ranks by it, and two of 41 columns do not need the per-query quantiles)."""
         i, _ = self._locate(X)
         return (self.R_quantiles[2][i] - self.R_quantiles[0][i]).mean(axis=1)
 
