@@ -146,7 +146,7 @@ db-snapshot: | $(STAMP)
 # design model (adaptive_k/model/) is trained only when there is no such batch (next-batch without --model exits 1).
 # The design models are trained without a held-out set: no design step reads $(TEST_STORE).
 N_ADAPT       := 512
-ADAPT_BATCHES := 1 2 3 4
+ADAPT_BATCHES := 1 2 3 4 5
 ifneq ($(strip $(ADAPT_BATCHES)),$(wordlist 1,$(words $(ADAPT_BATCHES)),1 2 3 4 5 6 7 8 9 10 11 12))
 $(error ADAPT_BATCHES = "$(ADAPT_BATCHES)": must count 1, 2, ... (at most 12 batches))
 endif
