@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from fragmentation.distribution import K_CANDIDATES, crps_ensemble, model_features  # noqa: E402
+from fragmentation.distribution import K_CANDIDATES, count_from_z, crps_ensemble, model_features  # noqa: E402
 from fragmentation.heldout import group_points, point_inputs  # noqa: E402
 from fragmentation.model import load_model  # noqa: E402
 from fragmentation.selection import COUNT_BANDS  # noqa: E402
@@ -26,9 +26,8 @@ from fragmentation.train import read_datasets  # noqa: E402
 
 
 def count_of(e, z: np.ndarray) -> np.ndarray:
-    """Fragment count of standardised z of the count column (the estimator's logit or log)."""
-    zc = z * e.z_std[0] + e.z_mean[0]
-    return np.exp(zc) if e.n_max is None else (e.n_max + 1.0) / (1.0 + np.exp(-zc))
+    """Fragment count of the estimator's standardised z of the count column."""
+    return count_from_z(z * e.z_std[0] + e.z_mean[0], e.n_max)
 
 
 def worst_points(e, model, test, n: int) -> None:

@@ -117,15 +117,19 @@ def to_z(n_fragments: np.ndarray, fractions: np.ndarray, v_local: np.ndarray, sp
 
 def from_z(z: np.ndarray, speed: np.ndarray, n_max: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of to_z: (count, fractions, local velocities), not yet made consistent."""
-    if n_max is None:
-        count = np.exp(np.clip(z[..., 0], 0.0, 12.0))
-    else:
-        bound = np.log(n_max)
-        count = (n_max + 1.0) / (1.0 + np.exp(-np.clip(z[..., 0], -bound, bound)))
+    count = count_from_z(z[..., 0], n_max)
     root = np.clip(z[..., 1:N_LARGEST + 1], 0.0, None)
     fractions = root * root * root           # not ** 3: numpy's pow is ten times slower
     v = z[..., N_LARGEST + 1:] * speed.reshape(speed.shape + (1,) * (z.ndim - 1))
     return count, fractions, v.reshape(z.shape[:-1] + (N_LARGEST, 3))
+
+
+def count_from_z(z_count: np.ndarray, n_max: float | None = None) -> np.ndarray:
+    """The fragment count of its z (to_z: the log, or the logit in 1 … n_max), clipped to what a block can hold."""
+    if n_max is None:
+        return np.exp(np.clip(z_count, 0.0, 12.0))
+    bound = np.log(n_max)
+    return (n_max + 1.0) / (1.0 + np.exp(-np.clip(z_count, -bound, bound)))
 
 
 def crps_ensemble(ens: np.ndarray, y: np.ndarray) -> np.ndarray:
