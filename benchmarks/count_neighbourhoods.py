@@ -51,7 +51,8 @@ def worst_points(e, model, test, n: int) -> None:
 
 
 def loo_shift(e) -> None:
-    rows = e._loo_neighbourhoods(e.k)
+    wide = e._loo_neighbourhoods(max(e.k, *K_CANDIDATES))      # one query; each k takes its first k (as _select)
+    rows = wide[:, :e.k]
     y = count_of(e, e.Z[:, 0])
     print(f"leave-one-out on the {len(y)} training impacts, the count:")
     for s in (0.0, 1.0):
@@ -65,7 +66,6 @@ def loo_shift(e) -> None:
         print(f"  {'shifted' if s else 'as stored'}: CRPS {crps_ensemble(ens, y).mean():.2f}, median error "
               f"{np.abs(med - y).mean():.2f}; " + "; ".join(bands))
     print(f"  the cross-fitted trend's own count: error {np.abs(count_of(e, e.M[:, 0]) - y).mean():.2f}")
-    wide = e._loo_neighbourhoods(max(K_CANDIDATES))
     for k in K_CANDIDATES:
         ens = count_of(e, e.Z[wide[:, :k], 0])
         print(f"  as stored, k = {k:2d}: CRPS {crps_ensemble(ens, y).mean():.2f}, median error "

@@ -35,7 +35,7 @@ import fragmentation.selection as selection  # noqa: E402
 from fragmentation.train import read_datasets  # noqa: E402
 
 LEAD = np.arange(distribution.N_LEAD)
-V1_XZ = np.array([11, 13])           # z columns of the largest fragment's v_x and v_z (to_z: count, 10 m, 30 v)
+V1_XZ = np.array(distribution.REBOUND_COLUMNS)       # z columns of the largest fragment's v_x and v_z
 OPTIONS = {"metric": "trend", "alpha": 0.01}     # the v2 model's choices (fragmentation/models/v2)
 
 

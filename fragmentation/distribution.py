@@ -67,6 +67,7 @@ SPREAD_COVERAGE = 0.80                        # the 10-90 % interval's leave-one
 SPREAD_GRID = np.linspace(0.2, 4.0, 381)      # candidate factors on a neighbourhood's spread
 DISTILL_POINTS = 4000                         # uniform draws in the input box a TrendEnsemble's student learns at
 REBOUND_COLUMNS = (11, 13)                    # z columns of the largest fragment's v_x, v_z: an intact block's rebound
+QUANTILES = (0.1, 0.5, 0.9)                   # the interval's ends and the median (R_quantiles[q], _quantile_z)
 
 
 FEATURE_SETS = ("inputs", "energy")          # what the trend and the neighbourhoods see (model_features)
@@ -341,7 +342,7 @@ class ResamplingEstimator:
         if self.rebound.size:
             self._fit_intact_trend(ds.n_fragments == 1, folds_of, lambda: mlp(best["alpha"]))
         # quantiles of each neighbourhood's residuals about the trend (shifted outputs) or outcomes: (3, n, 41)
-        self.R_quantiles = np.quantile(self._residuals()[self.neighbours], [0.1, 0.5, 0.9], axis=1)
+        self.R_quantiles = np.quantile(self._residuals()[self.neighbours], QUANTILES, axis=1)
         self.spread = np.ones(self.Z.shape[1])
         if spread_coverage is not None:
             self.spread, loo_coverage = self._calibrate_spread(spread_coverage)
@@ -396,7 +397,7 @@ class ResamplingEstimator:
         others (749 v2 impacts: count 0.92, m1 0.89 out of fold); scaling about the median keeps the median and
         each member's rank, so the joint structure of the samples stays."""
         y = self._residuals()                          # each impact about its own (cross-fitted) trend
-        lo, med, hi = np.quantile(y[self._loo_neighbourhoods(self.k)], [0.1, 0.5, 0.9], axis=1)
+        lo, med, hi = np.quantile(y[self._loo_neighbourhoods(self.k)], QUANTILES, axis=1)
         cover = np.array([covered(y, med + g * (lo - med), med + g * (hi - med)).mean(axis=0) for g in SPREAD_GRID])
         return SPREAD_GRID[np.abs(cover - target).argmin(axis=0)], cover[np.abs(SPREAD_GRID - 1.0).argmin()]
 
@@ -483,22 +484,26 @@ class ResamplingEstimator:
 
     def _locate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nearest training impact, shift × trend m(x)) of each query."""
-        i, trend, _ = self._locate_with_rebound(X)
+        i, trend, _, _ = self._query(X)
         return i, trend
 
     def _locate_with_rebound(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """_locate's pair and, with intact_trend, what an intact member's rebound columns add to the common
         trend: the intact trend at x less the common one (n, rebound columns); else None."""
+        i, trend, U, m = self._query(X)
+        if not self.rebound.size:
+            return i, trend, None
+        return i, trend, self.trend_intact.predict(U).reshape(len(X), -1) - m[:, self.rebound]
+
+    def _query(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """(nearest training impact, shift × m(x), standardised features U, m(x) or None where unused)."""
         U = (model_features(X, self.feature_set) - self.f_mean) / self.f_std
         m = self._trend(U) if self.shift.any() or self.metric == "trend" else None
         # On large stores an approximate look-up (within 1.5 × the nearest distance; 99.5 % exact on 2,048
         # impacts) halves the query time: what matters is the neighbourhood, which a near-nearest impact
         # shares. Small stores (sparse, and fast to search anyway) are searched exactly.
         _, i = self._tree.query(self._space(U, m), k=1, eps=_QUERY_EPS if len(self.U) >= _APPROXIMATE_FROM else 0.0)
-        trend = self.shift * m if self.shift.any() else np.zeros((len(X), len(self.shift)))
-        if not self.rebound.size:
-            return i, trend, None
-        return i, trend, self.trend_intact.predict(U).reshape(len(X), -1) - m[:, self.rebound]
+        return i, (self.shift * m if self.shift.any() else np.zeros((len(X), len(self.shift)))), U, m
 
     def _members(self, i: np.ndarray, j: np.ndarray, trend: np.ndarray, rebound: np.ndarray | None) -> np.ndarray:
         """Members j (n, ...) of the neighbourhoods of nearest impacts i (n,) moved to the queries, standardised z
@@ -519,7 +524,7 @@ class ResamplingEstimator:
             nb, c = self.neighbours[i[rows]], self.rebound
             moved = self._member_rebound[nb] + (trend[rows][:, c] + self._base[i[rows]][:, c])[:, None, :] \
                 + self.intact[nb][..., None] * rebound[rows][:, None, :]
-            z[np.ix_(rows, c)] = np.median(moved, axis=1) if q == 1 else np.quantile(moved, (0.1, 0.5, 0.9)[q], axis=1)
+            z[np.ix_(rows, c)] = np.quantile(moved, QUANTILES[q], axis=1)
         return np.clip(z, *self.z_range) * self.z_std + self.z_mean
 
     def ensemble(self, X: np.ndarray) -> np.ndarray:
