@@ -46,7 +46,8 @@ def _parser() -> argparse.ArgumentParser:
                        help="train the models and write the evaluation report on a held-out set")
     t.add_argument("--database", type=Path, required=True, nargs="+",
                    help="training database(s) (.h5 via database.store, or .csv); several are concatenated")
-    t.add_argument("--test-database", type=Path, help="held-out test database (>= 40 impacts)")
+    t.add_argument("--test-database", type=Path, nargs="+",
+                   help="held-out test database(s) (>= 40 impacts in all); several are concatenated")
     t.add_argument("--no-evaluation", action="store_true",
                    help="instead of --test-database: no held-out set, no report (a design step's model, which "
                         "must not see the held-out set)")
@@ -109,7 +110,8 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--models", type=Path, nargs="+", required=True, help="model files (.joblib)")
     e.add_argument("--database", type=Path, nargs="+", required=True,
                    help="the models' training database(s), for the 1-nearest-neighbour and mean baselines")
-    e.add_argument("--test-database", type=Path, required=True, help="held-out test database (>= 40 impacts)")
+    e.add_argument("--test-database", type=Path, nargs="+", required=True,
+                   help="held-out test database(s) (>= 40 impacts in all); several are concatenated")
     e.add_argument("--out", type=Path, required=True)
     e.add_argument("--samples", type=int, default=200, help="samples per held-out point")
     e.add_argument("--seed", type=int, default=0)
@@ -251,7 +253,7 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         loaded = [load_model(path) for path in args.models]
         models = dict(zip(report_names(args.models, [m.method for m in loaded]), loaded))
         train = read_datasets(args.database, "--database")
-        test = read_datasets([args.test_database], "--test-database")
+        test = read_datasets(args.test_database, "--test-database")
         check_test_set(test)
         args.out.mkdir(parents=True, exist_ok=True)
         truth = None

@@ -104,19 +104,21 @@ def write_reports(models: dict[str, FragmentationModel], train: Dataset, test: D
     return res
 
 
-def run_train(database: list[Path] | Path, test_database: Path | None, out: Path, methods: list[str],
+def run_train(database: list[Path] | Path, test_database: list[Path] | Path | None, out: Path, methods: list[str],
               threshold: float, nn_options: dict, scattered: bool, force: bool,
               resample_options: dict | None = None, note: str | None = None) -> dict:
-    """Train `methods` on the database(s) and report on the held-out test_database; test_database None: no
-    report (a design step's model, which must not see the held-out set)."""
+    """Train `methods` on the database(s) and report on the held-out test database(s), concatenated;
+    test_database None: no report (a design step's model, which must not see the held-out set)."""
     databases = [database] if isinstance(database, (str, Path)) else list(database)
+    tests = [] if test_database is None else (
+        [test_database] if isinstance(test_database, (str, Path)) else list(test_database))
     train = read_datasets(databases, "--database")
-    test = None if test_database is None else read_datasets([test_database], "--test-database")
+    test = read_datasets(tests, "--test-database") if tests else None
     if test is not None:
         check_test_set(test)
     out.mkdir(parents=True, exist_ok=True)
     _log(f"training set {', '.join(Path(d).name for d in databases)}: {len(train.X)} usable impacts; "
-         + (f"test set {Path(test_database).name}: {len(test.X)}" if test is not None else "no test set"))
+         + (f"test set {', '.join(Path(t).name for t in tests)}: {len(test.X)}" if test is not None else "no test set"))
     notes = [note] if note else []
     shared = 0 if test is None else shared_inputs(train.X, test.X)
     if shared:

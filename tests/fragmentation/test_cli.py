@@ -28,6 +28,20 @@ def test_synth_train_and_resume(tmp_path, capsys):
     assert main(args) == 0                          # a second run reuses the finished models
     assert capsys.readouterr().err.count("reusing") == 3
 
+    # two held-out files are one held-out set: the report on both halves is the report on the whole
+    import pandas as pd
+    whole = pd.read_csv(data / "test.csv")
+    whole.iloc[:25].to_csv(tmp_path / "a.csv", index=False)
+    whole.iloc[25:].to_csv(tmp_path / "b.csv", index=False)
+    evaluate = ["evaluate", "--models", str(out / "resample.joblib"), "--database", str(data / "train.csv"),
+                "--samples", "50", "--test-database"]
+    assert main(evaluate + [str(data / "test.csv"), "--out", str(tmp_path / "one")]) == 0
+    assert main(evaluate + [str(tmp_path / "a.csv"), str(tmp_path / "b.csv"), "--out", str(tmp_path / "two")]) == 0
+    one, two = (json.loads((tmp_path / d / "evaluation.json").read_text()) for d in ("one", "two"))
+    assert two["n_points"] == 40
+    scores = [{k: v for k, v in r["methods"]["resample"].items() if k != "cpu_s_per_sample"} for r in (one, two)]
+    assert scores[1] == scores[0]
+
 
 def test_evaluate_names_two_models_of_one_method_by_their_files():
     # the second of two resample models once overwrote the first in the report (both named by path.stem)
