@@ -78,8 +78,12 @@ clean-cache:
 PIPE         := out/pipeline
 DB_SPEC      := database/specs/v2_train.toml
 DB_TEST_SPEC := database/specs/v2_test.toml
+DB_TEST_B_SPEC := database/specs/v2_test_b.toml
 STORE        := $(PIPE)/db/v2_train.h5
 TEST_STORE   := $(PIPE)/db/v2_test.h5
+TEST_STORE_B := $(PIPE)/db/v2_test_b.h5
+# the held-out sets the models are judged on: the first 40 x 5 and the second 80 x 5 (v2_test_b.toml's comment)
+TEST_STORES  := $(TEST_STORE) $(TEST_STORE_B)
 DB_JOBS      := 2
 MODELS       := $(PIPE)/models
 CAL_RESULTS  := calibration/results
@@ -125,6 +129,9 @@ $(STORE).provenance.json: $(DB_SPEC) | $(STAMP)
 $(TEST_STORE).provenance.json: $(DB_TEST_SPEC) | $(STAMP)
 	@mkdir -p $(dir $(TEST_STORE)); $(call RESUME_FROM,$(TEST_STORE))
 	$(PIPELINE) store $(DB_TEST_SPEC) --out $(TEST_STORE) -j $(DB_JOBS)
+$(TEST_STORE_B).provenance.json: $(DB_TEST_B_SPEC) | $(STAMP)
+	@mkdir -p $(dir $(TEST_STORE_B)); $(call RESUME_FROM,$(TEST_STORE_B))
+	$(PIPELINE) store $(DB_TEST_B_SPEC) --out $(TEST_STORE_B) -j $(DB_JOBS)
 
 # End of a sitting: the partial stores copied into DB_SNAPSHOT_TO (default $(DB_COMMITTED), to be committed) and
 # verified there, with the adaptive batches designed so far (adaptive_k/). A running sweep rewrites its store atomically at most a minute behind its spool, so a copy taken
@@ -132,7 +139,7 @@ $(TEST_STORE).provenance.json: $(DB_TEST_SPEC) | $(STAMP)
 DB_SNAPSHOT_TO := $(DB_COMMITTED)
 db-snapshot: | $(STAMP)
 	@mkdir -p $(DB_SNAPSHOT_TO)
-	$(foreach s,$(wildcard $(STORE) $(TEST_STORE) $(ADAPT_STORES)),cp $(s) $(DB_SNAPSHOT_TO)/ && \
+	$(foreach s,$(wildcard $(STORE) $(TEST_STORES) $(ADAPT_STORES)),cp $(s) $(DB_SNAPSHOT_TO)/ && \
 		$(PY) -m database verify $(DB_SNAPSHOT_TO)/$(notdir $(s)) && ) true
 	$(foreach d,$(patsubst %/spec.toml,%,$(wildcard $(ADAPT_SPECS))),mkdir -p $(DB_SNAPSHOT_TO)/$(notdir $(d)) && \
 		cp $(d)/points.csv $(d)/design.json $(d)/spec.toml $(DB_SNAPSHOT_TO)/$(notdir $(d))/ && ) true
@@ -183,11 +190,11 @@ SELECT_JOBS  := $(DB_JOBS)
 $(RESAMPLE_OPTIONS): $(TRAIN_STORES:%=%.provenance.json) | $(STAMP)
 	$(PY) -m fragmentation select --database $(TRAIN_STORES) --out $(@D) --jobs $(SELECT_JOBS)
 	$(PIPELINE) stamp $@ --inputs $(TRAIN_STORES) --command "fragmentation select"
-$(MODELS)/resample.joblib.provenance.json: $(TRAIN_STORES:%=%.provenance.json) $(TEST_STORE).provenance.json \
+$(MODELS)/resample.joblib.provenance.json: $(TRAIN_STORES:%=%.provenance.json) $(TEST_STORES:%=%.provenance.json) \
 		$(RESAMPLE_OPTIONS) | $(STAMP)
-	$(PY) -m fragmentation train --database $(TRAIN_STORES) --test-database $(TEST_STORE) --out $(MODELS) \
+	$(PY) -m fragmentation train --database $(TRAIN_STORES) --test-database $(TEST_STORES) --out $(MODELS) \
 		--interp-scattered --resample-options $(RESAMPLE_OPTIONS)
-	$(PIPELINE) stamp $(MODELS)/resample.joblib --inputs $(TRAIN_STORES) $(TEST_STORE) $(RESAMPLE_OPTIONS) \
+	$(PIPELINE) stamp $(MODELS)/resample.joblib --inputs $(TRAIN_STORES) $(TEST_STORES) $(RESAMPLE_OPTIONS) \
 		--command "fragmentation train --resample-options"
 
 # 5. the quarry scene, run configurations with the calibrated material, rockfall runs and the comparison
@@ -220,7 +227,7 @@ materials: $(MATERIALS:%=$(MATERIAL_AT)/%.toml)
 calibrations: $(MATERIALS:%=$(CAL_RESULTS)/%/result.json)
 # the granite of Table 3-2 alone (database resolution, warm start, resumable)
 calibrate-granite: $(CAL_RESULTS)/granite/result.json
-database: $(STORE).provenance.json $(TEST_STORE).provenance.json adaptive
+database: $(STORE).provenance.json $(TEST_STORES:%=%.provenance.json) adaptive
 adaptive: $(ADAPT_SPECS) $(ADAPT_STORES:%=%.provenance.json)
 models: $(MODELS)/resample.joblib.provenance.json
 # the demo's model (committed, $(dir $(MODEL))) from the pipeline's: the resample model, its held-out report,

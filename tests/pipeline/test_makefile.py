@@ -53,7 +53,7 @@ def box(tmp_path: Path) -> Path:
     (tmp_path / "rockfall/scenes").mkdir(parents=True)
     shutil.copy2(ROOT / "rockfall/scenes/quarry.toml", tmp_path / "rockfall/scenes/quarry.toml")
     (tmp_path / "database/specs").mkdir(parents=True)
-    for name in ("v2_train", "v2_test"):
+    for name in ("v2_train", "v2_test", "v2_test_b"):
         (tmp_path / f"database/specs/{name}.toml").write_text(SPEC.format(n=250))
     (tmp_path / ".venv").mkdir()
     (tmp_path / ".venv/.setup-done").touch()
@@ -84,7 +84,8 @@ ADAPTIVE = [step for k in range(1, N_BATCHES + 1) for step in (  # the adaptive 
     f"pipeline store {DB}/adaptive_{k}/spec.toml --out {DB}/v2_adaptive_{k}.h5")]
 BATCH = ["fragmentation design", "fragmentation train", "fragmentation design", "pipeline store"]  # a batch's steps
 SELECT = f"fragmentation select --database {_stores(N_BATCHES + 1)} --out out/pipeline/models/select --jobs 2"
-FINAL_TRAIN = f"fragmentation train --database {_stores(N_BATCHES + 1)} --test-database {DB}/v2_test.h5"
+FINAL_TRAIN = (f"fragmentation train --database {_stores(N_BATCHES + 1)} --test-database {DB}/v2_test.h5 "
+               f"{DB}/v2_test_b.h5")
 
 
 def _steps(lines: list[str]) -> list[str]:
@@ -100,11 +101,13 @@ def test_fresh_clone_dry_run_shows_the_whole_chain() -> None:
     positions = [text.find(step) for step in order]
     assert -1 not in positions, [s for s, p in zip(order, positions) if p < 0]
     assert positions == sorted(positions)
-    # the held-out store is read by the final training only: no design step sees it
-    assert [line for line in lines if "v2_test.h5" in line and "--test-database" not in line
-            and "pipeline store database/specs/v2_test.toml" not in line and " stamp " not in line
-            and "database/data/v2/v2_test.h5" not in line] == []    # its own resumption from the committed copy
-    assert text.count("v2_test.h5 --out out/pipeline/models") == 1
+    # the held-out stores are read by the final training only (the first also by the learning curve's report):
+    # no design step sees them
+    for name in ("v2_test", "v2_test_b"):
+        assert [line for line in lines if f"{name}.h5" in line and "--test-database" not in line
+                and f"pipeline store database/specs/{name}.toml" not in line and " stamp " not in line
+                and f"database/data/v2/{name}.h5" not in line] == []    # own resumption from the committed copy
+    assert text.count("v2_test_b.h5 --out out/pipeline/models") == 1
     assert "--resample-options out/pipeline/models/select/options.json" in text.split(FINAL_TRAIN)[1]
 
 
@@ -145,8 +148,9 @@ def test_new_resolution_recalibrates_every_material(box: Path) -> None:
         "out/pipeline/materials/600/granite.toml", "out/pipeline/materials/600/sandstone.toml"]
 
 
-def test_changed_store_retrains(box: Path) -> None:
-    _newer(box / "out/pipeline/db/v2_test.h5.provenance.json")        # the held-out store: no new choice of options
+@pytest.mark.parametrize("store", ["v2_test", "v2_test_b"])
+def test_changed_store_retrains(box: Path, store: str) -> None:
+    _newer(box / f"out/pipeline/db/{store}.h5.provenance.json")      # a held-out store: no new choice of options
     steps = [" ".join(r.split(" -m ")[1].split()[0:2]) for r in _runs(_make(box, "-n", "maps"))]
     assert steps == ["fragmentation train", "pipeline map-config", "rockfall run", "rockfall compare"]
 
@@ -232,10 +236,11 @@ def test_committed_result_of_the_present_inputs_is_kept_on_a_fresh_checkout(tmp_
 
 
 def test_snapshot_copies_and_verifies_each_store_there_is(box: Path) -> None:
-    for name in ("v2_train.h5", "v2_adaptive_1.h5"):          # a sitting that stopped in the first adaptive batch
+    stores = ("v2_train.h5", "v2_adaptive_1.h5", "v2_test_b.h5")  # stopped in batch 1 and the second held-out set
+    for name in stores:
         (box / DB / name).write_bytes(b"stand-in")
     lines = " ".join(_make(box, "-n", "db-snapshot", "DB_SNAPSHOT_TO=snap"))
-    for name in ("v2_train.h5", "v2_adaptive_1.h5"):
+    for name in stores:
         assert f"cp {DB}/{name} snap/" in lines and f"-m database verify snap/{name}" in lines
     assert "v2_test.h5" not in lines and "v2_adaptive_2.h5" not in lines
     # the batch designed so far goes with its store (a later sitting elsewhere reuses it: --reuse)
