@@ -9,14 +9,19 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+_UMASK = os.umask(0o022)        # read once (os.umask can only read by setting), restored at once
+os.umask(_UMASK)
+
 
 @contextmanager
 def replaced_atomically(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     """A temporary path beside `path` to write to (its name ends with `suffix`: np.savez wants ".npz"),
-    renamed over `path` when the block ends without an exception, removed when it raises."""
+    renamed over `path` when the block ends without an exception, removed when it raises. The file gets the
+    permissions open() would give it (mkstemp's are owner-only: results others on the machine could not read)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.fchmod(fd, 0o666 & ~_UMASK)
     os.close(fd)
     try:
         yield Path(tmp)
