@@ -49,16 +49,20 @@ def _trajectories(run_dir: Path) -> dict[str, np.ndarray]:
     return {k: v[order] for k, v in pts.items()} | blocks
 
 
-def _flight_means(traj: dict[str, np.ndarray], small_fragments: bool) -> tuple[float, float]:
+def small_fragment_mass(traj: dict[str, np.ndarray]) -> float:
+    """The one meaning of "small fragment" in this case (kg): a fragment (generation > 0) of the run with
+    fragmentation (_trajectories) whose mass is at most the median mass of all its fragments; NaN without any."""
+    frag = traj["generation"] > 0
+    return float(np.median(traj["mass"][frag])) if frag.any() else np.nan
+
+
+def _flight_means(traj: dict[str, np.ndarray], small_below: float | None) -> tuple[float, float]:
     """Time-weighted mean speed (m/s) and height above the ground (m) along the trajectories (_trajectories) of
-    the run's intact blocks, or of its small fragments (generation > 0, mass at most the median fragment's): the
-    reference's comparison (§6.2.3.4: small fragments against the blocks of the run without fragmentation)."""
+    the run's intact blocks (small_below None), or of its small fragments (generation > 0, mass at most
+    small_below): the reference's comparison (§6.2.3.4: small fragments against the blocks of the run without
+    fragmentation)."""
     gen, mass, blk, t = traj["generation"], traj["mass"], traj["block"], traj["time"]
-    if small_fragments:
-        frag = gen > 0
-        chosen = frag & (mass <= np.median(mass[frag])) if frag.any() else frag
-    else:
-        chosen = gen == 0
+    chosen = gen == 0 if small_below is None else (gen > 0) & (mass <= small_below)
     dt = np.where(blk[1:] == blk[:-1], np.diff(t), 0.0)        # a point stands for the time to the block's next
     w = np.append(dt, 0.0) * chosen[blk]
     if w.sum() <= 0:
@@ -68,9 +72,9 @@ def _flight_means(traj: dict[str, np.ndarray], small_fragments: bool) -> tuple[f
 
 def _leaving_over_arriving(traj: dict[str, np.ndarray]) -> dict[str, float]:
     """Median speed leaving an impact over the speed arriving (_trajectories of one run): for the fragments of a
-    run with fragmentation, their launch speed over the parent's speed at the breaking impact (small/large: at
-    most/above the median fragment's mass fraction); for the blocks of a run without, the speed at the point
-    recorded after their first impact over the speed at it."""
+    run with fragmentation, their launch speed over the parent's speed at the breaking impact (small/large: mass
+    at most/above small_fragment_mass); for the blocks of a run without, the speed at the point recorded after
+    their first impact over the speed at it."""
     gen, parent, mass = traj["generation"], traj["parent"], traj["mass"]
     blk, speed, event = traj["block"], traj["speed"], traj["event"]
     new_block = np.r_[True, blk[1:] != blk[:-1]]
@@ -79,8 +83,8 @@ def _leaving_over_arriving(traj: dict[str, np.ndarray]) -> dict[str, float]:
     last[blk[np.r_[new_block[1:], True]]] = speed[np.r_[new_block[1:], True]]
     frag = np.where(gen > 0)[0]
     if len(frag):
-        ratio, share = first[frag] / last[parent[frag]], mass[frag] / mass[parent[frag]]
-        small = share <= np.median(share)
+        ratio = first[frag] / last[parent[frag]]
+        small = mass[frag] <= small_fragment_mass(traj)
         return {"small": float(np.median(ratio[small])), "large": float(np.median(ratio[~small]))}
     impact = np.where((event == E_IMPACT) & np.r_[np.zeros(1, bool), blk[1:] == blk[:-1]])[0]
     impact = impact[impact + 1 < len(blk)]
@@ -119,13 +123,13 @@ def run(case_path: Path, out_dir: Path) -> dict:
         cmp_dir = out_dir / f"seed{seed}" / "comparison"
         cmp = compare_runs(runs["without"], runs["with"], cmp_dir, dtm=paths["dtm"])
         bw, bf = _barrier(runs["without"]), _barrier(runs["with"])
-        frags = bf[bf["generation"] > 0]
-        small = frags[frags["mass"] <= frags["mass"].median()] if len(frags) else frags
-        large_frag = frags[frags["mass"] > frags["mass"].median()] if len(frags) else frags
-        q = case["barrier"]["design_percentile"]
         traj = {k: _trajectories(d) for k, d in runs.items()}
+        small_below = small_fragment_mass(traj["with"])
+        frags = bf[bf["generation"] > 0]
+        small, large_frag = frags[frags["mass"] <= small_below], frags[frags["mass"] > small_below]
+        q = case["barrier"]["design_percentile"]
         (small_mean_speed, small_mean_height), (intact_mean_speed, intact_mean_height) = \
-            _flight_means(traj["with"], small_fragments=True), _flight_means(traj["without"], small_fragments=False)
+            _flight_means(traj["with"], small_below), _flight_means(traj["without"], None)
         rows.append({
             "seed": seed, "invasion_without_m2": cmp["invasion_area_without_m2"],
             "invasion_with_m2": cmp["invasion_area_with_m2"], "ratio": cmp["area_ratio_with_over_without"],
@@ -180,8 +184,8 @@ def run(case_path: Path, out_dir: Path) -> dict:
              f"{fmt(stats['leaving_over_arriving_intact'], 2)} | — | — | what the fragments start with (the module's DEM "
              f"velocities) against the intact rebound (the scene's restitution) |",
              f"\nmaterial: {mat['name']} from {mat['source']}{flag}; model {case['model']['path']}; "
-             f"{case['scene']['blocks_per_cell']} block(s) per source cell; small/large = fragments crossing the barrier "
-             f"below/above their median mass (along the trajectories: of all fragments); means weighted by time."]
+             f"{case['scene']['blocks_per_cell']} block(s) per source cell; small/large fragment, in every row: mass at "
+             f"most/above the median mass of all the run's fragments; means weighted by time."]
     summary = {"case": "california", "material": mat, "model": case["model"]["path"], "seeds": rows,
                "stats": stats, "small_faster": faster, "small_higher": higher}
     write_outputs(out_dir, case, summary, table,

@@ -141,7 +141,7 @@ def _write_trajectories(path: Path, points: dict, blocks: dict) -> Path:
 
 def test_california_measures_time_weighted_flight_means_and_launch_over_arrival(tmp_path: Path) -> None:
     """Hand-made trajectories: the California case's two measures of the reference's finding."""
-    from cases.california import _flight_means, _leaving_over_arriving, _trajectories
+    from cases.california import _flight_means, _leaving_over_arriving, _trajectories, small_fragment_mass
     with_dir, without_dir = tmp_path / "with", tmp_path / "without"
     with_dir.mkdir(), without_dir.mkdir()
     # run with fragmentation: block 0 breaks arriving at 10 m/s into fragments 1-3 (mass 0.6, 0.2, 0.1 of it)
@@ -152,8 +152,9 @@ def test_california_measures_time_weighted_flight_means_and_launch_over_arrival(
                   {"generation": [0, 1, 1, 1], "parent": [-1, 0, 0, 0], "mass": [1.0, 0.6, 0.2, 0.1]})
     r = _leaving_over_arriving(_trajectories(with_dir))
     assert r == pytest.approx({"small": (3 / 10 + 2 / 10) / 2, "large": 5 / 10})
-    # small fragments (mass ≤ the median fragment's, 0.2): 2 (3 m/s for 2 s) and 3 (2 m/s for 1 s)
-    speed, height = _flight_means(_trajectories(with_dir), small_fragments=True)
+    # small fragments (mass ≤ the median fragment's, 0.2, in every row): 2 (3 m/s for 2 s) and 3 (2 m/s for 1 s)
+    assert small_fragment_mass(_trajectories(with_dir)) == 0.2
+    speed, height = _flight_means(_trajectories(with_dir), small_below=0.2)
     assert (speed, height) == pytest.approx(((3 * 2 + 2 * 1) / 3, (2 * 2 + 4 * 1) / 3))
     # run without: start, flight, first impact arriving at 10 m/s, next point 6 m/s, a second impact
     _write_trajectories(without_dir / "trajectories.h5",
@@ -161,4 +162,4 @@ def test_california_measures_time_weighted_flight_means_and_launch_over_arrival(
                    "height": [0, 3, 0, 1, 0, 1], "event": [3, 0, 1, 0, 1, 0]},
                   {"generation": [0], "parent": [-1], "mass": [1.0]})
     assert _leaving_over_arriving(_trajectories(without_dir)) == pytest.approx({"intact": 0.6})
-    assert _flight_means(_trajectories(without_dir), small_fragments=False) == pytest.approx(((1 + 5 + 10 + 6 + 8) / 5, (3 + 1) / 5))
+    assert _flight_means(_trajectories(without_dir), None) == pytest.approx(((1 + 5 + 10 + 6 + 8) / 5, (3 + 1) / 5))
