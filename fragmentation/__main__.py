@@ -248,18 +248,17 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         print(info_text(args.model))
     elif args.command == "evaluate":
         from .model import load_model
-        from .train import check_test_set, read_datasets, write_reports
+        from .train import read_datasets, read_test_set, write_reports
         check_integer("--samples", args.samples, 10)
         loaded = [load_model(path) for path in args.models]
         models = dict(zip(report_names(args.models, [m.method for m in loaded]), loaded))
         train = read_datasets(args.database, "--database")
-        test = read_datasets(args.test_database, "--test-database")
-        check_test_set(test)
+        test, test_note = read_test_set(args.test_database)
         args.out.mkdir(parents=True, exist_ok=True)
         truth = None
         if args.synthetic_truth:
             from .learning import truth_sampler as truth
-        write_reports(models, train, test, args.out, args.note, n_samples=args.samples, seed=args.seed,
+        write_reports(models, train, test, args.out, [*args.note, test_note], n_samples=args.samples, seed=args.seed,
                       title=args.title, truth=truth)
         print(f"wrote {args.out / 'evaluation.md'}, evaluation.json, distribution.png, parity.png")
     elif args.command == "design":

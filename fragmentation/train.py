@@ -85,6 +85,15 @@ def check_test_set(test: Dataset, option: str = "--test-database") -> None:
                          f"{MIN_TEST_IMPACTS} (the issue: 40 points × 5 seeds for the new database)")
 
 
+def read_test_set(paths: list[Path], option: str = "--test-database") -> tuple[Dataset, str]:
+    """The held-out impacts of one or more stores, concatenated and checked (check_test_set), and the report's
+    note naming each store with its usable impacts."""
+    parts = read_stores(paths, option)
+    test = concatenate(parts)
+    check_test_set(test, option)
+    return test, "held-out set: " + ", ".join(f"{Path(p).name} ({len(d.X)} impacts)" for p, d in zip(paths, parts))
+
+
 def write_reports(models: dict[str, FragmentationModel], train: Dataset, test: Dataset, out: Path,
                   notes: list[str], n_samples: int = 200, seed: int = 0, truth=None,
                   title: str = "Fragmentation module: evaluation on the held-out set") -> dict:
@@ -113,13 +122,10 @@ def run_train(database: list[Path] | Path, test_database: list[Path] | Path | No
     tests = [] if test_database is None else (
         [test_database] if isinstance(test_database, (str, Path)) else list(test_database))
     train = read_datasets(databases, "--database")
-    test = read_datasets(tests, "--test-database") if tests else None
-    if test is not None:
-        check_test_set(test)
+    test, test_note = read_test_set(tests) if tests else (None, "no held-out set")
     out.mkdir(parents=True, exist_ok=True)
-    _log(f"training set {', '.join(Path(d).name for d in databases)}: {len(train.X)} usable impacts; "
-         + (f"test set {', '.join(Path(t).name for t in tests)}: {len(test.X)}" if test is not None else "no test set"))
-    notes = [note] if note else []
+    _log(f"training set {', '.join(Path(d).name for d in databases)}: {len(train.X)} usable impacts; {test_note}")
+    notes = ([note] if note else []) + ([test_note] if tests else [])
     shared = 0 if test is None else shared_inputs(train.X, test.X)
     if shared:
         notes.append(f"{shared} test impacts coincide with training impacts (not held out)")

@@ -39,6 +39,7 @@ def test_synth_train_and_resume(tmp_path, capsys):
     assert main(evaluate + [str(tmp_path / "a.csv"), str(tmp_path / "b.csv"), "--out", str(tmp_path / "two")]) == 0
     one, two = (json.loads((tmp_path / d / "evaluation.json").read_text()) for d in ("one", "two"))
     assert two["n_points"] == 40
+    assert "held-out set: a.csv (25 impacts), b.csv (15 impacts)" in (tmp_path / "two/evaluation.md").read_text()
     scores = [{k: v for k, v in r["methods"]["resample"].items() if k != "cpu_s_per_sample"} for r in (one, two)]
     assert scores[1] == scores[0]
 
