@@ -81,12 +81,16 @@ def _parser() -> argparse.ArgumentParser:
                        description="K-fold cross-validation of candidate resample option sets on the training "
                                    "stores alone; the lowest mean CRPS over the 13 judged outputs relative to the "
                                    "first candidate wins, an earlier one within --tolerance of it (list them "
-                                   "cheapest first). Resumes by fold (fragmentation/selection.py).")
+                                   "cheapest first); then each --refinements option is tried on the choice and "
+                                   "kept when every output it changes gains --tolerance. Resumes by fold "
+                                   "(fragmentation/selection.py).")
     c.add_argument("--database", type=Path, required=True, nargs="+",
                    help="training database(s); never the held-out set")
     c.add_argument("--out", type=Path, required=True, help="output directory (options.json, selection.md, cv/)")
     c.add_argument("--candidates", help="JSON list of option sets, cheapest first (default: one network and a "
                                         "10-network trend, each with one hidden layer of 32 and with two)")
+    c.add_argument("--refinements", help="JSON list of options that change only some outputs, each tried on the "
+                                         "chosen candidate (default: [{\"intact_trend\": true}]; [] for none)")
     c.add_argument("--folds", type=int, default=5)
     c.add_argument("--seed", type=int, default=1, help="fold split seed")
     c.add_argument("--tolerance", type=float, default=0.01,
@@ -226,16 +230,19 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                   args.interp_scattered, args.force, resample, note=args.note)
     elif args.command == "select":
         import json
-        from .selection import CANDIDATES, markdown, run_select
+        from .selection import CANDIDATES, REFINEMENTS, markdown, run_select
         from .train import read_datasets
-        try:
-            candidates = list(CANDIDATES) if args.candidates is None else json.loads(args.candidates)
-        except ValueError as exc:
-            raise InputError(f"--candidates is not JSON ({exc})") from None
+        lists = {}
+        for option, given, default in (("--candidates", args.candidates, CANDIDATES),
+                                       ("--refinements", args.refinements, REFINEMENTS)):
+            try:
+                lists[option] = list(default) if given is None else json.loads(given)
+            except ValueError as exc:
+                raise InputError(f"{option} is not JSON ({exc})") from None
         check_integer("--folds", args.folds, 2)
         check_integer("--seed", args.seed, 0)
-        doc = run_select(read_datasets(args.database, "--database"), args.out, candidates, args.folds, args.seed,
-                         args.tolerance, jobs=args.jobs)
+        doc = run_select(read_datasets(args.database, "--database"), args.out, lists["--candidates"], args.folds,
+                         args.seed, args.tolerance, jobs=args.jobs, refinements=lists["--refinements"])
         print(markdown(doc) + f"chosen: {json.dumps(doc['chosen'])} → {args.out / 'options.json'}")
     elif args.command == "predict":
         from .predict import run_predict

@@ -49,7 +49,7 @@ from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
-from sklearn.exceptions import ConvergenceWarning
+from sklearn.exceptions import ConvergenceWarning, DataConversionWarning
 from sklearn.model_selection import KFold
 from sklearn.linear_model import Ridge
 from sklearn.neural_network import MLPRegressor
@@ -366,6 +366,7 @@ class ResamplingEstimator:
         M_intact = np.empty((len(U), cols.size))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
+            warnings.simplefilter("ignore", DataConversionWarning)     # one rebound column shifted: y is (n, 1)
             for fit_rows, held in folds_of:
                 rows = fit_rows[intact[fit_rows]]
                 M_intact[held] = new_trend().fit(U[rows], Z[rows]).predict(U[held])

@@ -8,7 +8,10 @@ error of their median and the 10-90 % coverage of single outcomes (one seed per 
 
 The choice: the lowest mean over the 13 outputs of the CRPS relative to the first candidate's (the outputs
 have different units); a candidate listed earlier within `tolerance` of that lowest wins, so list candidates
-cheapest first (one network before an ensemble). The folds of all candidates can run in parallel
+cheapest first (one network before an ensemble). Then each refinement — an option that by construction changes
+only some outputs, which a score over all 13 would dilute — is cross-validated on the chosen options and adopted
+when every output whose CRPS it changes gains at least `tolerance` (`refine`; docs/benchmarks/fragmentation.md
+§5.20, a rule fixed before the second held-out set was read). The folds of all candidates can run in parallel
 (`jobs` processes, one BLAS thread each). A killed run resumes: each fold's out-of-fold arrays are kept
 in OUT/cv/<key>/fold_<j>.npz, the key a hash of the options, the data, the folds, the split seed and the committed
 fragmentation sources (an uncommitted tree keeps nothing).
@@ -42,22 +45,24 @@ from .heldout import OUTPUT_NAMES, outputs13
 # default list for the two-layer trend (docs/benchmarks/fragmentation.md §5.13); --candidates can still ask for them
 CANDIDATES = ({}, {"hidden": [32, 32]}, {"trend_members": 10}, {"hidden": [32, 32], "trend_members": 10})
 TOLERANCE = 0.01
+# intact_trend moves only v1x, v1z of members whose block stayed whole (§5.18)
+REFINEMENTS = ({"intact_trend": True},)
 COUNT_BANDS = ((0, 2.5), (2.5, 100), (100, 500), (500, np.inf))     # intact, transition, pulverised
 # ResamplingEstimator's options (the data, its threshold and K_s/K_n come from the training stores)
 OPTION_KEYS = tuple(p for p in inspect.signature(ResamplingEstimator).parameters
                     if p not in ("ds", "threshold", "use_ks_kn"))
 
 
-def check_candidates(candidates: list[dict]) -> list[dict]:
+def check_candidates(candidates: list[dict], option: str = "--candidates") -> list[dict]:
     """Candidates as a list of option dicts of ResamplingEstimator; unknown keys refused by name."""
     if not isinstance(candidates, list) or not candidates or not all(isinstance(c, dict) for c in candidates):
-        raise InputError(f"--candidates must be a non-empty JSON list of option objects, got {candidates!r}")
+        raise InputError(f"{option} must be a non-empty JSON list of option objects, got {candidates!r}")
     for c in candidates:
         bad = sorted(set(c) - set(OPTION_KEYS))
         if bad:
-            raise InputError(f"--candidates: unknown option(s) {bad}; allowed {', '.join(OPTION_KEYS)}")
+            raise InputError(f"{option}: unknown option(s) {bad}; allowed {', '.join(OPTION_KEYS)}")
         if c.get("feature_set", "inputs") not in FEATURE_SETS:
-            raise InputError(f"--candidates: feature_set must be one of {FEATURE_SETS}, got {c['feature_set']!r}")
+            raise InputError(f"{option}: feature_set must be one of {FEATURE_SETS}, got {c['feature_set']!r}")
     return candidates
 
 
@@ -153,6 +158,20 @@ def choose(results: list[dict], tolerance: float = TOLERANCE) -> tuple[int, list
     return next(i for i, s in enumerate(scores) if s <= best * (1.0 + tolerance)), scores
 
 
+def refine(base: dict, refined: dict, tolerance: float = TOLERANCE) -> tuple[bool, list[int]]:
+    """(adopted, the outputs whose out-of-fold CRPS the refinement changes): adopted when it changes some and
+    lowers each of them to at most (1 - tolerance) of the base's.
+
+    >>> refine({"crps": [1.0, 2.0, 3.0]}, {"crps": [1.0, 1.9, 2.9]})
+    (True, [1, 2])
+    >>> refine({"crps": [1.0, 2.0, 3.0]}, {"crps": [1.0, 1.9, 2.99]})     # one changed output gains < 1 %
+    (False, [1, 2])
+    """
+    a, b = np.asarray(base["crps"], dtype=float), np.asarray(refined["crps"], dtype=float)
+    changed = np.flatnonzero(a != b)
+    return bool(changed.size) and bool(np.all(b[changed] <= a[changed] * (1.0 - tolerance))), changed.tolist()
+
+
 def _key(ds: Dataset, options: dict, folds: int, seed: int, code: str) -> str:
     text = json.dumps({"options": options, "data": ds.content_sha256, "folds": folds, "seed": seed, "code": code},
                       sort_keys=True)
@@ -171,6 +190,13 @@ def markdown(doc: dict) -> str:
                     + ", ".join(f"{r['median_mae'][j]:.4g}" for j in lead) + " | "
                     + f"{r['coverage_10_90'][0]:.3f}, {r['coverage_10_90'][1]:.3f}, "
                     + f"{np.mean(r['coverage_10_90']):.3f} | {r['cpu_s']:.0f} |")
+    for f in doc.get("refinements", []):
+        r = f["result"]
+        changed = ", ".join(f"{OUTPUT_NAMES[j]} {r['crps'][j]:.4g} ({r['crps'][j] / base:.3f}×)"
+                            for j, base in zip(f["changed_outputs"], f["base_crps"]))
+        rows.append(f"\nrefinement `{json.dumps(f['options'])}` on the chosen: "
+                    + ("**adopted**" if f["adopted"] else "not adopted") + f"; CRPS of the outputs it changes: "
+                    + (changed or "none") + f"; {r['cpu_s']:.0f} CPU s")
     return "\n".join(rows) + "\n"
 
 
@@ -197,11 +223,21 @@ def _parallel_folds(ds: Dataset, candidates: list[dict], caches: list[Path | Non
     return done
 
 
+def _cross_validate_all(ds: Dataset, candidates: list[dict], caches: list[Path | None], folds: int, seed: int,
+                        jobs: int, bar: tqdm) -> list[dict]:
+    """cross_validate of each candidate, the folds not cached yet run in `jobs` processes first when jobs > 1."""
+    done = _parallel_folds(ds, candidates, caches, folds, seed, jobs, bar) if jobs > 1 else {}
+    return [cross_validate(ds, options, folds, seed, cache, bar, done.get(i))
+            for i, (options, cache) in enumerate(zip(candidates, caches))]
+
+
 def run_select(ds: Dataset, out: Path, candidates: list[dict] = list(CANDIDATES), folds: int = 5, seed: int = 1,
-               tolerance: float = TOLERANCE, provenance: dict | None = None, jobs: int = 1) -> dict:
-    """Cross-validate every candidate (resumable; the folds in `jobs` processes), choose, and write
-    OUT/options.json and OUT/selection.md."""
+               tolerance: float = TOLERANCE, provenance: dict | None = None, jobs: int = 1,
+               refinements: list[dict] = list(REFINEMENTS)) -> dict:
+    """Cross-validate every candidate (resumable; the folds in `jobs` processes), choose, try each refinement
+    on the choice, and write OUT/options.json and OUT/selection.md."""
     candidates = check_candidates(candidates)
+    refinements = check_candidates(refinements, "--refinements") if refinements else []
     if not 0.0 <= tolerance < 1.0:
         raise InputError(f"--tolerance must lie in [0, 1), got {tolerance}")
     jobs = check_integer("--jobs", jobs, 1)
@@ -209,17 +245,31 @@ def run_select(ds: Dataset, out: Path, candidates: list[dict] = list(CANDIDATES)
     # a fold's results are reused only by the same committed fragmentation sources (an option's default, the
     # count's transform say, may change between versions); an uncommitted tree recomputes every fold
     code = source_version(("fragmentation",))
-    caches = [None if is_dirty(code) else out / "cv" / _key(ds, options, folds, seed, code) for options in candidates]
-    results = []
+
+    def cache_of(options: dict) -> Path | None:
+        return None if is_dirty(code) else out / "cv" / _key(ds, options, folds, seed, code)
+
     with tqdm(total=folds * len(candidates), desc="select: candidate folds", unit="fold", file=sys.stderr,
               mininterval=10) as bar:
-        done = _parallel_folds(ds, candidates, caches, folds, seed, jobs, bar) if jobs > 1 else {}
-        for i, (options, cache) in enumerate(zip(candidates, caches)):
-            results.append(cross_validate(ds, options, folds, seed, cache, bar, done.get(i)))
+        results = _cross_validate_all(ds, candidates, [cache_of(o) for o in candidates], folds, seed, jobs, bar)
     chosen, scores = choose(results, tolerance)
-    doc = {"chosen": candidates[chosen], "chosen_index": chosen, "scores": scores, "tolerance": tolerance,
+    final, base, tried = dict(candidates[chosen]), results[chosen], []
+    for extra in refinements:
+        if all(final.get(k) == v for k, v in extra.items()):
+            continue                                            # the choice holds it already
+        options = final | extra
+        with tqdm(total=folds, desc=f"select: refinement {json.dumps(extra)}", unit="fold", file=sys.stderr,
+                  mininterval=10) as bar:
+            r = _cross_validate_all(ds, [options], [cache_of(options)], folds, seed, jobs, bar)[0]
+        adopted, changed = refine(base, r, tolerance)
+        tried.append({"options": extra, "adopted": adopted, "changed_outputs": changed,
+                      "base_crps": [base["crps"][j] for j in changed], "result": r})
+        if adopted:
+            final, base = options, r
+    doc = {"chosen": final, "chosen_index": chosen, "scores": scores, "tolerance": tolerance, "refinements": tried,
            "criterion": "mean over the 13 outputs of out-of-fold CRPS over the first candidate's; the first "
-                        "candidate within the tolerance of the lowest",
+                        "candidate within the tolerance of the lowest; then each refinement adopted when every "
+                        "output whose CRPS it changes gains at least the tolerance",
            "data_content_sha256": ds.content_sha256, "n_impacts": len(ds.X), "results": results,
            "fragmentation_source": code, "code_version": code_version(),
            **({"provenance": provenance} if provenance else {})}

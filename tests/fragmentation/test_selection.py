@@ -44,7 +44,7 @@ def test_select_chooses_resumes_and_train_takes_the_choice(frame, tmp_path, monk
     selection.run_select(ds, tmp_path / "dirty", CANDS[:1], folds=3, seed=1)
     assert not (tmp_path / "dirty" / "cv").exists()                 # an uncommitted tree keeps no folds
     monkeypatch.setattr(selection, "source_version", lambda paths: "0123abcd")
-    doc = selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1)
+    doc = selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1, refinements=[])
     assert doc["fragmentation_source"] == "0123abcd"
     assert doc["scores"][0] == pytest.approx(1.0) and doc["chosen"] == CANDS[doc["chosen_index"]]
     best = min(doc["scores"])
@@ -53,11 +53,11 @@ def test_select_chooses_resumes_and_train_takes_the_choice(frame, tmp_path, monk
     assert len(list((tmp_path / "sel" / "cv").glob("*/fold_*.npz"))) == 6
     # a second run (a killed one resumed) reads the folds and fits nothing
     monkeypatch.setattr(selection, "fold_forecast", lambda *a: pytest.fail("refitted a finished fold"))
-    again = selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1)
+    again = selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1, refinements=[])
     assert again["scores"] == doc["scores"]
     monkeypatch.setattr(selection, "source_version", lambda paths: "4567ef01")   # other sources: refitted
     with pytest.raises(pytest.fail.Exception, match="refitted a finished fold"):
-        selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1)
+        selection.run_select(ds, tmp_path / "sel", CANDS, folds=3, seed=1, refinements=[])
     # the energy candidate forced, then read by train
     forced = json.loads((tmp_path / "sel" / "options.json").read_text()) | {"chosen": CANDS[1]}
     (tmp_path / "forced.json").write_text(json.dumps(forced))
@@ -90,8 +90,8 @@ def test_choice_rule_and_refused_candidates(tmp_path):
 def test_parallel_folds_give_the_serial_scores_and_keep_each_fold(frame, tmp_path, monkeypatch):
     ds = from_frame(frame)
     monkeypatch.setattr(selection, "source_version", lambda paths: "0123abcd")
-    serial = selection.run_select(ds, tmp_path / "serial", CANDS, folds=3, seed=1)
-    parallel = selection.run_select(ds, tmp_path / "parallel", CANDS, folds=3, seed=1, jobs=2)
+    serial = selection.run_select(ds, tmp_path / "serial", CANDS, folds=3, seed=1, refinements=[])
+    parallel = selection.run_select(ds, tmp_path / "parallel", CANDS, folds=3, seed=1, jobs=2, refinements=[])
     for a, b in zip(serial["results"], parallel["results"]):
         np.testing.assert_allclose(a["crps"], b["crps"], rtol=1e-12)
         np.testing.assert_allclose(a["median_mae"], b["median_mae"], rtol=1e-12)
@@ -99,3 +99,26 @@ def test_parallel_folds_give_the_serial_scores_and_keep_each_fold(frame, tmp_pat
     assert len(list((tmp_path / "parallel" / "cv").glob("*/fold_*.npz"))) == 6
     with pytest.raises(InputError, match="--jobs = 0: must be an integer"):
         selection.run_select(ds, tmp_path / "p0", CANDS, folds=3, jobs=0)
+
+
+def test_refinement_is_judged_on_the_outputs_it_changes(frame, tmp_path, monkeypatch):
+    import doctest
+    assert doctest.testmod(selection).failed == 0
+    ds = from_frame(frame)
+    assert (ds.n_fragments == 1).sum() >= 10                      # intact impacts for the intact trend to fit
+    monkeypatch.setattr(selection, "source_version", lambda paths: "0123abcd")
+    doc = selection.run_select(ds, tmp_path / "sel", CANDS[:1], folds=3, seed=1)   # the default refinements
+    (tried,) = doc["refinements"]
+    assert tried["options"] == {"intact_trend": True}
+    # the option moves only the largest fragment's v_x, v_z; the other eleven outputs are the base's to the bit
+    names = [selection.OUTPUT_NAMES[j] for j in tried["changed_outputs"]]
+    assert names and set(names) <= {"v1x", "v1z"}
+    base = doc["results"][0]["crps"]
+    assert tried["adopted"] == all(tried["result"]["crps"][j] <= base[j] * 0.99 for j in tried["changed_outputs"])
+    assert doc["chosen"] == (CANDS[0] | {"intact_trend": True} if tried["adopted"] else CANDS[0])
+    assert "refinement `{\"intact_trend\": true}`" in (tmp_path / "sel" / "selection.md").read_text()
+    # a refinement the choice holds already is not tried again; a bad one is refused by its option's name
+    held = selection.run_select(ds, tmp_path / "held", [CANDS[0] | {"intact_trend": True}], folds=3, seed=1)
+    assert held["refinements"] == []
+    with pytest.raises(InputError, match=r"--refinements: unknown option\(s\) \['intact'\]"):
+        selection.run_select(ds, tmp_path / "bad", CANDS[:1], folds=3, refinements=[{"intact": True}])
