@@ -446,8 +446,9 @@ def batch_argv(parser, argv: list) -> list:
 
 def main(kind: str, argv: Optional[list] = None) -> int:
     """Entry point of yade_scripts/<kind>.py: run one scene, write the JSON (and plots)."""
+    import json
+    import os
     import sys
-    from rockfrag.files import write_json_atomic
     from . import code_version
     parser = _parser(kind)
     args = parser.parse_args(batch_argv(parser, sys.argv[1:] if argv is None else argv))
@@ -488,7 +489,11 @@ def main(kind: str, argv: Optional[list] = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    write_json_atomic(args.out, res, indent=None)
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    tmp = args.out + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(res, fh)
+    os.replace(tmp, args.out)
     if args.plots:
         _plot(res, args.plots, kind)
     return 0
