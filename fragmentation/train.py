@@ -113,14 +113,13 @@ def write_reports(models: dict[str, FragmentationModel], train: Dataset, test: D
     return res
 
 
-def run_train(database: list[Path] | Path, test_database: list[Path] | Path | None, out: Path, methods: list[str],
+def run_train(database: list[Path] | Path, test_database: list[Path] | None, out: Path, methods: list[str],
               threshold: float, nn_options: dict, scattered: bool, force: bool,
               resample_options: dict | None = None, note: str | None = None) -> dict:
     """Train `methods` on the database(s) and report on the held-out test database(s), concatenated;
     test_database None: no report (a design step's model, which must not see the held-out set)."""
     databases = [database] if isinstance(database, (str, Path)) else list(database)
-    tests = [] if test_database is None else (
-        [test_database] if isinstance(test_database, (str, Path)) else list(test_database))
+    tests = list(test_database or [])
     train = read_datasets(databases, "--database")
     test, test_note = read_test_set(tests) if tests else (None, "no held-out set")
     out.mkdir(parents=True, exist_ok=True)
