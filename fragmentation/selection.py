@@ -14,7 +14,8 @@ when every output whose CRPS it changes gains at least `tolerance` (`refine`; do
 §5.20, a rule fixed before the second held-out set was read). The folds of all candidates can run in parallel
 (`jobs` processes, one BLAS thread each). A killed run resumes: each fold's out-of-fold arrays are kept
 in OUT/cv/<key>/fold_<j>.npz, the key a hash of the options, the data, the folds, the split seed and the committed
-fragmentation sources (an uncommitted tree keeps nothing).
+Python sources of the module (an uncommitted one keeps nothing; the model files under fragmentation/models/,
+which `make demo-model` rewrites, are not part of it).
 """
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ from tqdm import tqdm
 
 from rockfrag.files import replaced_atomically, write_json_atomic
 from rockfrag.validation import InputError, check_integer
-from rockfrag.version import code_version, is_dirty, source_version
+from rockfrag.version import ROOT, code_version, is_dirty, source_version
 
 from .dataset import Dataset
 from .distribution import FEATURE_SETS, ResamplingEstimator, covered, crps_ensemble, from_z
@@ -172,6 +173,12 @@ def refine(base: dict, refined: dict, tolerance: float = TOLERANCE) -> tuple[boo
     return bool(changed.size) and bool(np.all(b[changed] <= a[changed] * (1.0 - tolerance))), changed.tolist()
 
 
+def module_sources(root: Path = ROOT) -> tuple[str, ...]:
+    """The module's Python files, repository-relative: what can change a fold's forecasts (an untracked new one
+    makes the sources dirty)."""
+    return tuple(sorted(p.relative_to(root).as_posix() for p in (root / "fragmentation").glob("*.py")))
+
+
 def _key(ds: Dataset, options: dict, folds: int, seed: int, code: str) -> str:
     text = json.dumps({"options": options, "data": ds.content_sha256, "folds": folds, "seed": seed, "code": code},
                       sort_keys=True)
@@ -242,9 +249,9 @@ def run_select(ds: Dataset, out: Path, candidates: list[dict] = list(CANDIDATES)
         raise InputError(f"--tolerance must lie in [0, 1), got {tolerance}")
     jobs = check_integer("--jobs", jobs, 1)
     out.mkdir(parents=True, exist_ok=True)
-    # a fold's results are reused only by the same committed fragmentation sources (an option's default, the
-    # count's transform say, may change between versions); an uncommitted tree recomputes every fold
-    code = source_version(("fragmentation",))
+    # a fold's results are reused only by the same committed sources (an option's default, the count's
+    # transform say, may change between versions); uncommitted ones recompute every fold
+    code = source_version(module_sources())
 
     def cache_of(options: dict) -> Path | None:
         return None if is_dirty(code) else out / "cv" / _key(ds, options, folds, seed, code)

@@ -1,5 +1,6 @@
 """Choosing resample options by cross-validation on the training impacts alone (fragmentation.selection)."""
 import json
+import subprocess
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from fragmentation.heldout import outputs13
 from fragmentation.model import load_model
 from fragmentation.synthetic import space_filling_inputs, synthetic_frame
 from rockfrag.validation import InputError
+from rockfrag.version import source_version
 
 FAST = {"k": 5, "alpha": 0.1, "metric": "features", "max_iter": 200}
 CANDS = [dict(FAST), dict(FAST, feature_set="energy")]
@@ -122,3 +124,26 @@ def test_refinement_is_judged_on_the_outputs_it_changes(frame, tmp_path, monkeyp
     assert held["refinements"] == []
     with pytest.raises(InputError, match=r"--refinements: unknown option\(s\) \['intact'\]"):
         selection.run_select(ds, tmp_path / "bad", CANDS[:1], folds=3, refinements=[{"intact": True}])
+
+
+def test_fold_cache_key_follows_the_module_sources_not_its_model_files(tmp_path):
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t", *args],
+                       check=True, capture_output=True)
+
+    (tmp_path / "fragmentation" / "models").mkdir(parents=True)
+    (tmp_path / "fragmentation" / "distribution.py").write_text("K = 1\n")
+    (tmp_path / "fragmentation" / "models" / "evaluation.md").write_text("old\n")
+    git("init", "-q"); git("add", "."); git("commit", "-qm", "a")
+    assert selection.module_sources(tmp_path) == ("fragmentation/distribution.py",)
+    key = source_version(selection.module_sources(tmp_path), root=tmp_path)
+    (tmp_path / "fragmentation" / "models" / "evaluation.md").write_text("new\n")     # make demo-model
+    assert source_version(selection.module_sources(tmp_path), root=tmp_path) == key
+    git("commit", "-qam", "b")
+    assert source_version(selection.module_sources(tmp_path), root=tmp_path) == key
+    (tmp_path / "fragmentation" / "distribution.py").write_text("K = 2\n")
+    assert source_version(selection.module_sources(tmp_path), root=tmp_path) == key + "-dirty"
+    git("commit", "-qam", "c")
+    assert source_version(selection.module_sources(tmp_path), root=tmp_path) not in (key, key + "-dirty")
+    (tmp_path / "fragmentation" / "new_module.py").write_text("")                    # untracked: dirty
+    assert source_version(selection.module_sources(tmp_path), root=tmp_path).endswith("-dirty")
