@@ -246,10 +246,10 @@ demo-model: models
 # a killed run leaves it partial (and resumes from it), and make must neither take it as made nor delete it
 LEARNING_CURVE := $(MODELS)/learning_curve/learning_curve_real.json
 learning-curve: $(LEARNING_CURVE).provenance.json
-$(LEARNING_CURVE).provenance.json: $(addsuffix .provenance.json,$(STORE) $(TEST_STORE) $(ADAPT_STORES)) | $(STAMP)
-	$(PY) -m fragmentation learning-curve --pool $(STORE) --test-database $(TEST_STORE) --batches $(ADAPT_STORES) \
+$(LEARNING_CURVE).provenance.json: $(addsuffix .provenance.json,$(STORE) $(TEST_STORES) $(ADAPT_STORES)) | $(STAMP)
+	$(PY) -m fragmentation learning-curve --pool $(STORE) --test-database $(TEST_STORES) --batches $(ADAPT_STORES) \
 		--out $(@D)
-	$(PIPELINE) stamp $(LEARNING_CURVE) --inputs $(STORE) $(TEST_STORE) $(ADAPT_STORES) \
+	$(PIPELINE) stamp $(LEARNING_CURVE) --inputs $(STORE) $(TEST_STORES) $(ADAPT_STORES) \
 		--command "fragmentation learning-curve --batches"
 maps: $(MAPS)/comparison/comparison.json
 

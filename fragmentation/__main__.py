@@ -163,8 +163,9 @@ def _parser() -> argparse.ArgumentParser:
     lc.add_argument("--pool", type=Path,
                     help="stores: the space-filling training store; its point index is the Sobol order, so its "
                          "first n points are the design of n impacts; adaptive batches come from its unused points")
-    lc.add_argument("--test-database", "--heldout", dest="test_database", type=Path,
-                    help="stores: the held-out store (points × repeat seeds; >= 40 impacts) the models are judged on")
+    lc.add_argument("--test-database", "--heldout", dest="test_database", type=Path, nargs="+",
+                    help="stores: the held-out stores (points × repeat seeds; >= 40 impacts; several are "
+                         "concatenated) the models are judged on")
     lc.add_argument("--batches", nargs="+", type=Path,
                     help="stores: the real adaptive stage's batch stores in design order (designed from the whole "
                          "--pool): rows of the pool plus each batch more%(default).0s")

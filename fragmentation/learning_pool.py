@@ -3,8 +3,8 @@ space-filling against adaptive), pool-based, so it is measured on the stores as 
 
 Pool: a space-filling training store (database/specs/v2_train.toml: scrambled Sobol, one packing seed per
 impact). Its point index is the Sobol order, so its first n points are the space-filling design of n impacts
-(balanced for n a power of 2). Held-out: a store of points × repeat seeds (v2_test.toml) that no model or
-design step here trains on; every model is judged on it by heldout.evaluate_heldout (floor: the other seeds of
+(balanced for n a power of 2). Held-out: one or more stores of points × repeat seeds (v2_test.toml,
+v2_test_b.toml; concatenated) that no model or design step here trains on; every model is judged on it by heldout.evaluate_heldout (floor: the other seeds of
 each point, leave-one-seed-out).
 
 - space-filling curve: a resample model trained on the first n pool points, for each n of `sizes` (sizes
@@ -54,7 +54,7 @@ from .heldout import evaluate_heldout, group_points
 from .learning import markdown, plot, reach, reach_text, summary
 from .model import FragmentationModel, train_model
 from .schema import INPUTS, KS_KN
-from .train import check_test_set, read_datasets, read_store, shared_inputs
+from .train import read_store, read_test_set, shared_inputs
 
 MIN_SIZE = 4                 # resample's minimum training set
 RESULT, PLOT = "learning_curve_real.json", "learning_curve_real.png"
@@ -151,7 +151,7 @@ def read_dem_batches(paths: Sequence[Path], pool: Pool) -> list[tuple[int, Datas
     return batches
 
 
-def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[int], batch: int,
+def run_pool_curve(pool_path: Path, test_paths: Sequence[Path], out: Path, sizes: Sequence[int], batch: int,
                    repeats: int = 3, n_samples: int = 200, seed: int = 0,
                    batch_paths: Sequence[Path] = ()) -> dict:
     """Both curves (module doc), each `repeats` times with the models' and samples' seeds seed, seed + 1, ...
@@ -159,19 +159,19 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
     whole pool, then each DEM batch more); the state as written to OUT/learning_curve_real.json."""
     pool, notes = read_pool(pool_path)
     dem_batches = read_dem_batches(batch_paths, pool)
-    test = read_datasets([test_path], "--test-database")
-    check_test_set(test)
+    test, test_note = read_test_set(list(test_paths))
+    test_names = " ".join(str(p) for p in test_paths)
     _, groups = group_points(test.X)
     if max(len(g) for g in groups) < 2:
-        raise InputError(f"--test-database {test_path}: one packing seed per point; the learning curve needs "
+        raise InputError(f"--test-database {test_names}: one packing seed per point; the learning curve needs "
                          "repeat seeds (the DEM's own scatter is the floor the error is measured against)")
     shared = shared_inputs(pool.X8[:, :len(INPUTS)], test.X)
     if shared:
-        raise InputError(f"--pool {pool_path} and --test-database {test_path} share {shared} impacts' inputs: "
+        raise InputError(f"--pool {pool_path} and --test-database {test_names} share {shared} impacts' inputs: "
                          "the held-out set must be points no model trains on")
     for path, (_, ds) in zip(batch_paths, dem_batches):
         if shared_inputs(ds.X, test.X):
-            raise InputError(f"--batches {path} and --test-database {test_path} share impacts' inputs: the "
+            raise InputError(f"--batches {path} and --test-database {test_names} share impacts' inputs: the "
                              "held-out set must be points no model trains on")
     sf_sizes, ad_sizes = plan(len(pool), sizes, batch)
     if dem_batches and sf_sizes[-1] < len(pool):
@@ -198,8 +198,8 @@ def run_pool_curve(pool_path: Path, test_path: Path, out: Path, sizes: Sequence[
             del rows[key]
     version = code_version()          # of the code this process runs (the tree may change while it runs)
     state.update(adaptive_config=adaptive_config, code_version=version, pool=pool.name,
-                 test_database=Path(test_path).name, test_points=len(groups), test_impacts=int(len(test.X)),
-                 notes=notes)
+                 test_database=", ".join(Path(p).name for p in test_paths), test_note=test_note,
+                 test_points=len(groups), test_impacts=int(len(test.X)), notes=notes)
     planned = [f"{d}/{r}/{n}" for r in range(repeats)
                for d, ns in (("space-filling", sf_sizes), ("adaptive", ad_sizes[1:]), (DEM_DESIGN, dem_sizes))
                for n in ns]

@@ -176,9 +176,9 @@ def test_dem_batches_add_rows_of_the_whole_pool_plus_each_batch(stores, tmp_path
     assert learning_pool.DEM_DESIGN in markdown(state)
     # a batch that repeats pool points, or sizes short of the pool the batches were designed from, are refused
     with pytest.raises(InputError, match="--batches .*pool.h5: 61 of its impacts repeat --pool points"):
-        learning_pool.run_pool_curve(pool, test, tmp_path / "x", [32, 64], 32, batch_paths=[pool])
+        learning_pool.run_pool_curve(pool, [test], tmp_path / "x", [32, 64], 32, batch_paths=[pool])
     with pytest.raises(InputError, match="--sizes must reach it \\(largest given: 32\\)"):
-        learning_pool.run_pool_curve(pool, test, tmp_path / "x", [16, 32], 16, batch_paths=batches)
+        learning_pool.run_pool_curve(pool, [test], tmp_path / "x", [16, 32], 16, batch_paths=batches)
 
 
 def test_refusals_name_the_option(stores, tmp_path, capsys):
@@ -230,3 +230,22 @@ def test_a_table_of_rows_from_two_code_versions_says_so():
     assert "NOTE" not in markdown(state)
     state["row_code_versions"] = ["abc1234", "def5678"]
     assert "NOTE: the rows were made by 2 code versions (abc1234, def5678)" in markdown(state)
+
+
+def test_held_out_stores_are_judged_together_as_one(stores, curve, monkeypatch):
+    """Two stores holding the held-out points' halves are the held-out set of the whole: the whole's finished
+    rows are kept (the same impacts judge them), and the state names both stores."""
+    d, pool, _ = stores
+    whole = heldout_frame(8, 5, seed=7, scatter=1.0)                  # point-major: 4 points are 20 rows
+    halves = [write_frame_store(d / f"half_{i}.h5", part, f"half_{i}")
+              for i, part in enumerate((whole.iloc[:20], whole.iloc[20:]))]
+    out = d / "halves"
+    out.mkdir()
+    (out / "learning_curve_real.json").write_text(json.dumps(curve))
+    monkeypatch.setattr(learning_pool, "evaluate_heldout", lambda *a, **k: pytest.fail("re-judged a row"))
+    assert main(["learning-curve", "--pool", str(pool), "--test-database", *map(str, halves), "--out", str(out),
+                 *ARGS]) == 0
+    state = json.loads((out / "learning_curve_real.json").read_text())
+    assert state["test_database"] == "half_0.h5, half_1.h5" and state["test_points"] == 8
+    assert state["test_note"] == "held-out set: half_0.h5 (20 impacts), half_1.h5 (20 impacts)"
+    assert state["rows"] == curve["rows"]

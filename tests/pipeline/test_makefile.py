@@ -101,7 +101,7 @@ def test_fresh_clone_dry_run_shows_the_whole_chain() -> None:
     positions = [text.find(step) for step in order]
     assert -1 not in positions, [s for s, p in zip(order, positions) if p < 0]
     assert positions == sorted(positions)
-    # the held-out stores are read by the final training only (the first also by the learning curve's report):
+    # the held-out stores are read by the final training only (and by the learning curve's report):
     # no design step sees them
     for name in ("v2_test", "v2_test_b"):
         assert [line for line in lines if f"{name}.h5" in line and "--test-database" not in line
