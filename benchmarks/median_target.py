@@ -1,7 +1,7 @@
 """How far the median-error target (median error ≤ 1.5 × the DEM's seed MAD) is from what the data allow
 (docs/benchmarks/fragmentation.md §5.15):
 
-    .venv/bin/python benchmarks/median_target.py --test-database TEST.h5 --curve LEARNING_CURVE.json
+    .venv/bin/python benchmarks/median_target.py --test-database TEST.h5 [TEST_B.h5 ...] --curve LEARNING_CURVE.json
 
 1. A perfect model's ratio: a model that knew each point's true median would still score above 1, because the
    seed MAD is taken about the median of the very seeds it measures. Estimated per output by the bootstrap of
@@ -70,12 +70,12 @@ def extrapolate(curve: dict, floor: np.ndarray) -> list[tuple[str, str, float, f
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--test-database", type=Path, required=True)
+    ap.add_argument("--test-database", type=Path, nargs="+", required=True, help="held-out stores (concatenated)")
     ap.add_argument("--curve", type=Path, required=True, help="learning_curve_real.json")
     ap.add_argument("--draws", type=int, default=4000)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
-    test = read_datasets([a.test_database], "--test-database")
+    test = read_datasets(a.test_database, "--test-database")
     _, rows = group_points(test.X)
     Yall = outputs13(test.n_fragments, test.fractions, test.v_local)
     Y = [Yall[r] for r in rows]
