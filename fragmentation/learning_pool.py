@@ -4,8 +4,8 @@ space-filling against adaptive), pool-based, so it is measured on the stores as 
 Pool: a space-filling training store (database/specs/v2_train.toml: scrambled Sobol, one packing seed per
 impact). Its point index is the Sobol order, so its first n points are the space-filling design of n impacts
 (balanced for n a power of 2). Held-out: one or more stores of points × repeat seeds (v2_test.toml,
-v2_test_b.toml; concatenated) that no model or design step here trains on; every model is judged on it by heldout.evaluate_heldout (floor: the other seeds of
-each point, leave-one-seed-out).
+v2_test_b.toml; concatenated) that no model or design step here trains on; every model is judged on them by
+heldout.evaluate_heldout (floor: the other seeds of each point, leave-one-seed-out).
 
 - space-filling curve: a resample model trained on the first n pool points, for each n of `sizes` (sizes
   above the pool are clipped to it);
