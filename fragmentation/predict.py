@@ -94,6 +94,14 @@ def _stores(db: dict) -> str:
     return ", ".join(f"{n} (sha256 {(d or '—')[:12]}…)" for n, d in zip(names, digests))
 
 
+def _finite(row: dict, key: str, j: int) -> float | None:
+    """Output j's value of a report row's metric, None where the row lacks it or it is undefined (a point
+    method's coverage, the seed MAD of one seed per point, a report older than the metric)."""
+    values = row.get(key)
+    v = values[j] if values else None
+    return v if v is not None and np.isfinite(v) else None
+
+
 def info_text(model_path: Path) -> str:
     """What `info` prints: method, inputs and ranges, training store, code version, metrics."""
     model = load_model(model_path)
@@ -133,9 +141,12 @@ def info_text(model_path: Path) -> str:
             lines.append(f"metrics     on {rep['n_points']} held-out points × {rep['seeds_per_point']} seeds "
                          f"({ev.name}): stage-1 accuracy {row['stage1_accuracy']:.3f}")
             for j, o in enumerate(rep["outputs"]):
-                cov = row["coverage_10_90"][j]
+                ratio, cov, rnd = (_finite(row, k, j) for k in ("median_mae_over_seed_mad", "coverage_10_90",
+                                                                  "coverage_10_90_randomised"))
                 lines.append(f"  {o:12s} CRPS {row['crps'][j]:.4g}  median MAE {row['median_mae'][j]:.4g}"
-                             + (f"  10-90 % coverage {cov:.2f}" if cov is not None and np.isfinite(cov) else ""))
+                             + (f" ({ratio:.2f} × seed MAD)" if ratio is not None else "")
+                             + (f"  10-90 % coverage {cov:.2f}" if cov is not None else "")
+                             + (f" (randomised {rnd:.2f})" if rnd is not None else ""))
         else:
             lines.append(f"metrics     {ev} does not describe this model file")
     else:

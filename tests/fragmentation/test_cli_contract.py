@@ -173,3 +173,15 @@ def test_info_names_each_training_store_with_its_checksum_and_the_options(tmp_pa
     a, b = (file_sha256(s)[:12] for s in stores)
     assert f"trained on  a.csv (sha256 {a}…), b.csv (sha256 {b}…) (64 impacts" in text
     assert "options     " in text and "trend_members 1" in text
+
+
+def test_info_gives_the_issue_targets_measures_of_the_shipped_model(capsys):
+    """Per output, the median error over the DEM's seed MAD and the randomised coverage, as evaluation.json."""
+    model = Path(__file__).resolve().parents[2] / "fragmentation/models/v2/resample.joblib"
+    rep = json.loads((model.parent / "evaluation.json").read_text())
+    row = rep["methods"]["resample"]
+    assert main(["info", str(model)]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
+    for j, name in enumerate(rep["outputs"]):
+        assert f"({row['median_mae_over_seed_mad'][j]:.2f} × seed MAD)" in lines[name]
+        assert f"(randomised {row['coverage_10_90_randomised'][j]:.2f})" in lines[name]
