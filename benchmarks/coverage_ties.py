@@ -5,7 +5,7 @@
 The forecast's members are resampled DEM outcomes, so an outcome can equal a member: always on an atom (an
 intact block's count of 1 and m1 of 1) and often for the count, an integer. Per output, the held-out outcomes
 are split into those strictly inside the forecast's 10-90 % interval, those equal to one of its ends (within
-distribution.TIE_TOL: what `covered` counts as covered) and the rest; beside it the randomised coverage, which
+distribution.TIE_TOL, as `covered` counts them covered) and the rest; beside it the randomised coverage, which
 splits a tie by the forecast's mass at the outcome. A forecast whose strictly-inside share lies at or below 0.80
 and whose plain coverage lies above it owes its excess to ties, not to intervals too wide. The same forecasts as
 `fragmentation evaluate` (200 samples per point, seed 0). A diagnostic: nothing is fitted or chosen here.
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from fragmentation.distribution import TIE_TOL, randomised_coverage  # noqa: E402
+from fragmentation.distribution import covered, randomised_coverage  # noqa: E402
 from fragmentation.heldout import OUTPUT_NAMES, forecast_model, group_points, outputs13, point_inputs  # noqa: E402
 from fragmentation.model import load_model  # noqa: E402
 from fragmentation.train import read_datasets  # noqa: E402
@@ -39,9 +39,8 @@ def main() -> None:
         y = outputs13(test.n_fragments[r], test.fractions[r], test.v_local[r])      # (seeds, 13)
         ens = samples[:, p, :].T                                                     # (13, S)
         lo, hi = np.quantile(ens, [0.1, 0.9], axis=1)
-        tol = TIE_TOL * np.maximum(np.abs(y), 1.0)
-        on_end = (np.abs(y - lo) <= tol) | (np.abs(y - hi) <= tol)
-        inside += ((y > lo + tol) & (y < hi - tol)).sum(axis=0)
+        on_end = covered(y, lo, lo) | covered(y, hi, hi)              # equal to an end (covered's ties)
+        inside += (covered(y, lo, hi) & ~on_end).sum(axis=0)
         tie += on_end.sum(axis=0)
         intact += (on_end & (test.n_fragments[r] <= 1)[:, None]).sum(axis=0)
         pit += randomised_coverage(np.broadcast_to(ens, (len(y),) + ens.shape), y).sum(axis=0)
