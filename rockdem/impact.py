@@ -17,7 +17,7 @@ from rockfrag.model_version import model_version
 
 from . import code_version
 from .ground import GroundEngine, richart_constants
-from .packing import PackingSpec, make_packing
+from .packing import POROSITY, RADIUS_RATIO, PackingSpec, make_packing
 from rockfrag.quantities import Q
 from rockfrag.validation import check_number
 
@@ -27,7 +27,7 @@ from .specimen import FractureDisc, Specimen, run_steps
 from .stopping import OutputRule, Sample, StopRule
 
 STOP_RULES = ("outputs", "strict")
-FREE_FLIGHTS = ("integrated", "rigid")
+FREE_FLIGHTS = ("auto", "integrated", "rigid")
 BALANCE_LIMIT = 0.02          # the energy balance error the package promises (a warning above it)
 
 
@@ -56,8 +56,8 @@ class ImpactParams:
     ground_tangential_history: str = "contact"   # "grip" or "contact"
     n_particles: int = 600
     block_radius: float = 0.1
-    porosity: float = 0.4
-    radius_ratio: float = 1.66
+    porosity: float = POROSITY
+    radius_ratio: float = RADIUS_RATIO
     young_c: float = 27.2e9           # granite, Table 3-3
     ks_kn: float = 0.098
     cohesion: float = 385e6
@@ -88,8 +88,14 @@ class ImpactParams:
     stop_compared: int = 3            # outputs rule: the largest fragments whose mass and velocity must settle
     crack_tolerance: float = 0.0      # strict rule: stop once a quiet window adds at most this fraction of cracks
     blowup_tolerance: float = 0.1     # stop when E_T grows by more than this fraction
-    free_flight: str = "integrated"   # the steps before any particle can reach the ground: "integrated" runs the
-    #                                   contact laws in them, "rigid" moves the block without them (free_flight_steps)
+    free_flight: str = "auto"         # the steps before any particle can reach the ground: "integrated" runs the
+    #                                   contact laws in them, "rigid" moves the block without them (free_flight_steps;
+    #                                   the same outputs, D-081); "auto": rigid, integrated for a block with fractures
+
+    @property
+    def rigid_flight(self) -> bool:
+        """Whether the steps before the first contact move the block rigidly (free_flight resolved)."""
+        return self.free_flight == "rigid" or (self.free_flight == "auto" and not self.fractures)
 
     def validate(self) -> tuple[Micro, Ground]:
         for name in ("velocity", "incidence_deg", "n_particles", "seed", "block_radius", "porosity",
@@ -213,7 +219,7 @@ def run_impact(p: ImpactParams, progress=None, monitor=None) -> ImpactResult:
     ground = GroundEngine(ground_par, spec.ids, rad, dt)
     spec.add_hook(ground.step)
     O.trackEnergy = True
-    rigid_steps = n_rigid = free_flight_steps(sph, v0[2], dt) if p.free_flight == "rigid" else 0
+    rigid_steps = n_rigid = free_flight_steps(sph, v0[2], dt) if p.rigid_flight else 0
     contact_loop = next(e for e in O.engines if e.label == "interactionLoop")
 
     e0 = 0.5 * float(np.sum(mass)) * p.velocity ** 2          # E_T(0): all kinetic

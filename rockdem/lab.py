@@ -17,7 +17,7 @@ import numpy as np
 
 from .fragments import sieve_size
 from .membrane import Membrane, RigidSleeve, install
-from .packing import PackingSpec, make_packing
+from .packing import POROSITY, RADIUS_RATIO, PackingSpec, make_packing
 from rockfrag.quantities import Q, deprecated_options
 from rockfrag.yade import batch_argv
 from rockfrag.validation import check_number
@@ -128,9 +128,9 @@ class Lab:
     """A bonded cylinder in YADE with the engines and recorders of the laboratory scenes."""
 
     def __init__(self, micro: Micro, radius: float, height: float, n_particles: int, seed: int = 0,
-                 damping: float = 0.7, dt_safety: float = 0.5, porosity: float = 0.4,
+                 damping: float = 0.7, dt_safety: float = 0.5, porosity: float = POROSITY,
                  platen_friction_deg: Optional[float] = None, grip: bool = False,
-                 softening: Optional[float] = None, radius_ratio: float = 1.66):
+                 softening: Optional[float] = None, radius_ratio: float = RADIUS_RATIO):
         """softening: (δ_u − δ_p)/δ_p of a tension-softening branch on every bond (rockdem/softening.py);
         None: brittle bonds (the default). porosity, radius_ratio: the packing's target porosity and upper/lower
         radius (rockdem.packing.PackingSpec)."""
@@ -495,8 +495,8 @@ def _parser(kind: str):
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--damping", type=float, default=0.0 if kind in ("dynamic", "shpb") else 0.7)
     g.add_argument("--dt-safety", type=float, default=0.5)
-    g.add_argument("--porosity", type=float, default=0.4, help="the packing's target porosity (rockdem.packing)")
-    g.add_argument("--radius-ratio", type=float, default=1.66, help="the packing's upper / lower radius (mean ± 1σ)")
+    g.add_argument("--porosity", type=float, default=POROSITY, help="the packing's target porosity (rockdem.packing)")
+    g.add_argument("--radius-ratio", type=float, default=RADIUS_RATIO, help="the packing's upper / lower radius (mean ± 1σ)")
     g = ap.add_argument_group("loading")
     g.add_argument("--strain-rate", type=float, default=1.0, help="1/s")
     if kind in ("brazilian", "senb"):

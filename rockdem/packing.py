@@ -24,6 +24,11 @@ from rockfrag.validation import check_number
 
 ALGORITHM_VERSION = 2
 
+#: the packing's defaults: target porosity n (0.30, chosen by the structure study: docs/decisions/dem.md, D-083)
+#: and upper / lower radius (mean ± 1σ)
+POROSITY = 0.3
+RADIUS_RATIO = 1.66
+
 
 @dataclass(frozen=True)
 class PackingSpec:
@@ -31,8 +36,8 @@ class PackingSpec:
     radius: float                 # block or cylinder radius, m (ignored for a box)
     height: float                 # cylinder height, m (0 for a sphere; ignored for a box)
     n_particles: int
-    porosity: float = 0.4
-    radius_ratio: float = 1.66    # upper / lower radius (mean ± 1σ)
+    porosity: float = POROSITY
+    radius_ratio: float = RADIUS_RATIO
     seed: int = 0
     overlap_tol: float = 1e-3     # max overlap / mean radius at the end
     size: Optional[tuple] = None  # box edge lengths (x, y, z), m, centred at the origin; only for a box

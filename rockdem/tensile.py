@@ -36,7 +36,7 @@ from rockfrag.quantities import Q
 from rockfrag.validation import check_number
 
 from .lab import Curve, bonded_cylinder, platen_stiffness, platens, run_record
-from .packing import PackingSpec, make_packing
+from .packing import POROSITY, RADIUS_RATIO, PackingSpec, make_packing
 from .params import Micro
 from .results import BrazilianResult, SenbResult
 from .specimen import FractureDisc, Specimen, run_steps
@@ -92,8 +92,8 @@ class BrazilianDisc:
     """A bonded disc between two rigid platens normal to x."""
 
     def __init__(self, micro: Micro, radius: float, thickness: float, n_particles: int, seed: int = 0,
-                 damping: float = 0.7, dt_safety: float = 0.5, porosity: float = 0.4,
-                 softening: Optional[float] = None, radius_ratio: float = 1.66) -> None:
+                 damping: float = 0.7, dt_safety: float = 0.5, porosity: float = POROSITY,
+                 softening: Optional[float] = None, radius_ratio: float = RADIUS_RATIO) -> None:
         from yade import O
         check_number("thickness", thickness, 0, 10, lo_open=True)
         self.t0 = time.time()
@@ -154,8 +154,8 @@ class NotchedBeam:
     """A bonded SE(B) beam (S = 4W) with a straight-through notch of depth notch_ratio·W (0: un-notched)."""
 
     def __init__(self, micro: Micro, depth: float, thickness: float, n_particles: int, notch_ratio: float = 0.5,
-                 seed: int = 0, damping: float = 0.7, dt_safety: float = 0.5, porosity: float = 0.4,
-                 softening: Optional[float] = None, radius_ratio: float = 1.66) -> None:
+                 seed: int = 0, damping: float = 0.7, dt_safety: float = 0.5, porosity: float = POROSITY,
+                 softening: Optional[float] = None, radius_ratio: float = RADIUS_RATIO) -> None:
         from yade import O
         check_number("depth", depth, 0, 10, lo_open=True)
         check_number("thickness", thickness, 0, 10, lo_open=True)

@@ -131,12 +131,13 @@ def test_scene_version_is_the_model_version_dirty_by_the_lab_sources(tmp_path):
     assert scene_version("analytic", repo)["simulator"] == "analytic"
 
 
-def test_committed_calibrations_warm_start_under_the_model_version():
+def test_a_legacy_hash_warm_starts_only_its_model_version():
+    """A result recorded with the lab sources' legacy hash is the maker it names (dem-2), not another version."""
     from rockfrag.model_version import MODEL_VERSION
-    """A result recorded with the lab sources' legacy hash is the same maker as this model version."""
     from calibration.simulator import same_maker
-    made_by = {"simulator": "yade", "source": MODEL_VERSION, "yade": "2023.02a-1"}
+    made_by = {"simulator": "yade", "source": "dem-2", "yade": "2023.02a-1"}
     assert same_maker({**made_by, "source": "73f016007d1d"}, made_by)
+    assert not same_maker({**made_by, "source": "73f016007d1d"}, {**made_by, "source": MODEL_VERSION})
     assert not same_maker({**made_by, "source": "0dc59e71c749"}, made_by)     # an older lab scene
     assert not same_maker(None, made_by)
 

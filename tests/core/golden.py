@@ -1,14 +1,15 @@
 """Golden impacts: a few committed DEM impacts whose stored outputs the declared model version promises.
 
-Each entry names a row of a committed store (its inputs and packing seed) and keeps the record the store holds
-for it (`database.runner.parse_result` of the impact's JSON: fragment masses, radii, velocities, energies, steps,
-stop reason), exact to the bit. `tests/core/test_golden_impacts.py` re-runs them; any changed output means the
+Each entry names a row of a committed store (its inputs and packing seed) and keeps the record this model version
+makes of it (`database.runner.parse_result` of the impact's JSON: fragment masses, radii, velocities, energies,
+steps, stop reason), exact to the bit; when the store is of the same model version, that is the store's record. `tests/core/test_golden_impacts.py` re-runs them; any changed output means the
 physics changed, so rockfrag.model_version.MODEL_VERSION must be bumped.
 
     python -m tests.core.golden --record     # re-run the impacts and rewrite golden_impacts.json
 
-The rows are database v2 test-store impacts picked to be cheap (6-9 CPU s each) and to span the outcomes: a
-shattered block, a partly broken one, a grazing near-intact one (incidence 19 degrees) and an intact one.
+The rows are database v2 test-store impacts picked to be cheap (6-9 CPU s each under dem-2) and to span the
+outcomes there: a shattered block, a partly broken one, a grazing near-intact one (incidence 19 degrees) and an
+intact one.
 """
 from __future__ import annotations
 

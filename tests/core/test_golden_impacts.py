@@ -1,5 +1,5 @@
-"""The declared DEM model version holds: the golden impacts (committed rows of database v2, tests/core/golden.py)
-re-run to the bit. A failure means the physics changed: bump rockfrag.model_version.MODEL_VERSION and re-record
+"""The declared DEM model version holds: the golden impacts (inputs and seeds of committed database rows, the
+outputs of this model version: tests/core/golden.py) re-run to the bit. A failure means the physics changed: bump rockfrag.model_version.MODEL_VERSION and re-record
 (`python -m tests.core.golden --record`), or undo the change."""
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import shutil
 
 import pytest
 
-from database.store import load_records
+from database.store import check_store, load_records
 from rockfrag.model_version import MODEL_VERSION, canonical
 from tests.core import golden
 
@@ -16,13 +16,16 @@ pytestmark = pytest.mark.skipif(shutil.which("yade") is None, reason="YADE not i
 
 
 def test_golden_impacts_are_rows_of_their_store() -> None:
-    """What the golden file promises is what the committed store holds (so a pass re-proves the store)."""
+    """The golden inputs are the committed store's; where the store is of this model version its outputs are the
+    golden ones too (so a pass re-proves the store)."""
     data = golden.load()
     assert data["model_version"] == MODEL_VERSION
     for e in data["impacts"]:
-        stored = load_records(golden.ROOT / e["store"])[e["row"]]
+        store = golden.ROOT / e["store"]
+        stored = load_records(store)[e["row"]]
         assert (stored["seed"], stored["inputs"]) == (e["seed"], e["inputs"])
-        assert golden.comparable(stored["result"]) == e["result"], f"row {e['row']}"
+        if check_store(store).provenance.version == MODEL_VERSION:
+            assert golden.comparable(stored["result"]) == e["result"], f"row {e['row']}"
 
 
 def test_golden_impacts_rerun_identically() -> None:

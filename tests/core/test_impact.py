@@ -176,7 +176,7 @@ def test_an_unbonded_particle_sets_no_time_step_limit():
     (dict(n_particles=1), r"^n_particles = 1: must be an integer in \[2, 200000\] particles"),
     (dict(n_particles=1e9), r"^n_particles = 1000000000.0: must be an integer in \[2, 200000\] particles"),
     (dict(stop_rule="fast"), r"^stop_rule = 'fast' is not one of outputs, strict"),
-    (dict(free_flight="jump"), r"^free_flight = 'jump' is not one of integrated, rigid"),
+    (dict(free_flight="jump"), r"^free_flight = 'jump' is not one of auto, integrated, rigid"),
     (dict(free_flight="rigid", fractures="f.json"), r"^free_flight = 'rigid' needs a block at rest inside"),
 ])
 def test_messages_name_the_option_and_one_range(kw, text):
@@ -249,8 +249,8 @@ def test_rigid_free_flight_gives_the_integrated_outputs():
     for a block that does not break, the same outputs to rounding (the integrated flight's bonds carry rounding
     forces that move a slow velocity component by an ulp)."""
     p = dict(velocity=1.0, incidence_deg=5.0, n_particles=60, block_radius=0.04, seed=3)
-    a = run_impact(ImpactParams(**p))
-    b = run_impact(ImpactParams(**p, free_flight="rigid"))
+    a = run_impact(ImpactParams(**p, free_flight="integrated"))
+    b = run_impact(ImpactParams(**p))   # auto: rigid
     assert a.rigid_flight_steps == 0 and b.rigid_flight_steps > 0.3 * b.steps
     first = b.ground_contact["first"] / b.dt                 # the rigid steps end just before the first contact
     assert first - 3 < b.rigid_flight_steps < first

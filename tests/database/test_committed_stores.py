@@ -1,5 +1,7 @@
-"""The committed database v2 stores can be resumed and extended by this checkout: a sweep refuses a store of
-another model version (database/versions.py), so a physics change (a MODEL_VERSION bump) needs new stores."""
+"""The committed stores each hold one declared model version: a sweep refuses a store of another model version
+(database/versions.py), so a physics change (a MODEL_VERSION bump) needs new stores. Database v2 stays on the
+model it was made by (dem-2: the committed module is trained on it) until database v3, made by this checkout's
+version, replaces it."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -10,14 +12,16 @@ from database.store import check_store
 from rockfrag.model_version import MODEL_VERSION
 
 ROOT = Path(__file__).resolve().parents[2]
-STORES = sorted((ROOT / "database/data/v2").glob("*.h5"))
+MADE_BY = {"v2": "dem-2", "v3": MODEL_VERSION}     # each database's model version
+STORES = sorted(p for db in MADE_BY for p in (ROOT / "database/data" / db).glob("*.h5"))
 
 
-@pytest.mark.skipif(not STORES, reason="no committed database v2 stores")
-def test_committed_stores_hold_this_checkouts_model_version() -> None:
-    held = {p.name: check_store(p).provenance.version for p in STORES}
-    assert set(held.values()) == {MODEL_VERSION}, (
-        f"committed stores {held} were made by another model version than this checkout's {MODEL_VERSION}")
+@pytest.mark.skipif(not STORES, reason="no committed database stores")
+def test_committed_stores_hold_their_databases_model_version() -> None:
+    for p in STORES:
+        made_by = MADE_BY[p.parent.name]
+        held = check_store(p).provenance.version
+        assert held == made_by, f"committed store {p.name} was made by {held}, its database by {made_by}"
 
 
 def test_every_committed_store_is_verified_by_its_manifest_or_its_recorded_digest(capsys) -> None:
