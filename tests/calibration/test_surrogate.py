@@ -11,6 +11,7 @@ from calibration.on_design import run_on_design
 from calibration.run import base_spec
 from calibration.materials import load_material
 from rockfrag.validation import InputError
+from rockdem.packing import POROSITY
 
 STRUCTURE = sg.Structure(1.2)
 
@@ -50,7 +51,7 @@ def _reachable() -> sg.Target:
 
 def test_design_fit_proposal_and_verification_on_an_exact_stand_in(design):
     structure, base, records = sg.read_design(design)
-    assert structure == STRUCTURE and base["interaction_range"] == 1.2 and base["porosity"] == 0.4
+    assert structure == STRUCTURE and base["interaction_range"] == 1.2 and base["porosity"] == POROSITY
     assert len(records) == 16 and base["radius"] == pytest.approx(0.0697) and base["particles"] == 600
     assert max(sg.Surrogate(records, structure).rms.values()) < 1e-9        # the stand-in is exactly quadratic
     chain = sg.verify(stand_in, structure, base, records, _reachable())

@@ -118,7 +118,8 @@ def test_hard_cases_stay_stable_and_balanced(kw):
 def test_time_step_default_follows_the_resolution_and_a_poor_balance_is_reported():
     from rockdem.impact import default_dt_safety
     assert default_dt_safety(600) == 0.25 and default_dt_safety(1000) == 0.25 and default_dt_safety(2500) == 0.2
-    r = run_impact(ImpactParams(velocity=60, n_particles=100, dt_safety=0.95))     # balance error 3.4 % here
+    # the looser packing of porosity 0.4: balance error 3.2 % here (the default packing keeps 1.4 %)
+    r = run_impact(ImpactParams(velocity=60, n_particles=100, dt_safety=0.95, porosity=0.4))
     assert r.dt_safety == 0.95 and r.balance_error > 0.02
     assert len(r.warnings) == 1 and "energy balance error" in r.warnings[0] and "dt_safety 0.95" in r.warnings[0]
 

@@ -66,7 +66,7 @@ def test_box_packing_is_inside_and_keeps_the_cache_keys_of_the_other_shapes(cach
     # the extents are filled: particles reach within a mean diameter of every face
     assert np.all(np.abs(x).max(axis=0) + r.max() >= 0.5 * np.array(spec.size) - 2 * r.mean())
     monkeypatch.setattr(pk, "_generate", lambda s: pk.Packing(np.zeros((1, 4)), 0.4, 0.0, 0))
-    pk.make_packing(pk.PackingSpec("sphere", 0.05, 0.0, 150, seed=4))
+    pk.make_packing(pk.PackingSpec("sphere", 0.05, 0.0, 150, porosity=0.4, seed=4))
     # the key of a sphere packing is what it was before boxes existed
     assert (cache / "packings" / "sphere-150-20b498b4ec22f3951968.npz").exists()
     with pytest.raises(ValueError, match="size"):

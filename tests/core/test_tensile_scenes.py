@@ -39,19 +39,22 @@ def test_notch_compliance_is_the_energy_release_rate_integrated():
 def test_elastic_beam_against_beam_theory_and_lefm():
     """Un-notched: the quasi-static stiffness against bending + Timoshenko shear with the E, ν of a UCS run at the
     same particle size (measured 0.96 of the closed form); a/W = 0.5: the compliance the notch adds against
-    LEFM's (measured 0.72 here, 0.77-1.15 at 1,000 particles: the crack tip is a particle wide)."""
+    LEFM's (measured 0.72 here, 0.77-1.15 at 1,000 particles: the crack tip is a particle wide). Both packings
+    aim at porosity 0.4, which this thin beam and the cylinder reach alike (0.46, 0.45); at the default target
+    0.3 the beam stays at 0.48 while the cylinder reaches 0.43, and the stiffness ratio drops to 0.57."""
+    LIKE = 0.4
     pytest.importorskip("yade")
     from rockdem.lab import Lab
     from rockdem.tensile import NotchedBeam
     k = {}
     for a in (0.0, 0.5):
-        beam = NotchedBeam(STRONG, DEPTH, THICKNESS, 400, notch_ratio=a)
+        beam = NotchedBeam(STRONG, DEPTH, THICKNESS, 400, notch_ratio=a, porosity=LIKE)
         r = beam.bend(10.0, mode="incremental", increment=5e-5, max_deflection=1.5e-4, post_peak_drop=0.99)
         assert r.cracks == {"tensile": 0, "shear": 0} and r.stop_reason == "max_deflection"
         k[a] = r.stiffness
     # the UCS specimen at the beam's particle size: same particles per volume
     n = int(round(400 * math.pi * 0.01 ** 2 * 0.02 / (4.5 * DEPTH * DEPTH * THICKNESS)))
-    u = Lab(STRONG, 0.01, 0.02, n).compress(3.0, max_strain=2e-3, post_peak_drop=0.999, post_peak_strain=1.0)
+    u = Lab(STRONG, 0.01, 0.02, n, porosity=LIKE).compress(3.0, max_strain=2e-3, post_peak_drop=0.999, post_peak_strain=1.0)
     c0 = beam_compliance(u.young, u.poisson, DEPTH, THICKNESS)
     assert 1 / k[0.0] == pytest.approx(c0, rel=0.25)
     added = 1 / k[0.5] - 1 / k[0.0]
