@@ -88,11 +88,12 @@ DB_JOBS      := 2
 MODELS       := $(PIPE)/models
 CAL_RESULTS  := calibration/results
 CAL_RUNS     := out/calibration
-CAL_OPTS     := --workers 1 --optimiser optuna-tpe --max-evaluations 30 --local-evaluations 10
+# the model structure's committed design (D-083; made by `python -m calibration design --porosity 0.3`): the
+# calibration fits its surrogate and verifies at most three proposals by simulation
+CAL_DESIGN   := calibration/designs/d12/design.json
+CAL_OPTS     := --design $(CAL_DESIGN)
 MATERIALS    := $(basename $(notdir $(wildcard calibration/materials/*.toml)))
 MAP_MATERIAL := sandstone
-CAL_WARM     := $(wildcard $(CAL_RESULTS)/*/result.json) $(wildcard $(CAL_RESULTS)/granite_ksfree/result_optuna-tpe.json \
-	$(CAL_RESULTS)/granite_ks0.15/result_optuna-tpe.json)
 SCENE        := $(PIPE)/scene/quarry
 MAPS         := $(PIPE)/maps
 PIPELINE     := $(PY) -m pipeline
@@ -104,10 +105,10 @@ MATERIAL_AT  := $(PIPE)/materials/$(DB_PARTICLES)
 $(MATERIAL_AT)/%.toml: calibration/materials/%.toml | $(STAMP) $(DB_SPEC)
 	$(PIPELINE) material $< --spec $(DB_SPEC) --out $@
 
-# 2. calibration, resumable and warm-started (calibration/warm.py); result.json is committed and kept while its
-# recorded input hashes are the present ones
-$(CAL_RESULTS)/%/result.json: $(MATERIAL_AT)/%.toml | $(STAMP)
-	$(PIPELINE) calibrate $< --source calibration/materials/$*.toml --runs $(CAL_RUNS)/$(DB_PARTICLES)/$* --out $@ -- $(CAL_OPTS) $(if $(CAL_WARM),--warm-start $(CAL_WARM))
+# 2. calibration on the design, resumable (its runs cached beside the design); result.json is committed and kept
+# while its recorded input hashes are the present ones
+$(CAL_RESULTS)/%/result.json: $(MATERIAL_AT)/%.toml $(CAL_DESIGN) | $(STAMP)
+	$(PIPELINE) calibrate $< --source calibration/materials/$*.toml --runs $(CAL_RUNS)/$(DB_PARTICLES)/$* --out $@ -- $(CAL_OPTS)
 
 # 3. impact stores: a sweep resumes (from the committed partial store when there is none here yet); its
 # provenance is written once it is complete

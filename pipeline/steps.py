@@ -48,8 +48,9 @@ def material_at_resolution(source: Path, spec: Path, out: Path) -> bool:
     return changed
 
 
-def calibration_result(run_dir: Path, material: Path, source: Path, out: Path) -> dict:
-    """The finished calibration of run_dir as `result.json` (with its provenance) and its plots beside it."""
+def calibration_result(run_dir: Path, material: Path, source: Path, out: Path, design: Path | None = None) -> dict:
+    """The finished calibration of run_dir as `result.json` (with its provenance: the inputs' hashes, the design's
+    among them when it ran on one) and its plots beside it."""
     results = sorted(run_dir.glob("result_*.json"), key=lambda p: p.stat().st_mtime)
     if not results:
         raise IncompleteError(f"{run_dir}: no result_*.json (the calibration did not finish; run again to resume)")
@@ -58,7 +59,7 @@ def calibration_result(run_dir: Path, material: Path, source: Path, out: Path) -
     got = res.get("scene", {}).get("particles")
     if got != want:
         raise IncompleteError(f"{results[-1]}: calibrated at {got} particles, the database needs {want}")
-    res["pipeline"] = record([source, material, results[-1]], run_dir=run_dir.as_posix())
+    res["pipeline"] = record([source, material, *([design] if design else []), results[-1]], run_dir=run_dir.as_posix())
     out.parent.mkdir(parents=True, exist_ok=True)
     for png in run_dir.glob("*.png"):
         shutil.copy2(png, out.parent / png.name)
@@ -207,15 +208,16 @@ def calibrate(material: Path, source: Path, runs: Path, out: Path, options: list
     """result.json of a material: kept (touched) when its recorded input hashes are those of `source` and
     `material` now (a fresh clone's file times are arbitrary), else the calibration is run or resumed in `runs`
     (its cache) and its result recorded. A calibration that misses a target (exit 1) is recorded as it is, its
-    gap in result.json; a refused input (exit 2) stops."""
-    if is_current(out, [source, material]):
+    gap in result.json; a refused input (exit 2) stops. A design among the options (`--design D`) is an input."""
+    design = Path(options[options.index("--design") + 1]) if "--design" in options[:-1] else None
+    if is_current(out, [source, material, *([design] if design else [])]):
         out.touch()
         print(f"{out}: current (its inputs' hashes are recorded in it)")
         return None
     code = _call(_module("calibration", "run", material, "--out", runs, *options))
     if code > 1:
         raise InputError(f"calibration of {material} refused its input (exit {code})")
-    return calibration_result(runs, material, source, out)
+    return calibration_result(runs, material, source, out, design)
 
 
 def adaptive_batch(batch: int, template: Path, stores: list[Path], n: int, reuse: Path, out: Path) -> Path:

@@ -143,7 +143,7 @@ def test_collected_results_must_come_from_this_model_version(small_spec, tmp_pat
 
 def test_collected_results_without_a_model_version_are_judged_by_their_sources():
     """Results of checkouts older than the declared version: their commit's simulator sources, hashed, must
-    be a legacy hash of this model version (268b749: database v2's sources; the first sources: another)."""
+    be a legacy hash of this model version (268b749: database v2's sources, dem-2; the first sources: none)."""
     def commit(rev: str) -> str | None:
         out = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}"],
                              capture_output=True, text=True)
@@ -151,7 +151,7 @@ def test_collected_results_without_a_model_version_are_judged_by_their_sources()
     v2 = commit("268b749")
     if v2 is None:
         pytest.skip("needs this repository's history")
-    assert collected_version_problem(v2, False, False) == ""
+    assert f"are not model version '{MODEL_VERSION}'" in collected_version_problem(v2, False, False)
     first = subprocess.run(["git", "-C", str(REPO), "log", "--reverse", "--format=%h", "--", "rockdem"],
                            capture_output=True, text=True).stdout.split()[0]
     assert "whose simulator sources are not model version" in collected_version_problem(first, False, False)
