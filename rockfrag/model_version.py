@@ -20,7 +20,7 @@ from pathlib import Path
 
 from .version import ROOT, SIMULATOR_PATHS, _git
 
-MODEL_VERSION = "dem-3"   # dem-2 -> dem-3: packing porosity 0.4 -> 0.3 (D-083), rigid free flight (D-081)
+MODEL_VERSION = "dem-3"   # dem-2 -> dem-3: packing porosity 0.4 -> 0.3, rigid free flight (D-084)
 
 #: source hashes recorded before MODEL_VERSION existed -> the model version they are
 LEGACY_SOURCE_HASHES = {
