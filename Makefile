@@ -92,7 +92,8 @@ CAL_RUNS     := out/calibration
 # calibration fits its surrogate and verifies at most three proposals by simulation
 CAL_DESIGN   := calibration/designs/d12/design.json
 CAL_OPTS     := --design $(CAL_DESIGN)
-MATERIALS    := $(basename $(notdir $(wildcard calibration/materials/*.toml)))
+# the database's materials (lac_du_bonnet: the reference's Table 3-5 check of a structure, at its own specimen)
+MATERIALS    := $(filter-out lac_du_bonnet,$(basename $(notdir $(wildcard calibration/materials/*.toml))))
 MAP_MATERIAL := sandstone
 SCENE        := $(PIPE)/scene/quarry
 MAPS         := $(PIPE)/maps

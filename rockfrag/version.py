@@ -15,6 +15,9 @@ ROOT = Path(__file__).resolve().parents[1]
 DIST_NAME = "rockfrag"
 _FALLBACK_VERSION = "0.3.0"     # keep equal to pyproject.toml's version
 SIMULATOR_PATHS = ("rockdem", "yade_scripts")   # every source a DEM impact result depends on
+#: committed outputs (calibration results, stores, models, figures): their changes leave the code clean, so that
+#: the second result a pipeline writes is not recorded as made by uncommitted code
+OUTPUT_PATHS = ("calibration/results", "database/data", "fragmentation/models", "docs/images")
 
 
 def _package_version() -> str:
@@ -36,8 +39,14 @@ def _git(*args: str, root: Path = ROOT) -> str | None:
 
 
 def code_version(root: Path = ROOT) -> str:
-    """`git describe --always --dirty` of the checkout, or 'unknown' outside one."""
-    return _git("describe", "--always", "--dirty", root=root) or "unknown"
+    """`git describe --always` of the checkout, '-dirty' appended when a tracked file outside OUTPUT_PATHS has
+    uncommitted changes; 'unknown' outside a checkout."""
+    rev = _git("describe", "--always", root=root)
+    if rev is None:
+        return "unknown"
+    changed = _git("status", "--porcelain", "--untracked-files=no", "--", ".",
+                   *(f":(exclude){p}" for p in OUTPUT_PATHS), root=root)
+    return rev + ("-dirty" if changed else "")
 
 
 def source_version(paths: tuple[str, ...] = SIMULATOR_PATHS, root: Path = ROOT) -> str:
