@@ -75,6 +75,9 @@ def parser() -> argparse.ArgumentParser:
                    help=f"particles of the UCS specimen, in [{rd.MIN_PARTICLES}, {rd.MAX_PARTICLES}]")
     m.add_argument("--dynamic-targets", action="store_true",
                    help="the SHPB strengths per strain-rate band become targets (default: validation only)")
+    m.add_argument("--design", default=None, metavar="DESIGN.json",
+                   help="a structure's design (`calibration design`): the specimen and scene are its own, scaled "
+                        "to the UCS rows' diameter, so that `calibration run --design` takes the material")
     m.add_argument("--out", required=True, help="material file to write (TOML)")
     d = sub.add_parser("dynamics", formatter_class=fmt,
                        help="simulate a rock's SHPB tests with a calibrated material and compare them")
@@ -105,8 +108,12 @@ def material_main(a: argparse.Namespace) -> int:
     out = check_output(a.out, "--out", inputs=[a.lab, a.properties] + ([a.sieve] if a.sieve else []))
     tests, props = rd.read_tests(a.lab), rd.read_properties(a.properties)
     sieve = rd.read_sieve(a.sieve) if a.sieve else None
+    design = None
+    if a.design is not None:
+        from .surrogate import read_design_file
+        design = read_design_file(a.design)[1]
     mat = rd.material(tests, props, a.rock, a.n_particles, a.dynamic_targets, sieve,
-                      sources=(Path(a.lab).name, Path(a.properties).name))
+                      sources=(Path(a.lab).name, Path(a.properties).name), design=design)
     text = dumps(mat, header=f"Made by `{PROG} material --rock {a.rock!r}` from {Path(a.lab).name} and "
                              f"{Path(a.properties).name}.\nSHPB tests under [dynamics]: "
                              f"{'targets' if a.dynamic_targets else 'validation only (not targets)'}.")

@@ -43,7 +43,7 @@ def run_on_design(material: str, design: str, out: str, scene: Callable[[dict], 
     mat = load_material(material)
     structure, specimen, records = read_design_file(design)
     base = base_spec(mat)
-    check_specimen(specimen, base)
+    specimen = check_specimen(specimen, base)
     run = CachedScene(Path(design).parent / "cache", scene)
     tg = target_of(mat)
     chain = verify(run, structure, specimen, records, tg)

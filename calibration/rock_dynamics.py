@@ -151,10 +151,11 @@ def dynamic_tests(tests: pd.DataFrame, sieve: pd.DataFrame | None = None) -> dic
 
 def material(tests: pd.DataFrame, properties: pd.DataFrame, rock: str, particles: int,
              dynamic_targets: bool = False, sieve: pd.DataFrame | None = None,
-             sources: tuple[str, str] = ("tests.csv", "properties.csv")) -> dict:
+             sources: tuple[str, str] = ("tests.csv", "properties.csv"), design: dict | None = None) -> dict:
     """A material file (as a dict) for `rock`: E, ν and the UCS from its UCS rows (means; the UCS their median,
     the spread in the notes), density and K_Ic from the properties row; the specimen the UCS rows' mean size at
-    `particles` particles; the SHPB rows under [dynamics] (targets only if dynamic_targets)."""
+    `particles` particles, or with `design` (a design's specimen) that specimen scaled to the UCS rows' diameter
+    (calibration.surrogate.similar_specimen); the SHPB rows under [dynamics] (targets only if dynamic_targets)."""
     rows = rock_rows(tests, rock, "--lab")
     ucs = rows[rows["kind"] == "UCS"]
     if ucs.empty or ucs["strength_mpa"].isna().all():
@@ -173,17 +174,24 @@ def material(tests: pd.DataFrame, properties: pd.DataFrame, rock: str, particles
         if "k_ic_sd" in prop and not pd.isna(prop["k_ic_sd"]):
             notes["k_ic_sd"] = _si(prop["k_ic_sd"], 1e6)
     shpb = rows[rows["kind"] == "SHPB"]
+    specimen = {"radius": 0.5 * diameter, "height": length, "particles": int(particles), "seed": 0,
+                "density": _si(prop["density_g_cm3"], 1e3), "interaction_range": 1.2}
+    # a 0.2 m/s platen (the committed materials' 1 m/s puts a ρcv ≈ 11 MPa step into the specimen: a tenth of a
+    # weak rock's UCS)
+    scene = {"damping": 0.7, "strain_rate": round(0.2 / length, 3), "dt_safety": 0.6, "mode": "velocity",
+             "boundary": "membrane", "interval": 100}
+    if design is not None:
+        from .surrogate import similar_specimen
+        like = similar_specimen(design, specimen["radius"], specimen["density"])
+        specimen = {k: like[k] for k in (*specimen, "porosity", "radius_ratio") if k in like}
+        scene = {k: like[k] for k in scene}
     return {
         "name": slug(rock),
         "source": f"{rock}: {SOURCE}; {sources[0]} (UCS rows {', '.join(ucs['test'])}), {sources[1]}",
         "notes": notes,
         "targets": targets,
-        "specimen": {"radius": 0.5 * diameter, "height": length, "particles": int(particles), "seed": 0,
-                     "density": _si(prop["density_g_cm3"], 1e3), "interaction_range": 1.2},
-        # a 0.2 m/s platen (the committed materials' 1 m/s puts a ρcv ≈ 11 MPa step into the specimen: a tenth
-        # of a weak rock's UCS)
-        "scene": {"damping": 0.7, "strain_rate": round(0.2 / length, 3), "dt_safety": 0.6, "mode": "velocity",
-                  "boundary": "membrane", "interval": 100},
+        "specimen": specimen,
+        "scene": scene,
         "deformability": {"ks_kn": [0.05, 0.1, 0.2, 0.4, 0.8], "young_c_factors": [1.0],
                           "ks_kn_range": [0.05, 0.8], "strain_rate": round(0.1 / length, 4), "refine": 2,
                           "max_strain": 0.002},

@@ -19,5 +19,11 @@ def standin_peak(cohesion: float, friction_deg: float, tensile: float, confineme
 
 
 def standin_simulator(spec: dict) -> dict:
+    """A triaxial scene's peak stress; the breakage scenes' values proportional to T (direct and Brazilian
+    tension: σt = T; the notched beam: K_Ic = T × 0.01 m^½), so that a material with breakage targets dry-runs."""
+    if spec.get("scene", "triaxial") in ("tension", "brazilian"):
+        return {"tensile_strength": float(spec["tensile"])}
+    if spec.get("scene") == "senb":
+        return {"k_ic": 0.01 * float(spec["tensile"])}
     return {"peak_stress": standin_peak(spec["cohesion"], spec["friction_deg"], spec["tensile"],
                                         spec["confinement"])}

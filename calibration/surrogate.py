@@ -13,6 +13,7 @@ proposal. A material then costs at most three envelopes instead of a search.
 """
 from __future__ import annotations
 
+import math
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, fields
@@ -313,15 +314,37 @@ def target_of(mat: dict) -> Target:
                   "material file" if t.tensile is not None else "none", tol)
 
 
-def check_specimen(specimen: dict, material_base: dict) -> None:
-    """The design's specimen, scene and structure must be the material file's: every key but the
-    micro-parameters (a softening ratio is one)."""
+#: what a geometrically similar specimen may change (quasi-static stresses are scale-free under similarity at the
+#: same platen speed, the calibration card): its size, its strain rate and its density
+SIMILAR = ("radius", "height", "strain_rate", "density")
+
+
+def similar_specimen(specimen: dict, radius: float, density: float) -> dict:
+    """The design's specimen scaled to `radius` (the same slenderness, particles and platen speed ε̇·H)."""
+    s = radius / specimen["radius"]
+    return {**specimen, "radius": radius, "height": specimen["height"] * s,
+            "strain_rate": float(f"{specimen['strain_rate'] / s:.6g}"), "density": density}
+
+
+def check_specimen(specimen: dict, material_base: dict) -> dict:
+    """The specimen to verify on: the design's specimen, scene and structure must be the material file's (every
+    key but the micro-parameters; a softening ratio is one), or a geometrically similar specimen (SIMILAR), which
+    is then the one returned."""
     mine = {"porosity": PACKING_DEFAULTS["porosity"], "radius_ratio": PACKING_DEFAULTS["radius_ratio"],
             **{k: v for k, v in material_base.items() if k != "softening"}}
+    hint = ""
+    if all(k in mine for k in SIMILAR):
+        like = similar_specimen(specimen, mine["radius"], mine["density"])
+        if math.isclose(mine["height"], like["height"], rel_tol=1e-6) and \
+                math.isclose(mine["strain_rate"], like["strain_rate"], rel_tol=1e-3):
+            specimen = {**specimen, **{k: mine[k] for k in SIMILAR}}
+        hint = (f" (a similar specimen of radius {mine['radius']:g} has height {like['height']:.6g} and "
+                f"strain_rate {like['strain_rate']:.6g})")
     diff = sorted(k for k in set(mine) | set(specimen) if mine.get(k) != specimen.get(k))
     if diff:
         raise InputError("the material's [specimen] or [scene] differs from the design's in " + ", ".join(
-            f"{k} ({mine.get(k)!r} here, {specimen.get(k)!r} in the design)" for k in diff))
+            f"{k} ({mine.get(k)!r} here, {specimen.get(k)!r} in the design)" for k in diff) + hint)
+    return specimen
 
 
 def read_design_file(path: str | Path) -> tuple[Structure, dict, list[dict]]:

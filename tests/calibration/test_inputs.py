@@ -287,6 +287,8 @@ def test_envelope_points_below_their_confinement_refused(tmp_path):
 ])
 def test_envelope_tables_checked_naming_the_key(tmp_path, table, message):
     p = _material(tmp_path, r"^sigma1 = .*", "sigma1 = [162.4e6, 172.5e6, 186.7e6, 208.7e6]\n" + table)
+    if table.startswith("tensile_strength"):                 # replaces granite's own
+        p.write_text(re.sub(r"^tensile_strength = [0-9].*\n", "", p.read_text(), count=1, flags=re.M))
     if table.startswith(("mohr", "hoek_brown =")):          # the envelope replaces the points
         p.write_text(re.sub(r"^sigma[13] = .*\n", "", p.read_text(), flags=re.M))
     with pytest.raises(InputError, match=message):
@@ -296,11 +298,11 @@ def test_envelope_tables_checked_naming_the_key(tmp_path, table, message):
 def test_packing_porosity_and_radius_ratio_travel_from_the_material_to_the_scene(tmp_path):
     from calibration.run import base_spec
     from calibration.simulator import YadeScene
-    plain = base_spec(load_material(_material(tmp_path, r"^seed = .*", "seed = 0")))
+    plain = base_spec(load_material(_material(tmp_path, r"^porosity = .*\n", "")))
     assert "porosity" not in plain and "radius_ratio" not in plain          # cache keys of older results hold
-    spec = base_spec(load_material(_material(tmp_path, r"^seed = .*", "seed = 0\nporosity = 0.3\nradius_ratio = 2.5")))
-    assert spec["porosity"] == 0.3 and spec["radius_ratio"] == 2.5
+    spec = base_spec(load_material(_material(tmp_path, r"^porosity = .*", "porosity = 0.35\nradius_ratio = 2.5")))
+    assert spec["porosity"] == 0.35 and spec["radius_ratio"] == 2.5
     cmd = YadeScene().command(spec, "r.json")
-    assert cmd[cmd.index("--porosity") + 1] == "0.3" and cmd[cmd.index("--radius-ratio") + 1] == "2.5"
+    assert cmd[cmd.index("--porosity") + 1] == "0.35" and cmd[cmd.index("--radius-ratio") + 1] == "2.5"
     with pytest.raises(InputError, match=r"\[specimen\] radius_ratio = 0.5"):
         load_material(_material(tmp_path, r"^seed = .*", "seed = 0\nradius_ratio = 0.5"))

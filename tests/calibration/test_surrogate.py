@@ -121,3 +121,17 @@ def test_unreadable_json_inputs_name_their_option(tmp_path):
         load_result(bad)
     with pytest.raises(InputError, match="no such file"):
         sg.read_design_file(tmp_path / "missing.json")
+
+
+def test_a_geometrically_similar_specimen_takes_the_design_and_is_the_one_verified(design):
+    """Half the size at the same slenderness, particles and platen speed (and another density): accepted, and
+    returned as the specimen to run; a different slenderness or platen speed is refused by name."""
+    sp = design["specimen"]
+    like = sg.similar_specimen(sp, 0.5 * sp["radius"], 2700.0)
+    assert like["height"] == pytest.approx(0.5 * sp["height"]) and like["strain_rate"] == pytest.approx(
+        2 * sp["strain_rate"]) and like["particles"] == sp["particles"]
+    assert sg.check_specimen(sp, like) == like
+    with pytest.raises(InputError, match=r"^the material's \[specimen\] or \[scene\] differs from the design's in .*height"):
+        sg.check_specimen(sp, {**like, "height": 1.1 * like["height"]})
+    with pytest.raises(InputError, match=r"strain_rate"):
+        sg.check_specimen(sp, {**like, "strain_rate": sp["strain_rate"]})
