@@ -2,8 +2,8 @@
 
     .venv/bin/python -m benchmarks validate_impacts --out out/validation --seeds 1 2 3 4 5 [IMPACT OPTIONS]
 Writes validation.md (median and range over the seeds of each output beside the reference's single value, and
-the energy partition of Fig. 4-12: cracking, friction and damping work over the initial energy) and one JSON per
-case and seed. Further options go to every impact unchanged (the structure under test, e.g.
+the energy partition of Fig. 4-12: cracking, friction and damping work over the initial energy), validation.png
+(the same counts and work terms) and one JSON per case and seed. Further options go to every impact unchanged (the structure under test, e.g.
 `--interaction-range 1.5 --softening 2`; the micro-parameters stay Table 3-3's unless given). Each run is its own yade process; finished runs are kept and skipped on a rerun.
 """
 import argparse
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         ffile.write_text(json.dumps(pattern(pat, pers, 0.1, ap_)))
         jobs.append(("4.3.4", f"{label} (30 m/s, 90°, 20 GPa)", ref, tag,
                      ["--velocity", "30", "--incidence-deg", "90", "--ground-young", "20e9", "--fractures", str(ffile)]))
-    rows = []
+    rows, cases = [], []
     for table, label, ref, stem, opts in jobs:
         runs = []
         for seed in a.seeds:
@@ -86,15 +86,50 @@ def main(argv: list[str] | None = None) -> int:
                 subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
             runs.append(json.loads(f.read_text()))
         rows.append(table_row(table, label, ref, runs))
+        cases.append((f"{table} {label}", ref, runs))
     head = (f"| table | case | reference fragments | ours: pieces broken off (fragments − 1), median (range) over "
             f"{len(a.seeds)} seeds | largest fragment's mass fraction | its V_z (m/s) | peak particle ground stress "
             f"(MPa) | cracking / E0 | friction / E0 | damping / E0 | balance error % (max) | CPU s (median) |\n"
             f"|---|---|---|---|---|---|---|---|---|---|---|---|")
     (out / "validation.md").write_text(f"impact options: {' '.join(structure) or 'the defaults'}\n\n" + head + "\n"
                                        + "\n".join(rows) + "\n")
+    plot(cases, out / "validation.png")
     print(head)
     print("\n".join(rows))
     return 0
+
+
+def plot(cases: list[tuple[str, int, list[dict]]], path: Path) -> None:
+    """Pieces broken off against the reference's count (median and range over the seeds), and Fig. 4-12's
+    work terms over E0 (medians) per case."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    y = np.arange(len(cases))
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 0.45 * len(cases) + 1.5), sharey=True)
+    for k, (label, ref, runs) in enumerate(cases):
+        n = [r["n_broken_off"] for r in runs]
+        a.plot([min(n), max(n)], [k, k], color="C0", lw=3, alpha=0.5)
+        a.plot(statistics.median(n), k, "o", color="C0", label="ours: median, range" if k == 0 else None)
+        a.plot(ref, k, "kx", label="reference" if k == 0 else None)
+    a.set_yticks(y, [c[0] for c in cases])
+    a.invert_yaxis()
+    a.set_xscale("symlog", linthresh=10)
+    a.set_xlim(0, 1.3 * max([c[1] for c in cases] + [r["n_broken_off"] for c in cases for r in c[2]] + [10]))
+    a.set_xlabel("pieces broken off (fragments − 1)")
+    a.legend(loc="upper center", bbox_to_anchor=(0.5, -0.35), ncol=2)
+    left = np.zeros(len(cases))
+    for term, colour in (("cracking", "C3"), ("friction", "C1"), ("damping", "C2")):
+        w = np.array([statistics.median(r["energy"]["final"][term] / r["energy"]["initial"] for r in runs)
+                      for _, _, runs in cases])
+        b.barh(y, w, left=left, color=colour, label=term)
+        left += w
+    b.set_xlabel("work / E0 (medians; Fig. 4-12)")
+    b.legend(loc="upper center", bbox_to_anchor=(0.5, -0.35), ncol=3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
