@@ -34,9 +34,10 @@ test: setup
 demo: setup rockfall-demo impact-demo
 
 # the demo's fragmentation model: the distributional model of database v2 (fragmentation/models/v2/README.md,
-# refreshed from the pipeline by `make demo-model`), asked about the sandstone this package calibrated
+# refreshed from the pipeline by `make demo-model`), asked about the sandstone this package calibrated under
+# the same model version (dem-2; calibration/results/dem-2/README.md)
 MODEL         := fragmentation/models/v2/resample.joblib
-DEMO_MATERIAL := calibration/results/sandstone/result.json
+DEMO_MATERIAL := calibration/results/dem-2/sandstone/result.json
 rockfall-demo: setup
 	$(PY) -m rockfall demo out/rockfall_demo $(if $(wildcard $(MODEL)),--model $(MODEL),) \
 		$(if $(wildcard $(DEMO_MATERIAL)),--material $(DEMO_MATERIAL),)

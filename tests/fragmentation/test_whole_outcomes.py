@@ -19,7 +19,7 @@ from tests.fragmentation.stores import write_frame_store
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "fragmentation/models/v2/resample.joblib"
-SANDSTONE = {k: v for k, v in json.loads((ROOT / "calibration/results/sandstone/result.json").read_text())
+SANDSTONE = {k: v for k, v in json.loads((ROOT / "calibration/results/dem-2/sandstone/result.json").read_text())
              ["micro_parameters"].items() if k in ("young_c", "cohesion", "friction_deg", "tensile", "ks_kn")}
 
 

@@ -202,7 +202,7 @@ def test_a_run_refuses_a_block_material_outside_the_model_before_tracing(tmp_pat
     from rockfall.errors import RockfallInputError
     from rockfall.fragmentation_link import load_fragmentation
     root = Path(__file__).resolve().parents[2]
-    sandstone = root / "calibration/results/sandstone/result.json"
+    sandstone = root / "calibration/results/dem-2/sandstone/result.json"
     nn = root / "fragmentation/models/v1/nn.joblib"
     mat = calibrated_material(sandstone)
     assert mat == {k: json.loads(sandstone.read_text())["micro_parameters"][k] for k in mat} and len(mat) == 5
@@ -255,7 +255,7 @@ def test_the_bench_asks_the_model_about_the_material_it_is_given(tmp_path):
     with pytest.raises(RockfallInputError, match="ks_kn is an input of this model"):
         time_trace(paths, 30, True, 1, False, model=model)
     r = time_trace(paths, 30, True, 1, False, model=model,
-                   material=calibrated_material(root / "calibration/results/sandstone/result.json"))
+                   material=calibrated_material(root / "calibration/results/dem-2/sandstone/result.json"))
     assert r["trajectories"] > 30 and r["model_share"] > 0
     line = row("cmd", "case", r | {"runout_p50": np.nan, "runout_p95": np.nan})
     assert "– (all break)" in line and "nan" not in line
