@@ -124,8 +124,8 @@ class BrazilianDisc:
 
     def compress(self, strain_rate: float = 1.0, post_peak_drop: float = 0.3, max_strain: float = 0.02,
                  record_every: int = 20) -> BrazilianResult:
-        """The right platen moves at ε̇·D towards the left one until the load has fallen by post_peak_drop of
-        its peak (or the diametral strain reaches max_strain)."""
+        """The right platen moves at ε̇·D towards the left one until, bonds having broken, the load has fallen by
+        post_peak_drop of its peak (or the diametral strain reaches max_strain)."""
         check_number("strain_rate", strain_rate, 0, 1e5, lo_open=True)
         self.right.state.vel = (-strain_rate * self.d0, 0, 0)
         self.record()
@@ -135,7 +135,8 @@ class BrazilianDisc:
             self.record()
             p = self.curve.rows[-1][3]
             peak = max(peak, p)
-            if peak > 0 and p < (1.0 - post_peak_drop) * peak:
+            # past the peak once bonds have broken (a coarse disc's load swings with the platen's first waves)
+            if peak > 0 and p < (1.0 - post_peak_drop) * peak and sum(self.spec.cracks().values()):
                 stop = "post_peak_drop"
                 break
         self.right.state.vel = (0, 0, 0)

@@ -81,3 +81,16 @@ def test_fracture_scenes_break_from_the_tensile_side(tmp_path, kind, shape):
     else:
         assert r["tensile_strength"] == pytest.approx(2 * r["peak_load"] / (math.pi * 0.02 * 0.01), rel=1e-12)
     assert main(kind, argv + ["--post-peak-drop", "1.5"]) == 2
+
+
+def test_a_coarse_discs_load_swing_is_not_its_failure():
+    """150 particles in a 139 mm disc at 0.2 /s (the D1.2 granite of the database resolution): the platen's
+    first waves swing the load by more than 30 % before any bond breaks (it stopped there at 50 kPa, 0 cracks)."""
+    pytest.importorskip("yade")
+    from rockdem.params import Micro
+    from rockdem.tensile import BrazilianDisc
+    granite = Micro(young_c=27.79e9, ks_kn=0.6, cohesion=149.9e6, friction_deg=10.0, tensile=13.28e6,
+                    density=2600.0, interaction_range=1.2)
+    r = BrazilianDisc(granite, 0.0697, 0.0697, 150).compress(0.2)
+    assert r.stop_reason == "post_peak_drop" and r.cracks["tensile"] > 0
+    assert r.tensile_strength > 2e6
