@@ -114,7 +114,8 @@ def material_main(a: argparse.Namespace) -> int:
         design = read_design_file(a.design)[1]
     mat = rd.material(tests, props, a.rock, a.n_particles, a.dynamic_targets, sieve,
                       sources=(Path(a.lab).name, Path(a.properties).name), design=design)
-    text = dumps(mat, header=f"Made by `{PROG} material --rock {a.rock!r}` from {Path(a.lab).name} and "
+    like = f" --design {Path(a.design).as_posix()}" if a.design else ""
+    text = dumps(mat, header=f"Made by `{PROG} material --rock {a.rock!r}{like}` from {Path(a.lab).name} and "
                              f"{Path(a.properties).name}.\nSHPB tests under [dynamics]: "
                              f"{'targets' if a.dynamic_targets else 'validation only (not targets)'}.")
     from .materials import load_material
