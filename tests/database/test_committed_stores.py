@@ -32,3 +32,22 @@ def test_every_committed_store_is_verified_by_its_manifest_or_its_recorded_diges
     assert {integrity(p) for p in stores} <= {KNOWN, MANIFEST}
     assert verify_store(ROOT / "database/data/v2/v2_test.h5") == []
     assert "warning" not in capsys.readouterr().err
+
+
+def test_the_v3_box_holds_every_material_calibrated_on_this_model_version() -> None:
+    """Database v3 is asked about the committed materials: each calibrated micro-parameter of this model version
+    lies inside the training box, and the held-out sets share that box."""
+    import json
+
+    from database import load_spec
+    specs = [load_spec(ROOT / f"database/specs/v3_{s}.toml") for s in ("train", "test", "test_b")]
+    box = {a.name: (a.low, a.high) for a in specs[0].axes}
+    assert all({a.name: (a.low, a.high) for a in s.axes} == box for s in specs[1:])
+    results = [json.loads(p.read_text()) for p in sorted((ROOT / "calibration/results").glob("*/result.json"))]
+    mine = [r for r in results if r.get("made_by", {}).get("source") == MODEL_VERSION]
+    assert len(mine) >= 6
+    for r in mine:
+        mp = r["micro_parameters"]
+        outside = {k: mp[k] for k, (lo, hi) in box.items() if k in mp and not lo <= mp[k] <= hi}
+        assert not outside, f"{r['material']}: {outside} outside the v3 box {box}"
+        assert mp["interaction_range"] == specs[0].fixed["interaction_range"]

@@ -149,9 +149,10 @@ def test_next_batch_refusals_name_the_option(design_model, tmp_path, capsys):
     assert "either --test-database" in capsys.readouterr().err
 
 
-def test_batch_seeds_stay_apart_from_the_v2_training_and_heldout_seeds():
-    train = [p.seed for p in load_spec("database/specs/v2_train.toml").points()]
-    heldout = [p.seed for p in load_spec("database/specs/v2_test.toml").points()]
+@pytest.mark.parametrize("db", ["v2", "v3"])
+def test_batch_seeds_stay_apart_from_the_training_and_heldout_seeds(db):
+    train = [p.seed for p in load_spec(f"database/specs/{db}_train.toml").points()]
+    heldout = [p.seed for p in load_spec(f"database/specs/{db}_test.toml").points()]
     assert max(train) < batch_first_seed(1, 1) == 210000
     assert batch_first_seed(MAX_BATCH, BATCH_SEED_STRIDE) + BATCH_SEED_STRIDE <= min(heldout) == 900000
     # consecutive batches of the largest size do not overlap
