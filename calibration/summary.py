@@ -1,5 +1,6 @@
 """python -m calibration.summary RESULT.json ... : one markdown row per calibration result — targets met,
-inside the fragmentation database's input box (its sweep spec), and what it cost (docs/benchmarks/calibration.md)."""
+the breakage values (direct and Brazilian tensile strength, K_Ic) beside their targets, inside the fragmentation
+database's input box (its sweep spec), and what it cost (docs/benchmarks/calibration.md)."""
 from __future__ import annotations
 
 import argparse
@@ -11,9 +12,10 @@ from rockfrag.cli import run_main
 from rockfrag.validation import InputError, check_path, read_toml
 
 MICRO = ("young_c", "ks_kn", "cohesion", "friction_deg", "tensile")
-DEFAULT_SPEC = "database/specs/v2_train.toml"
-HEADER = ("| material | E target / sim (GPa) | ΔE | ν target / sim | Δν | f | E_c (GPa) | K_s/K_n | c (MPa) | φ (°) "
-          "| T (MPa) | in the database's box? | met? | envelopes | simulation time (s) | warm start |\n|" + "---|" * 16)
+DEFAULT_SPEC = "database/specs/v3_train.toml"
+HEADER = ("| material | E target / sim (GPa) | ΔE | ν target / sim | Δν | f | σt target / sim (MPa) | K_Ic target / sim "
+          "(MPa·m^½) | Brazilian (MPa) | E_c (GPa) | K_s/K_n | c (MPa) | φ (°) | T (MPa) | in the database's box? "
+          "| met? | envelopes | simulation time (s) | warm start |\n|" + "---|" * 19)
 
 
 def database_box(spec_path: str | Path) -> dict[str, tuple[float, float]]:
@@ -38,6 +40,15 @@ def _seconds(res: dict) -> str:
     return f"{t:.0f}" if t is not None else f"{res['wall_time_s']:.0f} (wall)"
 
 
+def _breakage(res: dict, name: str) -> str:
+    """target / simulated (MPa or MPa·m^½) of a breakage value, ✗ outside its tolerance; '—' when not simulated."""
+    c = (res.get("comparison") or {}).get(name)
+    if c is None or c.get("simulated") is None:
+        return "—"
+    target = "—" if c.get("target") is None else f"{c['target'] / 1e6:.2f}"
+    return f"{target} / {c['simulated'] / 1e6:.2f}{' ✗' if c.get('met') is False else ''}"
+
+
 def row(res: dict, box: dict[str, tuple[float, float]]) -> str:
     t, s, mp = res["targets"], res["simulated"], res["micro_parameters"]
     dE, dnu = s.get("young_error_rel"), s.get("poisson_error")
@@ -46,7 +57,9 @@ def row(res: dict, box: dict[str, tuple[float, float]]) -> str:
     src = ", ".join(Path(p).parent.name for p in warm.get("from") or []) or "—"
     reused = " (sweep reused)" if warm.get("deformability_reused") else ""
     return (f"| {res['material']} | {t['young'] / 1e9:.1f} / {s['young'] / 1e9:.2f} | {dE:+.1%} | "
-            f"{t['poisson']:.2f} / {s['poisson']:.3f} | {dnu:+.3f} | {res['f']:.4f} | {mp['young_c'] / 1e9:.2f} | "
+            f"{t['poisson']:.2f} / {s['poisson']:.3f} | {dnu:+.3f} | {res['f']:.4f} | "
+            f"{_breakage(res, 'tensile_strength')} | {_breakage(res, 'k_ic')} | {_breakage(res, 'brazilian_strength')} | "
+            f"{mp['young_c'] / 1e9:.2f} | "
             f"{mp['ks_kn']:.3f} | {mp['cohesion'] / 1e6:.1f} | {mp['friction_deg']:.1f} | {mp['tensile'] / 1e6:.1f} | "
             f"{'yes' if not out else 'no: ' + ', '.join(out)} | {'✓' if res['converged'] else '✗'} | "
             f"{res['n_evaluations']} | {_seconds(res)} | "
