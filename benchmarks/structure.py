@@ -42,7 +42,7 @@ IMPACT = ["--n-particles", "600", "--block-radius", "0.1", "--velocity", "20", "
 VARIANTS = {"R1.2": Structure(1.2), "R1.1": Structure(1.1), "R1.4": Structure(1.4), "R1.5": Structure(1.5),
             "S1.2": Structure(1.2, softening=True), "D1.2": Structure(1.2, porosity=0.3),
             "W1.2": Structure(1.2, radius_ratio=2.5)}
-TODAY = "R1.2"
+BASELINE = "R1.2"
 
 
 def specimen() -> dict:
@@ -62,11 +62,11 @@ def target(name: str) -> Target:
 
 
 # ---------------------------------------------------------------------- the rule
-def choose(rows: dict[str, dict], today_cost: float, gate: float = 1.5) -> str | None:
-    """D-075: among the variants costing ≤ gate × today's, the most materials met; ties by Lac du Bonnet met,
+def choose(rows: dict[str, dict], baseline_cost: float, gate: float = 1.5) -> str | None:
+    """D-075: among the variants costing ≤ gate × the baseline's, the most materials met; ties by Lac du Bonnet met,
     then by (material, target) pairs met, then by the lower cost. rows[v]: met (list of materials),
     targets_met (int), cost (median CPU s)."""
-    eligible = [v for v, r in rows.items() if r.get("cost") is not None and r["cost"] <= gate * today_cost]
+    eligible = [v for v, r in rows.items() if r.get("cost") is not None and r["cost"] <= gate * baseline_cost]
     if not eligible:
         return None
     return min(eligible, key=lambda v: (-len(rows[v]["met"]), "lac_du_bonnet" not in rows[v]["met"],
@@ -124,9 +124,9 @@ def impact_options(variant: Structure, micro: dict) -> list[str]:
 
 
 def cmd_cost(out: Path, names: list[str], seeds: list[int]) -> dict:
-    """One impact at a time, the variants interleaved per seed; the committed granite on today's structure."""
-    today = json.loads((ROOT / "calibration/results/granite/result.json").read_text())["micro_parameters"]
-    cases = {"today": (VARIANTS[TODAY], today)} | {n: (VARIANTS[n], granite_micro(out, n)) for n in names}
+    """One impact at a time, the variants interleaved per seed; the dem-2 granite on the dem-2 structure (the baseline)."""
+    baseline = json.loads((ROOT / "calibration/results/dem-2/granite/result.json").read_text())["micro_parameters"]
+    cases = {"baseline": (VARIANTS[BASELINE], baseline)} | {n: (VARIANTS[n], granite_micro(out, n)) for n in names}
     for v, _ in cases.values():                 # packings made beforehand: the timing is the impact's
         for s in seeds:
             make_packing(PackingSpec("sphere", 0.1, 0.0, 600, porosity=v.porosity, radius_ratio=v.radius_ratio,
@@ -150,7 +150,7 @@ def summary(out: Path) -> dict:
     """Per variant: what the design reached, each material's best verified point, the cost, and the choice."""
     cost_dir = out / "cost"
     costs = {}
-    for case in ["today", *VARIANTS]:
+    for case in ["baseline", *VARIANTS]:
         files = sorted(cost_dir.glob(f"{case}_seed*.json"))
         if files:
             rs = [json.loads(p.read_text()) for p in files]
@@ -179,21 +179,21 @@ def summary(out: Path) -> dict:
             row["met"] += [mat] if best["met"] else []
             row["targets_met"] += sum(v <= 1.0 for v in best["normalised"].values())
         rows[name] = row
-    today = costs.get("today", {}).get("median")
-    choice = choose(rows, today) if today else None
-    return {"variants": rows, "cost": costs, "today_cost": today, "choice": choice}
+    baseline = costs.get("baseline", {}).get("median")
+    choice = choose(rows, baseline) if baseline else None
+    return {"variants": rows, "cost": costs, "baseline_cost": baseline, "choice": choice}
 
 
 def table(s: dict) -> str:
     lines = ["| variant | K | UCS/σt | slope σ3/UCS 0–0.05 | slope 0.15–0.4 | ν | materials met | targets met "
-             "| impact CPU s | × today |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "| impact CPU s | × baseline |", "|---|---|---|---|---|---|---|---|---|---|"]
     r3 = lambda q, fmt: f"{q['median']:{fmt}} ({q['min']:{fmt}}–{q['max']:{fmt}})"
     for name, r in s["variants"].items():
         c = s["cost"].get(name)
         lines.append(f"| {name} | {r['bonds_per_particle']['median']:.1f} | {r3(r['ucs_over_tensile'], '.1f')} | "
                      f"{r3(r['slope_low'], '.1f')} | {r3(r['slope_high'], '.1f')} | {r3(r['poisson'], '.2f')} | "
                      f"{len(r['met'])}/{len(r['materials'])} ({', '.join(r['met']) or '–'}) | {r['targets_met']} | "
-                     + (f"{r3(c, '.1f')} | {c['median'] / s['today_cost']:.2f} |" if c and s["today_cost"]
+                     + (f"{r3(c, '.1f')} | {c['median'] / s['baseline_cost']:.2f} |" if c and s["baseline_cost"]
                         else "– | – |"))
     lines += ["", "| variant | " + " | ".join(MATERIALS) + " |", "|---|" + "---|" * len(MATERIALS)]
     for name, r in s["variants"].items():
@@ -204,8 +204,8 @@ def table(s: dict) -> str:
                          ("" if b is None else f" (ΔE {100 * b['gaps']['young']:+.0f} %, Δν {b['gaps']['poisson']:+.3f}, "
                                                f"f {b['gaps']['f']:.3f}, Δσt {100 * b['gaps']['tensile']:+.0f} %)"))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    if s["today_cost"]:
-        lines.append(f"\ntoday: {r3(s['cost']['today'], '.1f')} CPU s; choice by D-075: {s['choice']}")
+    if s["baseline_cost"]:
+        lines.append(f"\nbaseline: {r3(s['cost']['baseline'], '.1f')} CPU s; choice by D-075: {s['choice']}")
     return "\n".join(lines)
 
 

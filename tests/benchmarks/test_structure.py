@@ -19,7 +19,7 @@ def test_the_choice_rule_gates_by_cost_then_counts_then_breaks_ties():
             "C": {"met": ["granite", "sandstone"], "targets_met": 22, "cost": 14.0},
             "D": {"met": ["granite", "lac_du_bonnet"], "targets_met": 21, "cost": 14.5},
             "E": {"met": ["granite", "lac_du_bonnet"], "targets_met": 21, "cost": 12.0}}
-    assert st.choose(rows, today_cost=10.0) == "E"       # LdB beats more targets; then the cheaper
-    assert st.choose({k: rows[k] for k in "ABC"}, today_cost=10.0) == "C"
-    assert st.choose(rows, today_cost=10.0, gate=1.7) == "B"
-    assert st.choose({"B": rows["B"]}, today_cost=10.0) is None
+    assert st.choose(rows, baseline_cost=10.0) == "E"       # LdB beats more targets; then the cheaper
+    assert st.choose({k: rows[k] for k in "ABC"}, baseline_cost=10.0) == "C"
+    assert st.choose(rows, baseline_cost=10.0, gate=1.7) == "B"
+    assert st.choose({"B": rows["B"]}, baseline_cost=10.0) is None

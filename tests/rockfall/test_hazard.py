@@ -111,7 +111,7 @@ def test_fragment_scatter_is_seeded(tmp_path):
 
 
 def test_model_without_rng_still_works():
-    """Models whose predict() takes no rng (today's) are called without it."""
+    """Models whose predict() takes no rng (the older ones) are called without it."""
     from rockfall.fragmentation_double import DoubleModel
     from tests.rockfall.helpers import exact_config, plane_scene, trace
 
