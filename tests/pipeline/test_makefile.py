@@ -51,6 +51,8 @@ def box(tmp_path: Path) -> Path:
     for name in ("granite", "sandstone"):
         (tmp_path / "calibration/materials").mkdir(parents=True, exist_ok=True)
         shutil.copy2(ROOT / f"calibration/materials/{name}.toml", tmp_path / f"calibration/materials/{name}.toml")
+    (tmp_path / "calibration/designs/d12").mkdir(parents=True)
+    shutil.copy2(ROOT / "calibration/designs/d12/design.json", tmp_path / "calibration/designs/d12/design.json")
     (tmp_path / "rockfall/scenes").mkdir(parents=True)
     shutil.copy2(ROOT / "rockfall/scenes/quarry.toml", tmp_path / "rockfall/scenes/quarry.toml")
     (tmp_path / "database/specs").mkdir(parents=True)
@@ -205,6 +207,8 @@ def test_committed_result_of_the_present_inputs_is_kept_on_a_fresh_checkout(tmp_
     shutil.copy2(ROOT / "calibration/materials/granite.toml", src)
     (box / "database/specs").mkdir(parents=True)
     (box / "database/specs/v2_train.toml").write_text(SPEC.format(n=250))
+    (box / "calibration/designs/d12").mkdir(parents=True)
+    shutil.copy2(ROOT / "calibration/designs/d12/design.json", box / "calibration/designs/d12/design.json")
     (box / ".venv").mkdir()
     (box / ".venv/.setup-done").touch()
     derived = box / "out/pipeline/materials/250/granite.toml"
@@ -214,7 +218,8 @@ def test_committed_result_of_the_present_inputs_is_kept_on_a_fresh_checkout(tmp_
     os.chdir(box)
     try:   # provenance keys are the paths make passes, relative to the repository
         write_json_atomic(result, {"pipeline": record([Path("calibration/materials/granite.toml"),
-                                                       Path("out/pipeline/materials/250/granite.toml")])})
+                                                       Path("out/pipeline/materials/250/granite.toml"),
+                                                       Path("calibration/designs/d12/design.json")])})
     finally:
         os.chdir(old)
     t = time.time()
