@@ -183,7 +183,7 @@ def _in_band(coverage: np.ndarray) -> np.ndarray:
     return (coverage >= 0.75 - 1e-9) & (coverage <= 0.85 + 1e-9)   # the target band 75-85 % (170 of 200 is inside)
 
 
-def _floor(Y: list[np.ndarray], truth: np.ndarray | None) -> dict:
+def seed_floor(Y: list[np.ndarray], truth: np.ndarray | None) -> dict:
     """The DEM's own scatter: seed MAD about the seeds' median, and the floor CRPS and median error (truth
     samples when known, else leave-one-seed-out: the other seeds as the ensemble, their median as the median).
 
@@ -253,7 +253,7 @@ def evaluate_heldout(models: dict[str, FragmentationModel], train: Dataset, test
         row["stage1_accuracy"] = float((frag == frag_dem).mean())
         row["kind"] = "distribution" if samples is not None else "point"
         res["methods"][name] = row
-    floor = _floor(Y, truth(Xp, max(n_samples, 400)) if truth is not None else None)
+    floor = seed_floor(Y, truth(Xp, max(n_samples, 400)) if truth is not None else None)
     res["floor"] = {k: v.tolist() for k, v in floor.items()}
     res["floor"]["kind"] = "truth samples" if truth is not None else (
         "leave-one-seed-out" if max(len(r) for r in rows) > 1 else "unavailable (one seed per point)")

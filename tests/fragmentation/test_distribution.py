@@ -6,8 +6,8 @@ from benchmarks.fragmentation_bench import random_batch
 from fragmentation import ImpactBatch, train_model
 from fragmentation.dataset import from_frame
 from fragmentation.distribution import covered, crps_ensemble, randomised_coverage
-from fragmentation.heldout import (_floor, bootstrap, consistency_violations, evaluate_heldout, group_points,
-                                   point_inputs, targets)
+from fragmentation.heldout import (bootstrap, consistency_violations, evaluate_heldout, group_points,
+                                   point_inputs, seed_floor, targets)
 from fragmentation.schema import N_LARGEST
 from fragmentation.synthetic import heldout_frame, space_filling_inputs, synthetic_frame, truth_sampler
 from fragmentation.train import write_reports
@@ -133,7 +133,7 @@ def test_median_error_floor_is_the_median_of_the_other_seeds():
     """Leave-one-seed-out: seeds 1, 2, 3, 4, 10 against the median of the other four err 2.5, 1.5, 0, 1.5, 7.5
     (mean 2.6); about their own median 3 they deviate 2, 1, 0, 1, 7 (seed MAD 2.2)."""
     y = np.repeat(np.array([1.0, 2.0, 3.0, 4.0, 10.0])[:, None], 13, axis=1)
-    floor = _floor([y, y + 5.0], None)
+    floor = seed_floor([y, y + 5.0], None)
     np.testing.assert_allclose(floor["median_mae"], 2.6)
     np.testing.assert_allclose(floor["seed_mad"], 2.2)
 
