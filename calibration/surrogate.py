@@ -140,7 +140,7 @@ def run_design_point(run: Simulate, base: dict, micro: dict) -> dict:
 def make_design(run: Simulate, structure: Structure, specimen: dict, workers: int = 1,
                 report: Callable[[str], None] = print) -> dict:
     """The structure's design on `specimen` (a material's scene spec without micro-parameters); a point whose
-    scene crashes is reported and left out."""
+    scene crashes is reported and left out. A cached scene's maker (the model version) is recorded in it."""
     base = {**specimen, **structure.scene()}
 
     def one(micro: dict) -> dict | None:
@@ -156,14 +156,22 @@ def make_design(run: Simulate, structure: Structure, specimen: dict, workers: in
     with ThreadPoolExecutor(max_workers=workers) as pool:
         records = [r for r in pool.map(one, [micro_of(u, structure) for u in sobol_points(structure)])
                    if r is not None]
-    return {"format": DESIGN_FORMAT, "structure": asdict(structure), "specimen": base, "records": records}
+    made_by = getattr(getattr(run, "cache", None), "made_by", None)
+    return {"format": DESIGN_FORMAT, "structure": asdict(structure), "specimen": base, "records": records,
+            **({"made_by": made_by} if made_by else {})}
 
 
-def read_design(d: dict, where: str = "design") -> tuple[Structure, dict, list[dict]]:
-    """(structure, specimen, records) of a design file's content; refuses another format."""
+def read_design(d: dict, where: str = "design", made_by: dict | None = None) -> tuple[Structure, dict, list[dict]]:
+    """(structure, specimen, records) of a design file's content; refuses another format, and a design that records
+    another maker than `made_by` (the model version of this checkout's scenes; a design that records none, made
+    before designs recorded it, is taken: docs/decisions/dem.md D-084)."""
     if not isinstance(d, dict) or d.get("format") != DESIGN_FORMAT:
         raise InputError(f"{where}: not a calibration design (format {DESIGN_FORMAT!r}; made by "
                          f"`python -m calibration design`)")
+    mine, theirs = (made_by or {}).get("source"), (d.get("made_by") or {}).get("source")
+    if mine and theirs and mine != theirs:
+        raise InputError(f"{where}: made by model version {theirs!r}, this checkout's scenes are {mine!r}; "
+                         f"make the design again (`python -m calibration design`)")
     return Structure(**d["structure"]), d["specimen"], d["records"]
 
 
@@ -351,4 +359,4 @@ def read_design_file(path: str | Path) -> tuple[Structure, dict, list[dict]]:
     p = Path(path)
     if not p.is_file():
         raise InputError(f"--design = {str(path)!r}: no such file")
-    return read_design(read_json("--design", p, "design JSON"), f"--design {p.name}")
+    return read_design(read_json("--design", p, "design JSON"), f"--design {p.name}", scene_version("yade"))

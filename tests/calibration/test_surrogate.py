@@ -135,3 +135,18 @@ def test_a_geometrically_similar_specimen_takes_the_design_and_is_the_one_verifi
         sg.check_specimen(sp, {**like, "height": 1.1 * like["height"]})
     with pytest.raises(InputError, match=r"strain_rate"):
         sg.check_specimen(sp, {**like, "strain_rate": sp["strain_rate"]})
+
+
+def test_a_design_of_another_model_version_is_refused_by_name(design):
+    made_by = {"simulator": "yade", "source": "dem-3", "yade": "2023.02a-1"}
+    assert sg.read_design({**design, "made_by": made_by}, made_by=made_by)[0] == STRUCTURE
+    assert sg.read_design(design, made_by=made_by)[0] == STRUCTURE        # made before designs recorded it
+    with pytest.raises(InputError, match=r"^d: made by model version 'dem-2', this checkout's scenes are 'dem-3'"):
+        sg.read_design({**design, "made_by": {**made_by, "source": "dem-2"}}, "d", made_by)
+    class Cached:                                                          # a cached scene's maker is recorded
+        cache = type("C", (), {"made_by": made_by})()
+        def __call__(self, spec):
+            return stand_in(spec)
+    d = sg.make_design(Cached(), STRUCTURE, {k: v for k, v in design["specimen"].items()
+                                             if k not in STRUCTURE.scene()}, report=lambda s: None)
+    assert d["made_by"] == made_by
