@@ -92,7 +92,7 @@ CAL_RUNS     := out/calibration
 # the model structure's committed design (D-083; made by `python -m calibration design --porosity 0.3`): the
 # calibration fits its surrogate and verifies at most three proposals by simulation
 CAL_DESIGN   := calibration/designs/d12/design.json
-CAL_OPTS     := --design $(CAL_DESIGN)
+CAL_OPTS     :=              # further options of `python -m calibration run`
 # the database's materials (lac_du_bonnet: the reference's Table 3-5 check of a structure, at its own specimen)
 MATERIALS    := $(filter-out lac_du_bonnet,$(basename $(notdir $(wildcard calibration/materials/*.toml))))
 MAP_MATERIAL := sandstone
@@ -110,7 +110,7 @@ $(MATERIAL_AT)/%.toml: calibration/materials/%.toml | $(STAMP) $(DB_SPEC)
 # 2. calibration on the design, resumable (its runs cached beside the design); result.json is committed and kept
 # while its recorded input hashes are the present ones
 $(CAL_RESULTS)/%/result.json: $(MATERIAL_AT)/%.toml $(CAL_DESIGN) | $(STAMP)
-	$(PIPELINE) calibrate $< --source calibration/materials/$*.toml --runs $(CAL_RUNS)/$(DB_PARTICLES)/$* --out $@ -- $(CAL_OPTS)
+	$(PIPELINE) calibrate $< --source calibration/materials/$*.toml --runs $(CAL_RUNS)/$(DB_PARTICLES)/$* --design $(CAL_DESIGN) --out $@ -- $(CAL_OPTS)
 
 # 3. impact stores: a sweep resumes (from the committed partial store when there is none here yet); its
 # provenance is written once it is complete

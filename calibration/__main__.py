@@ -76,8 +76,9 @@ def parser() -> argparse.ArgumentParser:
     m.add_argument("--dynamic-targets", action="store_true",
                    help="the SHPB strengths per strain-rate band become targets (default: validation only)")
     m.add_argument("--design", default=None, metavar="DESIGN.json",
-                   help="a structure's design (`calibration design`): the specimen and scene are its own, scaled "
-                        "to the UCS rows' diameter, so that `calibration run --design` takes the material")
+                   help="a structure's design (`calibration design`): the specimen and scene are its own (its "
+                        "particles, not --n-particles), scaled to the UCS rows' diameter, so that `calibration run "
+                        "--design` takes the material")
     m.add_argument("--out", required=True, help="material file to write (TOML)")
     d = sub.add_parser("dynamics", formatter_class=fmt,
                        help="simulate a rock's SHPB tests with a calibrated material and compare them")

@@ -340,18 +340,16 @@ def check_specimen(specimen: dict, material_base: dict) -> dict:
     is then the one returned."""
     mine = {"porosity": PACKING_DEFAULTS["porosity"], "radius_ratio": PACKING_DEFAULTS["radius_ratio"],
             **{k: v for k, v in material_base.items() if k != "softening"}}
-    hint = ""
-    if all(k in mine for k in SIMILAR):
-        like = similar_specimen(specimen, mine["radius"], mine["density"])
-        if math.isclose(mine["height"], like["height"], rel_tol=1e-6) and \
-                math.isclose(mine["strain_rate"], like["strain_rate"], rel_tol=1e-3):
-            specimen = {**specimen, **{k: mine[k] for k in SIMILAR}}
-        hint = (f" (a similar specimen of radius {mine['radius']:g} has height {like['height']:.6g} and "
-                f"strain_rate {like['strain_rate']:.6g})")
+    like = similar_specimen(specimen, mine["radius"], mine["density"])
+    if math.isclose(mine["height"], like["height"], rel_tol=1e-6) and \
+            math.isclose(mine["strain_rate"], like["strain_rate"], rel_tol=1e-3):
+        specimen = {**specimen, **{k: mine[k] for k in SIMILAR}}
     diff = sorted(k for k in set(mine) | set(specimen) if mine.get(k) != specimen.get(k))
     if diff:
         raise InputError("the material's [specimen] or [scene] differs from the design's in " + ", ".join(
-            f"{k} ({mine.get(k)!r} here, {specimen.get(k)!r} in the design)" for k in diff) + hint)
+            f"{k} ({mine.get(k)!r} here, {specimen.get(k)!r} in the design)" for k in diff)
+            + f" (a similar specimen of radius {mine['radius']:g} has height {like['height']:.6g} and strain_rate "
+              f"{like['strain_rate']:.6g})")
     return specimen
 
 

@@ -34,7 +34,9 @@ def parser() -> argparse.ArgumentParser:
     k.add_argument("--source", type=Path, required=True, help="the lab-data input it was made from")
     k.add_argument("--runs", type=Path, required=True, help="the calibration's run folder (resumable cache)")
     k.add_argument("--out", type=Path, required=True)
-    k.add_argument("options", nargs="*", help="options of `python -m calibration run` (after --)")
+    k.add_argument("--design", type=Path, default=None,
+                   help="the structure's design to calibrate on (`calibration run --design`; an input of the result)")
+    k.add_argument("options", nargs="*", help="further options of `python -m calibration run` (after --)")
     b = sub.add_parser("adaptive-batch", help="design batch K of the adaptive stage (reusing a committed one)")
     b.add_argument("batch", type=int)
     b.add_argument("--template", type=Path, required=True, help="the space-filling stage's sweep spec")
@@ -87,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         p = steps.store(a.spec, a.out, a.jobs, a.extra, a.resume_from)
         print(f"{a.out}: complete ({p['n_ok']} ok, {p['n_failed']} failed)")
     elif a.step == "calibrate":
-        if steps.calibrate(a.material, a.source, a.runs, a.out, a.options) is not None:
+        if steps.calibrate(a.material, a.source, a.runs, a.out, a.options, a.design) is not None:
             print(f"{a.out}: written")
     elif a.step == "adaptive-batch":
         print(f"{steps.adaptive_batch(a.batch, a.template, a.database, a.n, a.reuse, a.out)}: written")

@@ -204,17 +204,18 @@ def is_current(target: Path, inputs: list[Path]) -> bool:
     return all(p.is_file() and recorded.get(repo_relative(p)) == file_sha256(p) for p in inputs)
 
 
-def calibrate(material: Path, source: Path, runs: Path, out: Path, options: list[str]) -> dict | None:
-    """result.json of a material: kept (touched) when its recorded input hashes are those of `source` and
-    `material` now (a fresh clone's file times are arbitrary), else the calibration is run or resumed in `runs`
-    (its cache) and its result recorded. A calibration that misses a target (exit 1) is recorded as it is, its
-    gap in result.json; a refused input (exit 2) stops. A design among the options (`--design D`) is an input."""
-    design = Path(options[options.index("--design") + 1]) if "--design" in options[:-1] else None
+def calibrate(material: Path, source: Path, runs: Path, out: Path, options: list[str],
+              design: Path | None = None) -> dict | None:
+    """result.json of a material: kept (touched) when its recorded input hashes are those of `source`,
+    `material` and `design` now (a fresh clone's file times are arbitrary), else the calibration is run or resumed
+    in `runs` (its cache; on `design` when given) and its result recorded. A calibration that misses a target
+    (exit 1) is recorded as it is, its gap in result.json; a refused input (exit 2) stops."""
     if is_current(out, [source, material, *([design] if design else [])]):
         out.touch()
         print(f"{out}: current (its inputs' hashes are recorded in it)")
         return None
-    code = _call(_module("calibration", "run", material, "--out", runs, *options))
+    code = _call(_module("calibration", "run", material, "--out", runs, *(["--design", design] if design else []),
+                         *options))
     if code > 1:
         raise InputError(f"calibration of {material} refused its input (exit {code})")
     return calibration_result(runs, material, source, out, design)
